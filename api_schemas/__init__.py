@@ -1,0 +1,32 @@
+"""The wire contract shared by the engine, the workers and the service.
+
+Pure pydantic: imports neither JAX, nor FastAPI, nor Redis.
+"""
+
+from api_schemas.errors import InputProblem
+from api_schemas.jobs import TERMINAL_STATES, JobState, JobStatus
+from api_schemas.report import Metrics, Report, SolverReport
+from api_schemas.spec import (
+    SYSTEMS,
+    CodedExposureModel,
+    JobSpec,
+    OutputKind,
+    ReconOptions,
+    parse_spec,
+)
+
+__all__ = [
+    "SYSTEMS",
+    "TERMINAL_STATES",
+    "CodedExposureModel",
+    "InputProblem",
+    "JobSpec",
+    "JobState",
+    "JobStatus",
+    "Metrics",
+    "OutputKind",
+    "ReconOptions",
+    "Report",
+    "SolverReport",
+    "parse_spec",
+]

@@ -1,0 +1,41 @@
+"""Job states (GA4GH TES names) and the status document the service returns."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+from pydantic import BaseModel, Field
+
+
+class JobState(StrEnum):
+    QUEUED = "QUEUED"
+    INITIALIZING = "INITIALIZING"
+    RUNNING = "RUNNING"
+    COMPLETE = "COMPLETE"
+    EXECUTOR_ERROR = "EXECUTOR_ERROR"
+    SYSTEM_ERROR = "SYSTEM_ERROR"
+    CANCELING = "CANCELING"
+    CANCELED = "CANCELED"
+
+
+TERMINAL_STATES = frozenset(
+    {JobState.COMPLETE, JobState.EXECUTOR_ERROR, JobState.SYSTEM_ERROR, JobState.CANCELED}
+)
+
+
+class JobError(BaseModel):
+    title: str
+    detail: str
+
+
+class JobStatus(BaseModel):
+    id: str
+    system: str
+    state: JobState
+    progress: float = Field(ge=0.0, le=1.0)
+    stage: str | None = None
+    timings_s: dict[str, float] = Field(default_factory=dict)
+    error: JobError | None = None
+    outputs: list[str] = Field(default_factory=list)
+    created_at: str
+    updated_at: str | None = None

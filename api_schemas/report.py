@@ -1,0 +1,39 @@
+"""report.json: what the solver did, what model it chose and why, and how well it fits."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+
+class SolverReport(BaseModel):
+    name: str
+    iterations: int
+    stop_reason: str
+    step_size: float | None = None
+    objective_history: list[float] = Field(default_factory=list)
+    residual_history: list[float] = Field(default_factory=list)
+
+
+class Metrics(BaseModel):
+    psnr: float = Field(description="dB, per frame then averaged; peak = max |ground_truth|")
+    ssim: float = Field(description="scikit-image SSIM per frame, averaged")
+    nrmse: float = Field(description="||x - gt|| / ||gt||")
+    psnr_peak: float
+
+
+class Report(BaseModel):
+    system: str
+    result_shape: list[int]
+    input_shapes: dict[str, list[int]]
+    precision: str
+    model: dict[str, Any] = Field(
+        description="The model the engine used, with the reason for every automatic choice."
+    )
+    solver: SolverReport
+    residual: float = Field(description="||A x - y|| / ||y|| in the input's units")
+    timings_s: dict[str, float]
+    peak_memory_mb: float
+    metrics: Metrics | None = None
+    warnings: list[str] = Field(default_factory=list)

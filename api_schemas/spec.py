@@ -1,0 +1,138 @@
+"""Job spec: the sensing-model descriptor, reconstruction options and requested outputs."""
+
+from __future__ import annotations
+
+import json
+from enum import StrEnum
+from typing import Annotated, Any, ClassVar, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from api_schemas.errors import InputProblem
+
+Shape = tuple[int, ...]
+
+
+class OutputKind(StrEnum):
+    npy = "npy"
+    tiff = "tiff"
+    preview = "preview"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class CodedExposureModel(_Strict):
+    """Pixel-wise coded exposure (Hitomi et al.; CACTI): y_k = sum_t mask_t * x_{kT+t}."""
+
+    system: Literal["coded_exposure"] = "coded_exposure"
+
+    required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
+    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+
+    def result_shape(self, shapes: dict[str, Shape]) -> Shape:
+        """Check the roles' shapes against each other and return the result's shape."""
+        mask = shapes["mask"]
+        meas = shapes["measurements"]
+        if len(mask) != 3:
+            raise InputProblem(
+                f"mask must be 3-D (T, H, W); got shape {list(mask)}. "
+                "Stack the sub-frame codes along the first axis.",
+                role="mask",
+            )
+        if len(meas) == 2:
+            meas = (1, *meas)
+        if len(meas) != 3:
+            raise InputProblem(
+                "measurements must be (K, H, W) or (H, W); got shape "
+                f"{list(shapes['measurements'])}.",
+                role="measurements",
+            )
+        if meas[1:] != mask[1:]:
+            raise InputProblem(
+                f"measurements frames are {meas[1]}x{meas[2]} but mask frames are "
+                f"{mask[1]}x{mask[2]}; both must have the same (H, W).",
+                role="measurements",
+            )
+        result = (meas[0] * mask[0], mask[1], mask[2])
+        truth = shapes.get("ground_truth")
+        if truth is not None and tuple(truth) != result:
+            raise InputProblem(
+                f"ground_truth has shape {list(truth)} but the result will be {list(result)} "
+                "(K*T, H, W); give the video the measurements were made from.",
+                role="ground_truth",
+            )
+        return result
+
+
+SensingModel = Annotated[CodedExposureModel, Field(discriminator="system")]
+SYSTEMS: dict[str, type[_Strict]] = {"coded_exposure": CodedExposureModel}
+
+
+class ReconOptions(_Strict):
+    prior: Literal["auto", "tv"] = "auto"
+    solver: Literal["auto", "gap"] = "auto"
+    max_iter: Annotated[int, Field(ge=1, le=100_000)] | None = None
+    tol: Annotated[float, Field(gt=0)] | None = None
+    precision: Literal["float32", "float64"] = "float32"
+    time_budget_s: Annotated[float, Field(gt=0)] | None = None
+    weight: Annotated[float, Field(ge=0)] | None = Field(
+        default=None,
+        description="Regularisation weight on the internal [0, 1] data scale; null: the "
+        "system's published default.",
+    )
+    data_scale: Annotated[float, Field(gt=0)] | None = Field(
+        default=None,
+        description="The input value that maps to 1.0 inside the engine (255 for 8-bit "
+        "frames); null: estimated from the measurements.",
+    )
+
+
+class JobSpec(_Strict):
+    model: SensingModel
+    recon: ReconOptions = Field(default_factory=ReconOptions)
+    outputs: list[OutputKind] = Field(
+        default_factory=lambda: [OutputKind.npy, OutputKind.tiff, OutputKind.preview]
+    )
+
+    @property
+    def system(self) -> str:
+        return self.model.system
+
+    def all_roles(self) -> tuple[str, ...]:
+        return self.model.required_roles + self.model.optional_roles
+
+
+def _first_error_sentence(err: ValidationError) -> str:
+    first = err.errors()[0]
+    where = ".".join(str(p) for p in first["loc"]) or "spec"
+    return f"spec field '{where}': {first['msg']}."
+
+
+def parse_spec(raw: str | bytes | dict[str, Any]) -> JobSpec:
+    """Parse a job spec, turning every failure into one InputProblem sentence."""
+    if isinstance(raw, str | bytes):
+        try:
+            raw = json.loads(raw)
+        except json.JSONDecodeError as exc:
+            raise InputProblem(
+                f"spec is not valid JSON ({exc.msg} at position {exc.pos})."
+            ) from exc
+    if not isinstance(raw, dict):
+        raise InputProblem("spec must be a JSON object with 'model', 'recon' and 'outputs'.")
+    model = raw.get("model")
+    if not isinstance(model, dict) or "system" not in model:
+        raise InputProblem(
+            "spec.model.system is missing; set it to one of: " + ", ".join(sorted(SYSTEMS)) + "."
+        )
+    if model["system"] not in SYSTEMS:
+        raise InputProblem(
+            f"unknown system {model['system']!r}; known systems: "
+            + ", ".join(sorted(SYSTEMS))
+            + "."
+        )
+    try:
+        return JobSpec.model_validate(raw)
+    except ValidationError as exc:
+        raise InputProblem(_first_error_sentence(exc)) from exc

@@ -1,0 +1,77 @@
+"""engine.reconstruct(spec, inputs) -> Result(array, report): the engine's one entry point."""
+
+from __future__ import annotations
+
+import resource
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from api_schemas import JobSpec, Report, SolverReport, parse_spec
+from api_schemas.inputs import check_inputs, first_bad_index
+from engine import runtime
+from engine.errors import SolverDiverged
+from engine.metrics import compare
+from engine.solvers.driver import ProgressCallback
+from engine.systems import SOLVE
+
+
+@dataclass
+class Result:
+    array: np.ndarray
+    report: Report
+
+
+def _peak_memory_mb() -> float:
+    # ru_maxrss is in KiB on Linux: the process's peak resident set so far.
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def reconstruct(
+    spec: JobSpec | dict[str, Any] | str,
+    inputs: dict[str, np.ndarray],
+    progress: ProgressCallback | None = None,
+) -> Result:
+    runtime.configure()
+    if not isinstance(spec, JobSpec):
+        spec = parse_spec(spec)
+    inputs = {role: np.asarray(a) for role, a in inputs.items()}
+    result_shape = check_inputs(spec, inputs)
+    dtype = runtime.real_dtype(spec.recon.precision)
+
+    t0 = time.perf_counter()
+    outcome = SOLVE[spec.system](spec, inputs, dtype, progress)
+    if first_bad_index(outcome.x) is not None:
+        raise SolverDiverged(f"{spec.system} output", outcome.trace.iterations)
+    total = time.perf_counter() - t0
+
+    metrics = None
+    if "ground_truth" in inputs:
+        metrics = compare(outcome.x, inputs["ground_truth"].astype(np.float64))
+    trace = outcome.trace
+    report = Report(
+        system=spec.system,
+        result_shape=list(result_shape),
+        input_shapes={r: list(a.shape) for r, a in inputs.items()},
+        precision=spec.recon.precision,
+        model=outcome.model,
+        solver=SolverReport(
+            name=trace.solver,
+            iterations=trace.iterations,
+            stop_reason=trace.stop_reason,
+            step_size=trace.step_size,
+            residual_history=trace.residual_history,
+        ),
+        residual=outcome.residual,
+        timings_s={
+            "compile": trace.compile_s,
+            "solve": trace.solve_s,
+            "engine": total,
+        },
+        peak_memory_mb=_peak_memory_mb(),
+        metrics=metrics,
+        warnings=outcome.warnings,
+    )
+    return Result(array=outcome.x.reshape(result_shape), report=report)

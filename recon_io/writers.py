@@ -1,0 +1,110 @@
+"""Write a job's outputs: result.npy, result.tif, preview.png, report.json.
+
+Every file is written under a temporary name in the same folder and renamed into place, so a
+retried or killed job never leaves half a file under an output's name.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+
+from api_schemas import OutputKind, Report
+
+OUTPUT_FILES = {
+    OutputKind.npy: "result.npy",
+    OutputKind.tiff: "result.tif",
+    OutputKind.preview: "preview.png",
+}
+REPORT_FILE = "report.json"
+
+
+def _atomic(path: Path, write: Callable[[Path], None]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _write_npy(path: Path, array: np.ndarray) -> None:
+    with path.open("wb") as f:
+        np.save(f, array.astype(np.float32))
+
+
+def _write_image_stack(path: Path, pages: np.ndarray, fmt: str) -> None:
+    import OpenImageIO as oiio
+
+    pages = pages.reshape(-1, *pages.shape[-2:])
+    height, width = pages.shape[1:]
+    spec = oiio.ImageSpec(width, height, 1, fmt)
+    out = oiio.ImageOutput.create(str(path))
+    if out is None:
+        raise OSError(f"OpenImageIO cannot write {path.suffix}: {oiio.geterror()}")
+    if not out.open(str(path), [spec] * len(pages)):
+        raise OSError(out.geterror())
+    for i, page in enumerate(pages):
+        if i > 0 and not out.open(str(path), spec, "AppendSubimage"):
+            raise OSError(out.geterror())
+        if not out.write_image(np.ascontiguousarray(page[..., None])):
+            raise OSError(out.geterror())
+    out.close()
+
+
+def _write_tiff(path: Path, array: np.ndarray) -> None:
+    _write_image_stack(path, array.astype(np.float32), "float")
+
+
+def tile_frames(array: np.ndarray, max_frames: int = 16) -> np.ndarray:
+    """Frames side by side in a near-square grid, scaled to 0..255 by the 0.5/99.5 percentiles."""
+    frames = array.reshape(-1, *array.shape[-2:]).astype(np.float64)
+    if len(frames) > max_frames:
+        frames = frames[np.linspace(0, len(frames) - 1, max_frames).round().astype(int)]
+    lo, hi = np.percentile(frames, [0.5, 99.5])
+    scaled = np.clip((frames - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
+    cols = math.ceil(math.sqrt(len(frames)))
+    rows = math.ceil(len(frames) / cols)
+    h, w = frames.shape[1:]
+    grid = np.zeros((rows * h + (rows - 1) * 2, cols * w + (cols - 1) * 2))
+    for i, frame in enumerate(scaled):
+        r, c = divmod(i, cols)
+        grid[r * (h + 2) : r * (h + 2) + h, c * (w + 2) : c * (w + 2) + w] = frame
+    return (grid * 255).round().astype(np.uint8)
+
+
+def _write_preview(path: Path, array: np.ndarray) -> None:
+    _write_image_stack(path, tile_frames(array)[None], "uint8")
+
+
+def write_report(out_dir: Path, report: Report) -> Path:
+    path = Path(out_dir) / REPORT_FILE
+    _atomic(path, lambda p: p.write_text(json.dumps(report.model_dump(mode="json"), indent=2)))
+    return path
+
+
+def write_outputs(
+    out_dir: str | Path, array: np.ndarray, outputs: Iterable[OutputKind]
+) -> list[str]:
+    """Write the requested array outputs; report.json is written separately, last."""
+    out_dir = Path(out_dir)
+    writers = {
+        OutputKind.npy: _write_npy,
+        OutputKind.tiff: _write_tiff,
+        OutputKind.preview: _write_preview,
+    }
+    names = []
+    for kind in dict.fromkeys(outputs):
+        name = OUTPUT_FILES[kind]
+        _atomic(out_dir / name, lambda p, k=kind: writers[k](p, array))
+        names.append(name)
+    return names

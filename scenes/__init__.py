@@ -1,0 +1,5 @@
+"""Simulated captures with known ground truth, for tests, the demo and benchmarks (numpy only)."""
+
+from scenes.coded_exposure import moving_scene, simulate_coded_exposure
+
+__all__ = ["moving_scene", "simulate_coded_exposure"]

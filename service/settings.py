@@ -1,0 +1,22 @@
+"""Service settings, from the environment."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from recon_io.store import default_root
+
+
+@dataclass(frozen=True)
+class Settings:
+    redis_url: str = field(default_factory=lambda: os.environ.get("REDIS_URL", ""))
+    data_dir: Path = field(default_factory=default_root)
+    max_upload_bytes: int = field(
+        default_factory=lambda: int(os.environ.get("RECON_MAX_UPLOAD_BYTES", str(2 << 30)))
+    )
+    max_elements: int = field(
+        default_factory=lambda: int(os.environ.get("RECON_MAX_ELEMENTS", str(1 << 28)))
+    )
+    job_timeout_s: int = 6 * 3600

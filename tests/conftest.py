@@ -1,0 +1,90 @@
+"""Shared fixtures. The suite starts its own redis-server on a free port and stops it after;
+it never touches a Redis the machine may already run."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+
+from jobqueue.embedded import EmbeddedRedis, free_port
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _jax_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    # One persistent compile cache for the test process and the worker it starts.
+    os.environ["RECON_JAX_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax-cache"))
+
+
+@pytest.fixture(scope="session")
+def redis_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    with EmbeddedRedis(tmp_path_factory.mktemp("redis")) as server:
+        yield server.url
+
+
+@dataclass
+class RunningService:
+    url: str
+    redis_url: str
+    data_dir: Path
+    worker: subprocess.Popen
+    api: subprocess.Popen
+
+    def client(self) -> httpx.Client:
+        return httpx.Client(base_url=self.url, timeout=60.0)
+
+
+def _stop(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+@pytest.fixture(scope="session")
+def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningService]:
+    """A real uvicorn API process and a real RQ worker process on the suite's Redis."""
+    data_dir = tmp_path_factory.mktemp("store")
+    log_dir = tmp_path_factory.mktemp("logs")
+    env = {**os.environ, "REDIS_URL": redis_url, "RECON_DATA_DIR": str(data_dir),
+           "RECON_MAX_UPLOAD_BYTES": str(8 << 20)}
+    port = free_port()
+    worker = subprocess.Popen(
+        [sys.executable, "-m", "recon_cli.main", "worker"], env=env, cwd=REPO,
+        stdout=(log_dir / "worker.log").open("w"), stderr=subprocess.STDOUT,
+    )
+    api = subprocess.Popen(
+        [sys.executable, "-m", "uvicorn", "--factory", "service.app:create_app",
+         "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"],
+        env=env, cwd=REPO, stdout=(log_dir / "api.log").open("w"), stderr=subprocess.STDOUT,
+    )
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            if httpx.get(url + "/v1/healthz", timeout=2).status_code == 200:
+                break
+        except httpx.HTTPError:
+            pass
+        if api.poll() is not None or time.monotonic() > deadline:
+            _stop(worker)
+            _stop(api)
+            raise RuntimeError("API did not start: " + (log_dir / "api.log").read_text())
+        time.sleep(0.1)
+    try:
+        yield RunningService(url, redis_url, data_dir, worker, api)
+    finally:
+        _stop(api)
+        _stop(worker)

@@ -1,0 +1,49 @@
+"""One reconstruction from input files to output files: what a job does and `recon run` does.
+
+Imports the engine lazily, so importing this module never initialises JAX.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from api_schemas import JobSpec, Report
+from recon_io import read_array, write_outputs
+from recon_io.writers import write_report
+
+
+def run_files(
+    spec: JobSpec,
+    input_paths: dict[str, Path],
+    out_dir: Path,
+    progress: Callable[[float], None] | None = None,
+    stage: Callable[[str], None] | None = None,
+) -> Report:
+    stage = stage or (lambda _name: None)
+    t_start = time.perf_counter()
+    stage("load")
+    arrays = {role: read_array(path, role) for role, path in input_paths.items()}
+    t_loaded = time.perf_counter()
+
+    stage("solve")
+    import engine  # JAX is initialised here, in the process that runs the job
+
+    result = engine.reconstruct(spec, arrays, progress=progress)
+    t_solved = time.perf_counter()
+
+    stage("write")
+    write_outputs(out_dir, result.array, spec.outputs)
+    t_written = time.perf_counter()
+
+    report = result.report
+    report.timings_s = {
+        "load": t_loaded - t_start,
+        "compile": report.timings_s["compile"],
+        "solve": report.timings_s["solve"],
+        "write": t_written - t_solved,
+        "total": t_written - t_start,
+    }
+    write_report(out_dir, report)
+    return report
