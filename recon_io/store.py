@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import uuid
 from pathlib import Path
 
@@ -68,6 +69,7 @@ class JobStore:
             f.flush()
             os.fsync(f.fileno())
         os.replace(staged, self.job_dir(job_id))
+        shutil.rmtree(staged.parent, ignore_errors=True)
 
     def load_spec(self, job_id: str) -> dict:
         return json.loads((self.job_dir(job_id) / "spec.json").read_text())

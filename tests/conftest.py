@@ -58,17 +58,38 @@ def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterato
     """A real uvicorn API process and a real RQ worker process on the suite's Redis."""
     data_dir = tmp_path_factory.mktemp("store")
     log_dir = tmp_path_factory.mktemp("logs")
-    env = {**os.environ, "REDIS_URL": redis_url, "RECON_DATA_DIR": str(data_dir),
-           "RECON_MAX_UPLOAD_BYTES": str(8 << 20)}
+    env = {
+        **os.environ,
+        "REDIS_URL": redis_url,
+        "RECON_DATA_DIR": str(data_dir),
+        "RECON_MAX_UPLOAD_BYTES": str(8 << 20),
+    }
     port = free_port()
     worker = subprocess.Popen(
-        [sys.executable, "-m", "recon_cli.main", "worker"], env=env, cwd=REPO,
-        stdout=(log_dir / "worker.log").open("w"), stderr=subprocess.STDOUT,
+        [sys.executable, "-m", "recon_cli.main", "worker"],
+        env=env,
+        cwd=REPO,
+        stdout=(log_dir / "worker.log").open("w"),
+        stderr=subprocess.STDOUT,
     )
     api = subprocess.Popen(
-        [sys.executable, "-m", "uvicorn", "--factory", "service.app:create_app",
-         "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"],
-        env=env, cwd=REPO, stdout=(log_dir / "api.log").open("w"), stderr=subprocess.STDOUT,
+        [
+            sys.executable,
+            "-m",
+            "uvicorn",
+            "--factory",
+            "service.app:create_app",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--log-level",
+            "warning",
+        ],
+        env=env,
+        cwd=REPO,
+        stdout=(log_dir / "api.log").open("w"),
+        stderr=subprocess.STDOUT,
     )
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 60

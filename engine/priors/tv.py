@@ -39,10 +39,13 @@ def _negative_divergence(p0: jax.Array, p1: jax.Array) -> jax.Array:
 
 
 def tv_denoise_per_frame(
-    frames: jax.Array, weight: float, n_iter: int, eps: float = 2.0e-4
+    frames: jax.Array, weight: float | jax.Array, n_iter: int, eps: float = 2.0e-4
 ) -> jax.Array:
-    """Denoise each frame of a (..., H, W) stack independently; weight 0 returns the input."""
-    if weight == 0 or n_iter < 1:
+    """Denoise each frame of a (..., H, W) stack independently.
+
+    A weight of 0 (as a number) returns the input; a traced weight must be positive.
+    """
+    if n_iter < 1 or (isinstance(weight, int | float) and weight == 0):
         return frames
     w = jnp.asarray(weight, frames.dtype)
     size = frames.shape[-1] * frames.shape[-2]

@@ -1,4 +1,4 @@
 from engine.solvers.driver import Trace, run_iterations
-from engine.solvers.gap import gap_denoise
+from engine.solvers.gap import gap_tv
 
-__all__ = ["Trace", "gap_denoise", "run_iterations"]
+__all__ = ["Trace", "gap_tv", "run_iterations"]

@@ -1,8 +1,11 @@
 """Runs a jit-compiled iteration in chunks, so the host can report progress, honour a wall-clock
 budget and a cancel, and catch NaN/Inf between chunks, while each chunk stays one compiled loop.
 
-A kernel is `step(state) -> (state, residual_norm)` with `x_of(state)` giving the iterate; the
-driver stops on max_iter, on relative change below tol, or on the time budget.
+A kernel is `step(state, data) -> (state, residual_norm)` with `x_of(state)` giving the
+iterate. The problem's arrays travel in `data` as arguments, never as closed-over constants, so
+one compiled loop serves every job of the same shapes: compiled loops are kept per (kernel,
+shapes, dtypes) for the life of the process, and JAX's persistent cache covers a new process.
+The driver stops on max_iter, on relative change below tol, or on the time budget.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ class Trace:
 
 
 def _chunk_loop(step, x_of, chunk: int):
-    def advance(state, n_steps, tol):
+    def advance(state, data, n_steps, tol):
         res_hist = jnp.full((chunk,), jnp.nan, dtype=x_of(state).real.dtype)
         chg_hist = jnp.full((chunk,), jnp.nan, dtype=x_of(state).real.dtype)
 
@@ -45,7 +48,7 @@ def _chunk_loop(step, x_of, chunk: int):
         def body(carry):
             i, st, rh, ch, _, _ = carry
             x_old = x_of(st)
-            st, res = step(st)
+            st, res = step(st, data)
             x_new = x_of(st)
             tiny = jnp.finfo(x_new.real.dtype).tiny
             change = jnp.linalg.norm(x_new - x_old) / jnp.maximum(jnp.linalg.norm(x_old), tiny)
@@ -57,14 +60,35 @@ def _chunk_loop(step, x_of, chunk: int):
         i, state, res_hist, chg_hist, _, finite = jax.lax.while_loop(cond, body, carry)
         return state, i, res_hist, chg_hist, finite
 
-    return jax.jit(advance)
+    return advance
+
+
+_COMPILED: dict[tuple, Any] = {}
+
+
+def _signature(tree: Any) -> tuple:
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    return (treedef, tuple((np.shape(x), jnp.asarray(x).dtype) for x in leaves))
+
+
+def _compiled_loop(step, x_of, chunk: int, state, data, tol_value) -> tuple[Any, float]:
+    """The compiled chunk loop for these shapes, and the seconds spent compiling it now."""
+    key = (step, x_of, chunk, _signature(state), _signature(data))
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
+    t0 = time.perf_counter()
+    advance = jax.jit(_chunk_loop(step, x_of, chunk))
+    compiled = advance.lower(state, data, chunk, tol_value).compile()
+    _COMPILED[key] = compiled
+    return compiled, time.perf_counter() - t0
 
 
 def run_iterations(
     name: str,
-    step: Callable[[Any], tuple[Any, jax.Array]],
+    step: Callable[[Any, Any], tuple[Any, jax.Array]],
     x_of: Callable[[Any], jax.Array],
     state: Any,
+    data: Any,
     max_iter: int,
     tol: float | None = None,
     time_budget_s: float | None = None,
@@ -73,18 +97,14 @@ def run_iterations(
 ) -> tuple[Any, Trace]:
     trace = Trace(solver=name)
     chunk = max(1, min(chunk, max_iter))
-    advance = _chunk_loop(step, x_of, chunk)
     tol_value = np.asarray(0.0 if tol is None else tol, dtype=x_of(state).real.dtype)
-
-    t0 = time.perf_counter()
-    compiled = advance.lower(state, chunk, tol_value).compile()
-    trace.compile_s = time.perf_counter() - t0
+    compiled, trace.compile_s = _compiled_loop(step, x_of, chunk, state, data, tol_value)
 
     t0 = time.perf_counter()
     best = state
     while trace.iterations < max_iter:
         n = min(chunk, max_iter - trace.iterations)
-        new_state, done, res_hist, chg_hist, finite = compiled(state, n, tol_value)
+        new_state, done, res_hist, chg_hist, finite = compiled(state, data, n, tol_value)
         done = int(done)
         trace.residual_history += [float(v) for v in np.asarray(res_hist[:done])]
         trace.change_history += [float(v) for v in np.asarray(chg_hist[:done])]

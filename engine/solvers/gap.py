@@ -7,31 +7,28 @@ the running sum of residuals back, y1 += y - A x, and projects onto y1 instead.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import functools
 
 import jax
 import jax.numpy as jnp
 
 from engine.operators.coded_exposure import CodedExposure
+from engine.priors.tv import tv_denoise_per_frame
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
 
-def gap_denoise(
-    op: CodedExposure,
-    y: jax.Array,
-    denoise: Callable[[jax.Array], jax.Array],
-    max_iter: int,
-    accelerate: bool = True,
-    tol: float | None = None,
-    time_budget_s: float | None = None,
-    progress: ProgressCallback | None = None,
-) -> tuple[jax.Array, Trace]:
-    gram = op.gram_diagonal()
-    # Pixels no sub-frame ever sees carry no data; dividing by 1 leaves them to the prior.
-    gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
+def _iterate(state):
+    return state[0]
 
-    def step(state):
+
+@functools.cache
+def _gap_tv_step(accelerate: bool, tv_iterations: int):
+    """One GAP iteration with per-frame TV; tv_iterations 0 means no denoiser (weight 0)."""
+
+    def step(state, data):
         x, y1 = state
+        mask, y, gram, weight = data
+        op = CodedExposure(mask, snapshots=y.shape[0])
         yb = op.forward(x)
         residual = y - yb
         if accelerate:
@@ -39,14 +36,36 @@ def gap_denoise(
             x = x + op.adjoint((y1 - yb) / gram)
         else:
             x = x + op.adjoint(residual / gram)
-        return (denoise(x), y1), jnp.linalg.norm(residual)
+        if tv_iterations > 0:
+            x = tv_denoise_per_frame(x, weight, tv_iterations)
+        return (x, y1), jnp.linalg.norm(residual)
 
-    state = (op.adjoint(y), jnp.zeros_like(y))
+    return step
+
+
+def gap_tv(
+    mask: jax.Array,
+    y: jax.Array,
+    weight: float,
+    tv_iterations: int,
+    max_iter: int,
+    accelerate: bool = True,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, Trace]:
+    op = CodedExposure(mask, snapshots=y.shape[0])
+    gram = op.gram_diagonal()
+    # Pixels no sub-frame ever sees carry no data; dividing by 1 leaves them to the prior.
+    gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
+    step = _gap_tv_step(accelerate, tv_iterations if weight > 0 else 0)
+    data = (op.mask, y, gram, jnp.asarray(weight if weight > 0 else 1.0, y.dtype))
     (x, _), trace = run_iterations(
         "gap_accelerated" if accelerate else "gap",
         step,
-        lambda s: s[0],
-        state,
+        _iterate,
+        (op.adjoint(y), jnp.zeros_like(y)),
+        data,
         max_iter=max_iter,
         tol=tol,
         time_budget_s=time_budget_s,

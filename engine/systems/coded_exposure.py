@@ -11,8 +11,7 @@ import numpy as np
 
 from api_schemas import JobSpec
 from engine.operators import CodedExposure
-from engine.priors import tv_denoise_per_frame
-from engine.solvers import gap_denoise
+from engine.solvers import gap_tv
 from engine.solvers.driver import ProgressCallback
 from engine.systems.common import SystemOutcome, data_scale
 
@@ -45,10 +44,11 @@ def solve(
     op = CodedExposure(jnp.asarray(mask), snapshots=meas.shape[0])
     y = jnp.asarray(meas / np.asarray(scale, dtype))
 
-    x, trace = gap_denoise(
-        op,
+    x, trace = gap_tv(
+        op.mask,
         y,
-        lambda v: tv_denoise_per_frame(v, weight, TV_INNER_ITERATIONS),
+        weight,
+        TV_INNER_ITERATIONS,
         max_iter=max_iter,
         accelerate=True,
         tol=recon.tol,

@@ -33,8 +33,10 @@ def test_power_iteration_finds_the_largest_singular_value(name: str) -> None:
     op = OPERATOR_REGISTRY[name](rng, np.dtype(np.float64))
     n = int(np.prod(op.in_shape))
     dense = np.stack(
-        [np.asarray(op.forward(jax.numpy.asarray(e.reshape(op.in_shape)))).ravel()
-         for e in np.eye(n)],
+        [
+            np.asarray(op.forward(jax.numpy.asarray(e.reshape(op.in_shape)))).ravel()
+            for e in np.eye(n)
+        ],
         axis=1,
     )
     exact = np.linalg.norm(dense, 2) ** 2

@@ -1,0 +1,140 @@
+"""coded_exposure through engine.reconstruct: recovery bounds, precision, scale, bad input."""
+
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import InputProblem
+from scenes import simulate_coded_exposure
+
+SPEC = {"model": {"system": "coded_exposure"}}
+
+
+def _spec(**recon) -> dict:
+    return {**SPEC, "recon": recon}
+
+
+@pytest.fixture(scope="module")
+def capture() -> dict[str, np.ndarray]:
+    return simulate_coded_exposure(snapshots=2, frames_per_snapshot=8, height=48, width=48, seed=0)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_recovers_a_simulated_capture(capture, precision: str) -> None:
+    result = engine.reconstruct(_spec(precision=precision, data_scale=255.0), capture)
+    assert result.array.shape == (16, 48, 48)
+    assert result.array.dtype == np.dtype(precision)
+    report = result.report
+    # Measured 25.5 dB (both precisions) on this 48x48 scene; the back-projection gets 19.2.
+    assert report.metrics is not None and report.metrics.psnr > 24.5
+    assert report.metrics.ssim > 0.85
+    assert report.residual < 0.01  # GAP ends near the measurement manifold
+    assert report.solver.name == "gap_accelerated"
+    assert report.solver.iterations == 40
+    assert report.solver.stop_reason == "max_iter=40 reached"
+    assert report.model["data_scale"] == 255.0
+
+
+def test_float32_and_float64_agree(capture) -> None:
+    a = engine.reconstruct(_spec(precision="float32", data_scale=255.0), capture).array
+    b = engine.reconstruct(_spec(precision="float64", data_scale=255.0), capture).array
+    assert np.max(np.abs(a - b)) < 1e-3 * 255
+
+
+def test_baseline_is_beaten(capture) -> None:
+    """The prior earns its keep: the result beats the back-projection y / sum(mask)."""
+    mask, meas, truth = capture["mask"], capture["measurements"], capture["ground_truth"]
+    naive = np.repeat(meas / np.maximum(mask.sum(0), 1), 8, axis=0)
+    naive_psnr = 10 * np.log10(truth.max() ** 2 / np.mean((naive - truth) ** 2))
+    psnr = engine.reconstruct(_spec(data_scale=255.0), capture).report.metrics.psnr
+    assert psnr > naive_psnr + 5
+
+
+@pytest.mark.parametrize("factor", [1e-6, 1e6])
+def test_estimated_scale_makes_the_result_scale_free(capture, factor: float) -> None:
+    base = engine.reconstruct(SPEC, capture)
+    scaled_capture = {
+        "measurements": capture["measurements"].astype(np.float64) * factor,
+        "mask": capture["mask"],
+        "ground_truth": capture["ground_truth"].astype(np.float64) * factor,
+    }
+    scaled = engine.reconstruct(_spec(precision="float64"), scaled_capture)
+    assert abs(scaled.report.metrics.psnr - base.report.metrics.psnr) < 0.1
+    assert scaled.report.model["data_scale"] == pytest.approx(
+        base.report.model["data_scale"] * factor, rel=1e-4
+    )
+
+
+def test_single_snapshot_given_as_2d(capture) -> None:
+    inputs = {"measurements": capture["measurements"][0], "mask": capture["mask"]}
+    result = engine.reconstruct(SPEC, inputs)
+    assert result.array.shape == (8, 48, 48)
+    assert result.report.metrics is None
+
+
+def test_integer_inputs_are_accepted(capture) -> None:
+    inputs = {
+        "measurements": np.round(capture["measurements"]).astype(np.uint16),
+        "mask": capture["mask"].astype(np.uint8),
+        "ground_truth": capture["ground_truth"],
+    }
+    result = engine.reconstruct(_spec(data_scale=255.0), inputs)
+    assert result.report.metrics.psnr > 24.5
+
+
+def test_all_zero_measurements_give_zeros(capture) -> None:
+    inputs = {"measurements": np.zeros_like(capture["measurements"]), "mask": capture["mask"]}
+    result = engine.reconstruct(SPEC, inputs)
+    assert np.all(result.array == 0)
+    assert "all zero" in result.report.model["data_scale_reason"]
+
+
+def test_pixels_never_exposed_are_reported_and_finite(capture) -> None:
+    mask = capture["mask"].copy()
+    mask[:, :5, :] = 0
+    inputs = {**capture, "mask": mask}
+    inputs["measurements"] = (inputs["ground_truth"].reshape(2, 8, 48, 48) * mask[None]).sum(1)
+    result = engine.reconstruct(_spec(data_scale=255.0), inputs)
+    assert np.all(np.isfinite(result.array))
+    expected = int(np.count_nonzero(mask.sum(0) == 0))
+    assert expected >= 5 * 48
+    assert result.report.model["unobserved_pixels"] == expected
+    assert any("zero in every sub-frame" in w for w in result.report.warnings)
+
+
+def test_nan_is_refused_with_role_and_index(capture) -> None:
+    meas = capture["measurements"].copy()
+    meas[1, 3, 4] = np.nan
+    with pytest.raises(InputProblem) as err:
+        engine.reconstruct(SPEC, {"measurements": meas, "mask": capture["mask"]})
+    assert err.value.role == "measurements"
+    assert "index [1, 3, 4]" in err.value.detail
+
+
+@pytest.mark.parametrize(
+    ("inputs", "role", "phrase"),
+    [
+        (lambda c: {"measurements": c["measurements"]}, "mask", "'mask' is missing"),
+        (lambda c: {**c, "mask": c["mask"][:, :40]}, "measurements", "same (H, W)"),
+        (lambda c: {**c, "ground_truth": c["ground_truth"][:8]}, "ground_truth", "(K*T, H, W)"),
+        (lambda c: {**c, "codes": c["mask"]}, "codes", "unknown input role"),
+        (lambda c: {**c, "mask": c["mask"][0]}, "mask", "must be 3-D"),
+    ],
+)
+def test_inconsistent_inputs_are_refused(capture, inputs, role: str, phrase: str) -> None:
+    with pytest.raises(InputProblem) as err:
+        engine.reconstruct(SPEC, inputs(capture))
+    assert err.value.role == role
+    assert phrase in err.value.detail
+
+
+def test_progress_is_reported_up_to_one(capture) -> None:
+    seen: list[float] = []
+    engine.reconstruct(SPEC, capture, progress=seen.append)
+    assert seen == sorted(seen) and seen[-1] == 1.0 and len(seen) >= 2
+
+
+def test_tolerance_stops_early(capture) -> None:
+    result = engine.reconstruct(_spec(tol=5e-2, max_iter=200), capture)
+    assert result.report.solver.iterations < 200
+    assert "tol" in result.report.solver.stop_reason

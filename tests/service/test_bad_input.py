@@ -1,0 +1,142 @@
+"""Bad input is refused with 422 and one problem+json sentence, before anything is queued."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+from redis import Redis
+
+from jobqueue import job_queue
+from scenes import simulate_coded_exposure
+from tests.conftest import RunningService
+
+SPEC = json.dumps({"model": {"system": "coded_exposure"}})
+CAPTURE = simulate_coded_exposure(snapshots=1, frames_per_snapshot=4, height=8, width=8)
+
+
+def _npy(array: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()
+
+
+def _part(role: str, content: bytes) -> tuple:
+    return (role, (f"{role}.bin", content, "application/octet-stream"))
+
+
+def _nan_measurements() -> np.ndarray:
+    meas = CAPTURE["measurements"].copy()
+    meas[0, 2, 5] = np.nan
+    return meas
+
+
+GOOD_MASK = _part("mask", _npy(CAPTURE["mask"]))
+GOOD_MEAS = _part("measurements", _npy(CAPTURE["measurements"]))
+
+CASES = {
+    "missing role": (
+        {"spec": SPEC},
+        [GOOD_MEAS],
+        "input role 'mask' is missing; system 'coded_exposure' needs 'measurements' and 'mask'.",
+        "mask",
+    ),
+    "shapes disagree": (
+        {"spec": SPEC},
+        [GOOD_MEAS, _part("mask", _npy(CAPTURE["mask"][:, :6, :]))],
+        "measurements frames are 8x8 but mask frames are 6x8; both must have the same (H, W).",
+        "measurements",
+    ),
+    "nan": (
+        {"spec": SPEC},
+        [_part("measurements", _npy(_nan_measurements())), GOOD_MASK],
+        "measurements contains nan at index [0, 2, 5]; every value must be finite. Replace "
+        "NaN/Inf (saturated or dead pixels) before submitting.",
+        "measurements",
+    ),
+    "inf": (
+        {"spec": SPEC},
+        [GOOD_MEAS, _part("mask", _npy(np.where(CAPTURE["mask"] > 0, np.inf, 0.0)))],
+        None,
+        "mask",
+    ),
+    "unknown system": (
+        {"spec": json.dumps({"model": {"system": "holography"}})},
+        [GOOD_MEAS, GOOD_MASK],
+        "unknown system 'holography'; known systems: coded_exposure.",
+        None,
+    ),
+    "unreadable part": (
+        {"spec": SPEC},
+        [GOOD_MEAS, _part("mask", b"GIF89a not an array")],
+        "mask is not a readable array: send .npy, .npz, .mat (v5 or v7.3), or a TIFF, EXR or "
+        "PNG image stack.",
+        "mask",
+    ),
+    "unknown role": (
+        {"spec": SPEC},
+        [GOOD_MEAS, GOOD_MASK, _part("codes", _npy(CAPTURE["mask"]))],
+        "unknown input role 'codes' for system 'coded_exposure'; its roles are: measurements, "
+        "mask, ground_truth.",
+        "codes",
+    ),
+    "spec not json": (
+        {"spec": "{model:"},
+        [GOOD_MEAS, GOOD_MASK],
+        "spec is not valid JSON (Expecting property name enclosed in double quotes at position 1).",
+        None,
+    ),
+    "spec missing": (
+        {},
+        [GOOD_MEAS, GOOD_MASK],
+        "the 'spec' part is missing; send the job spec JSON as a form field named 'spec'.",
+        None,
+    ),
+    "wrong dtype": (
+        {"spec": SPEC},
+        [GOOD_MEAS, _part("mask", _npy(CAPTURE["mask"].astype(np.complex64)))],
+        "mask has dtype complex64, which is not a real number type; send integers or floats "
+        "(8/16-bit, float16/32/64).",
+        "mask",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_input_is_422_before_queueing(service: RunningService, case: str) -> None:
+    data, files, detail, role = CASES[case]
+    queue = job_queue(Redis.from_url(service.redis_url))
+    jobs_before = set(queue.get_job_ids()) | set(queue.finished_job_registry.get_job_ids())
+    with service.client() as client:
+        response = client.post("/v1/jobs", data=data, files=files)
+    assert response.status_code == 422, response.text
+    assert response.headers["content-type"] == "application/problem+json"
+    body = response.json()
+    assert body["type"] == "about:blank"
+    assert body["title"] == "Invalid input"
+    assert body["status"] == 422
+    assert body["instance"] == "/v1/jobs"
+    if detail is not None:
+        assert body["detail"] == detail
+    else:
+        assert "every value must be finite" in body["detail"]
+    assert body.get("role") == role
+    jobs_after = set(queue.get_job_ids()) | set(queue.finished_job_registry.get_job_ids())
+    assert jobs_after == jobs_before
+
+
+def test_oversized_upload_is_413(service: RunningService) -> None:
+    huge = _part("measurements", b"\0" * (9 << 20))  # the suite's limit is 8 MiB
+    with service.client() as client:
+        response = client.post("/v1/jobs", data={"spec": SPEC}, files=[huge, GOOD_MASK])
+    assert response.status_code == 413
+    assert response.json()["detail"].startswith("the upload is over the limit of 8388608 bytes")
+
+
+def test_json_body_instead_of_multipart_is_422(service: RunningService) -> None:
+    with service.client() as client:
+        response = client.post("/v1/jobs", json={"model": {"system": "coded_exposure"}})
+    assert response.status_code == 422
+    assert response.json()["detail"].startswith("send the capture as multipart/form-data")

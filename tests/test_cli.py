@@ -1,0 +1,79 @@
+"""`recon run` writes exactly a job's outputs; `recon serve` explains a missing redis-server."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from scenes import simulate_coded_exposure
+from tests.conftest import REPO
+
+
+def _recon(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "recon_cli.main", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+
+
+def test_run_writes_the_job_outputs(tmp_path: Path) -> None:
+    capture = simulate_coded_exposure(snapshots=1, frames_per_snapshot=8, height=32, width=32)
+    args = []
+    for role, array in capture.items():
+        np.save(tmp_path / f"{role}.npy", array)
+        args += ["--input", f"{role}={tmp_path / f'{role}.npy'}"]
+    (tmp_path / "spec.json").write_text(
+        json.dumps({"model": {"system": "coded_exposure"}, "recon": {"data_scale": 255}})
+    )
+    out = tmp_path / "out"
+    done = _recon("run", str(tmp_path / "spec.json"), *args, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in out.iterdir()) == [
+        "preview.png",
+        "report.json",
+        "result.npy",
+        "result.tif",
+    ]
+    report = json.loads((out / "report.json").read_text())
+    assert report["result_shape"] == [8, 32, 32]
+    assert report["metrics"]["psnr"] == json.loads(done.stdout)["metrics"]["psnr"]
+    assert np.load(out / "result.npy").shape == (8, 32, 32)
+
+
+def test_run_refuses_bad_input_with_a_sentence(tmp_path: Path) -> None:
+    np.save(tmp_path / "m.npy", np.ones((4, 8, 8)))
+    (tmp_path / "spec.json").write_text(json.dumps({"model": {"system": "coded_exposure"}}))
+    done = _recon(
+        "run",
+        str(tmp_path / "spec.json"),
+        "--input",
+        f"mask={tmp_path / 'm.npy'}",
+        "--out",
+        str(tmp_path / "out"),
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        "recon run: input role 'measurements' is missing; system 'coded_exposure' needs "
+        "'measurements' and 'mask'."
+    )
+    assert not (tmp_path / "out").exists()
+
+
+def test_serve_without_redis_says_how_to_install_it(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "REDIS_URL"}
+    env["PATH"] = str(Path(sys.executable).parent)  # python, but no redis-server
+    done = _recon("serve", "--port", "1", "--data-dir", str(tmp_path), env=env)
+    assert done.returncode == 2
+    assert (
+        "redis-server was not found on PATH; install it (Debian/Ubuntu: 'apt-get install "
+        "redis-server'" in done.stderr
+    )
