@@ -1,0 +1,27 @@
+"""The published GAP-TV number on the Drop scene, through engine.reconstruct (the bar of the
+skeleton issue: the same PSNR within 0.1 dB with the same recipe)."""
+
+import pytest
+
+from bench.sci_data import PUBLISHED_GAPTV, load_scene, protocol_metrics, sci_data_dir
+
+pytestmark = pytest.mark.skipif(
+    not (sci_data_dir() / "drop40_cacti.mat").is_file(),
+    reason=f"SCI reference data not found at {sci_data_dir()} (set RECON_SCI_DATA)",
+)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_drop_first_snapshot_matches_published_gaptv(precision: str) -> None:
+    import engine
+
+    scene = load_scene("drop40")
+    spec = {
+        "model": {"system": "coded_exposure"},
+        "recon": {"data_scale": 255.0, "precision": precision},
+    }
+    result = engine.reconstruct(spec, {"measurements": scene["meas"][0], "mask": scene["mask"]})
+    psnr, ssim = protocol_metrics(result.array, scene["orig"][:8])
+    published_psnr, published_ssim = PUBLISHED_GAPTV["drop40"]
+    assert abs(psnr - published_psnr) < 0.1
+    assert abs(ssim - published_ssim) < 0.002
