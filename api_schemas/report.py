@@ -12,8 +12,9 @@ class SolverReport(BaseModel):
     iterations: int
     stop_reason: str
     step_size: float | None = None
-    objective_history: list[float] = Field(default_factory=list)
-    residual_history: list[float] = Field(default_factory=list)
+    residual_history: list[float] = Field(
+        default_factory=list, description="||y - A x|| / ||y|| entering each iteration"
+    )
 
 
 class Metrics(BaseModel):

@@ -47,9 +47,11 @@ def reconstruct(
         raise SolverDiverged(f"{spec.system} output", outcome.trace.iterations)
     total = time.perf_counter() - t0
 
+    t_metrics = time.perf_counter()
     metrics = None
     if "ground_truth" in inputs:
         metrics = compare(outcome.x, inputs["ground_truth"].astype(np.float64))
+    t_metrics = time.perf_counter() - t_metrics
     trace = outcome.trace
     report = Report(
         system=spec.system,
@@ -68,7 +70,8 @@ def reconstruct(
         timings_s={
             "compile": trace.compile_s,
             "solve": trace.solve_s,
-            "engine": total,
+            "metrics": t_metrics,
+            "engine": total + t_metrics,
         },
         peak_memory_mb=_peak_memory_mb(),
         metrics=metrics,

@@ -30,6 +30,7 @@ def run_files(
     stage("solve")
     import engine  # JAX is initialised here, in the process that runs the job
 
+    t_imported = time.perf_counter()
     result = engine.reconstruct(spec, arrays, progress=progress)
     t_solved = time.perf_counter()
 
@@ -38,10 +39,15 @@ def run_files(
     t_written = time.perf_counter()
 
     report = result.report
+    engine_s = report.timings_s
+    known = engine_s["compile"] + engine_s["solve"] + engine_s["metrics"]
     report.timings_s = {
         "load": t_loaded - t_start,
-        "compile": report.timings_s["compile"],
-        "solve": report.timings_s["solve"],
+        # importing JAX (first job of a process), input checks, data scaling, device transfer
+        "setup": (t_imported - t_loaded) + max(0.0, engine_s["engine"] - known),
+        "compile": engine_s["compile"],
+        "solve": engine_s["solve"],
+        "metrics": engine_s["metrics"],
         "write": t_written - t_solved,
         "total": t_written - t_start,
     }

@@ -23,11 +23,14 @@ def _iterate(state):
 
 @functools.cache
 def _gap_tv_step(accelerate: bool, tv_iterations: int):
-    """One GAP iteration with per-frame TV; tv_iterations 0 means no denoiser (weight 0)."""
+    """One GAP iteration with per-frame TV; tv_iterations 0 means no denoiser (weight 0).
+
+    It reports the relative residual ||y - A x|| / ||y|| of the iterate it starts from.
+    """
 
     def step(state, data):
         x, y1 = state
-        mask, y, gram, weight = data
+        mask, y, gram, weight, y_norm = data
         op = CodedExposure(mask, snapshots=y.shape[0])
         yb = op.forward(x)
         residual = y - yb
@@ -38,7 +41,7 @@ def _gap_tv_step(accelerate: bool, tv_iterations: int):
             x = x + op.adjoint(residual / gram)
         if tv_iterations > 0:
             x = tv_denoise_per_frame(x, weight, tv_iterations)
-        return (x, y1), jnp.linalg.norm(residual)
+        return (x, y1), jnp.linalg.norm(residual) / y_norm
 
     return step
 
@@ -59,7 +62,9 @@ def gap_tv(
     # Pixels no sub-frame ever sees carry no data; dividing by 1 leaves them to the prior.
     gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
     step = _gap_tv_step(accelerate, tv_iterations if weight > 0 else 0)
-    data = (op.mask, y, gram, jnp.asarray(weight if weight > 0 else 1.0, y.dtype))
+    y_norm = jnp.linalg.norm(y)
+    y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
+    data = (op.mask, y, gram, jnp.asarray(weight if weight > 0 else 1.0, y.dtype), y_norm)
     (x, _), trace = run_iterations(
         "gap_accelerated" if accelerate else "gap",
         step,

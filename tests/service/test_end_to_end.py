@@ -72,7 +72,9 @@ def test_job_completes_with_outputs_and_timings(completed) -> None:
     assert status["state"] == "COMPLETE", status
     assert status["progress"] == 1.0
     assert status["outputs"] == ["preview.png", "report.json", "result.npy", "result.tif"]
-    assert set(status["timings_s"]) == {"load", "compile", "solve", "write", "total"}
+    assert set(status["timings_s"]) >= {"load", "compile", "solve", "write", "total"}
+    parts = sum(v for k, v in status["timings_s"].items() if k != "total")
+    assert parts == pytest.approx(status["timings_s"]["total"], rel=0.05)
     assert status["error"] is None
 
 
@@ -104,7 +106,8 @@ def test_downloaded_result_matches_the_report(service: RunningService, completed
     ):
         assert key in report
     assert set(report["solver"]) >= {"name", "iterations", "stop_reason"}
-    assert set(report["timings_s"]) == {"load", "compile", "solve", "write", "total"}
+    assert set(report["timings_s"]) >= {"load", "compile", "solve", "write", "total"}
+    assert report["solver"]["residual_history"][-1] == pytest.approx(report["residual"], rel=0.5)
 
 
 def test_range_requests_get_206(service: RunningService, completed) -> None:
