@@ -1,4 +1,38 @@
-from engine.operators.base import OPERATOR_REGISTRY, LinearOperator, register_operator
+from engine.operators import transforms
+from engine.operators.base import (
+    OPERATOR_REGISTRY,
+    Composed,
+    Diagonal,
+    Identity,
+    LinearOperator,
+    Matrix,
+    Scaled,
+    Stacked,
+    Summed,
+    power_iteration,
+    register_operator,
+    stack,
+)
 from engine.operators.coded_exposure import CodedExposure
+from engine.operators.transforms import DCT, FiniteDifference, Wavelet, daubechies_lowpass
 
-__all__ = ["OPERATOR_REGISTRY", "CodedExposure", "LinearOperator", "register_operator"]
+__all__ = [
+    "DCT",
+    "OPERATOR_REGISTRY",
+    "CodedExposure",
+    "Composed",
+    "Diagonal",
+    "FiniteDifference",
+    "Identity",
+    "LinearOperator",
+    "Matrix",
+    "Scaled",
+    "Stacked",
+    "Summed",
+    "Wavelet",
+    "daubechies_lowpass",
+    "power_iteration",
+    "register_operator",
+    "stack",
+    "transforms",
+]

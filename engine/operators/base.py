@@ -1,20 +1,27 @@
-"""Linear operators and the one registry that drives the adjointness tests."""
+"""Linear operators, their algebra, and the one registry that drives the adjointness tests.
+
+An operator is a matrix-free linear map with `forward`, `adjoint`, `in_shape`, `out_shape` and
+`dtype`. `A @ B`, `A + B`, `c * A` and `stack([A, B])` build new operators; `norm_squared()` is a
+power-iteration estimate of ||A||^2, computed once per operator and cached.
+"""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+Shape = tuple[int, ...]
+
 
 class LinearOperator(ABC):
     """A matrix-free linear map A: in_shape -> out_shape."""
 
-    in_shape: tuple[int, ...]
-    out_shape: tuple[int, ...]
+    in_shape: Shape
+    out_shape: Shape
     dtype: np.dtype
 
     @abstractmethod
@@ -23,16 +30,168 @@ class LinearOperator(ABC):
     @abstractmethod
     def adjoint(self, y: jax.Array) -> jax.Array: ...
 
-    def norm_squared(self, iterations: int = 50, seed: int = 0) -> float:
-        """Power-iteration estimate of ||A||^2 = the largest eigenvalue of A^T A."""
-        x = jax.random.normal(jax.random.PRNGKey(seed), self.in_shape, dtype=self.dtype)
+    def norm_squared(self, iterations: int = 100, seed: int = 0) -> float:
+        """||A||^2 (largest eigenvalue of A^T A) by power iteration; cached per operator."""
+        cache = self.__dict__.setdefault("_norm_squared_cache", {})
+        if (iterations, seed) not in cache:
+            cache[(iterations, seed)] = power_iteration(self, iterations, seed)
+        return cache[(iterations, seed)]
 
-        def body(_: int, v: jax.Array) -> jax.Array:
-            w = self.adjoint(self.forward(v))
-            return w / jnp.maximum(jnp.linalg.norm(w), jnp.finfo(self.dtype).tiny)
+    def __matmul__(self, other: LinearOperator) -> LinearOperator:
+        return Composed(self, other)
 
-        v = jax.lax.fori_loop(0, iterations, body, x / jnp.linalg.norm(x))
-        return float(jnp.vdot(v, self.adjoint(self.forward(v))).real)
+    def __add__(self, other: LinearOperator) -> LinearOperator:
+        return Summed(self, other)
+
+    def __sub__(self, other: LinearOperator) -> LinearOperator:
+        return Summed(self, Scaled(other, -1.0))
+
+    def __rmul__(self, scale: float) -> LinearOperator:
+        return Scaled(self, scale)
+
+    @property
+    def T(self) -> LinearOperator:
+        return Adjoint(self)
+
+
+def power_iteration(op: LinearOperator, iterations: int = 100, seed: int = 0) -> float:
+    x = jax.random.normal(jax.random.PRNGKey(seed), op.in_shape, dtype=op.dtype)
+    tiny = jnp.finfo(op.dtype).tiny
+
+    def body(_: int, v: jax.Array) -> jax.Array:
+        w = op.adjoint(op.forward(v))
+        return w / jnp.maximum(jnp.linalg.norm(w), tiny)
+
+    v = jax.lax.fori_loop(0, iterations, body, x / jnp.linalg.norm(x))
+    return float(jnp.vdot(v, op.adjoint(op.forward(v))).real)
+
+
+class Identity(LinearOperator):
+    def __init__(self, shape: Shape, dtype=np.float32) -> None:
+        self.in_shape = self.out_shape = tuple(shape)
+        self.dtype = np.dtype(dtype)
+
+    def forward(self, x):
+        return x
+
+    def adjoint(self, y):
+        return y
+
+
+class Diagonal(LinearOperator):
+    """Elementwise multiplication by a fixed array (a mask, a weight map)."""
+
+    def __init__(self, diagonal) -> None:
+        self.diagonal = jnp.asarray(diagonal)
+        self.in_shape = self.out_shape = tuple(self.diagonal.shape)
+        self.dtype = np.dtype(self.diagonal.dtype)
+
+    def forward(self, x):
+        return self.diagonal * x
+
+    def adjoint(self, y):
+        return jnp.conj(self.diagonal) * y
+
+
+class Matrix(LinearOperator):
+    """A dense matrix acting on the flattened input; stored once, used where the codes really are
+    a dense matrix (single-pixel patterns, structured-light m x D codes)."""
+
+    def __init__(self, matrix, in_shape: Shape | None = None, out_shape: Shape | None = None):
+        self.matrix = jnp.asarray(matrix)
+        m, n = self.matrix.shape
+        self.in_shape = tuple(in_shape) if in_shape else (n,)
+        self.out_shape = tuple(out_shape) if out_shape else (m,)
+        self.dtype = np.dtype(self.matrix.dtype)
+
+    def forward(self, x):
+        return (self.matrix @ x.reshape(-1)).reshape(self.out_shape)
+
+    def adjoint(self, y):
+        return (self.matrix.T @ y.reshape(-1)).reshape(self.in_shape)
+
+
+class Composed(LinearOperator):
+    """(A @ B) x = A (B x)."""
+
+    def __init__(self, outer: LinearOperator, inner: LinearOperator) -> None:
+        if outer.in_shape != inner.out_shape:
+            raise ValueError(f"cannot compose: {outer.in_shape} != {inner.out_shape}")
+        self.outer, self.inner = outer, inner
+        self.in_shape, self.out_shape = inner.in_shape, outer.out_shape
+        self.dtype = np.result_type(outer.dtype, inner.dtype)
+
+    def forward(self, x):
+        return self.outer.forward(self.inner.forward(x))
+
+    def adjoint(self, y):
+        return self.inner.adjoint(self.outer.adjoint(y))
+
+
+class Summed(LinearOperator):
+    def __init__(self, a: LinearOperator, b: LinearOperator) -> None:
+        if (a.in_shape, a.out_shape) != (b.in_shape, b.out_shape):
+            raise ValueError("cannot add operators of different shapes")
+        self.a, self.b = a, b
+        self.in_shape, self.out_shape = a.in_shape, a.out_shape
+        self.dtype = np.result_type(a.dtype, b.dtype)
+
+    def forward(self, x):
+        return self.a.forward(x) + self.b.forward(x)
+
+    def adjoint(self, y):
+        return self.a.adjoint(y) + self.b.adjoint(y)
+
+
+class Scaled(LinearOperator):
+    def __init__(self, op: LinearOperator, scale: float) -> None:
+        # a Python number stays weakly typed, so scaling never promotes float32 to float64
+        self.op, self.scale = op, complex(scale) if isinstance(scale, complex) else float(scale)
+        self.in_shape, self.out_shape, self.dtype = op.in_shape, op.out_shape, op.dtype
+
+    def forward(self, x):
+        return self.scale * self.op.forward(x)
+
+    def adjoint(self, y):
+        return self.scale.conjugate() * self.op.adjoint(y)
+
+
+class Adjoint(LinearOperator):
+    def __init__(self, op: LinearOperator) -> None:
+        self.op = op
+        self.in_shape, self.out_shape, self.dtype = op.out_shape, op.in_shape, op.dtype
+
+    def forward(self, x):
+        return self.op.adjoint(x)
+
+    def adjoint(self, y):
+        return self.op.forward(y)
+
+
+class Stacked(LinearOperator):
+    """[A; B; ...] x: the operators' flattened outputs concatenated (shape (sum of sizes,))."""
+
+    def __init__(self, ops: Sequence[LinearOperator]) -> None:
+        if len({op.in_shape for op in ops}) != 1:
+            raise ValueError("stacked operators must share an input shape")
+        self.ops = list(ops)
+        self.sizes = [int(np.prod(op.out_shape)) for op in ops]
+        self.in_shape = ops[0].in_shape
+        self.out_shape = (sum(self.sizes),)
+        self.dtype = np.result_type(*[op.dtype for op in ops])
+
+    def forward(self, x):
+        return jnp.concatenate([op.forward(x).reshape(-1) for op in self.ops])
+
+    def adjoint(self, y):
+        parts = jnp.split(y, np.cumsum(self.sizes)[:-1])
+        return sum(
+            op.adjoint(p.reshape(op.out_shape)) for op, p in zip(self.ops, parts, strict=True)
+        )
+
+
+def stack(ops: Sequence[LinearOperator]) -> Stacked:
+    return Stacked(ops)
 
 
 # name -> factory(rng, dtype) giving a small random instance, for the adjointness tests.
@@ -45,3 +204,41 @@ def register_operator(name: str):
         return factory
 
     return wrap
+
+
+@register_operator("identity")
+def _identity(rng, dtype):
+    return Identity((3, 4), dtype)
+
+
+@register_operator("diagonal")
+def _diagonal(rng, dtype):
+    return Diagonal(rng.standard_normal((3, 5)).astype(dtype))
+
+
+@register_operator("matrix")
+def _matrix(rng, dtype):
+    return Matrix(rng.standard_normal((6, 12)).astype(dtype), in_shape=(3, 4), out_shape=(2, 3))
+
+
+@register_operator("composed")
+def _composed(rng, dtype):
+    a = Matrix(rng.standard_normal((5, 7)).astype(dtype))
+    return a @ Diagonal(rng.standard_normal(7).astype(dtype))
+
+
+@register_operator("sum_scaled_difference")
+def _summed(rng, dtype):
+    a = Matrix(rng.standard_normal((5, 7)).astype(dtype))
+    b = Matrix(rng.standard_normal((5, 7)).astype(dtype))
+    return 2.5 * a + b - a
+
+
+@register_operator("stacked")
+def _stacked(rng, dtype):
+    return stack([Matrix(rng.standard_normal((4, 6)).astype(dtype)), Identity((6,), dtype)])
+
+
+@register_operator("adjoint_of_matrix")
+def _adjoint(rng, dtype):
+    return Matrix(rng.standard_normal((4, 9)).astype(dtype)).T
