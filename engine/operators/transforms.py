@@ -107,12 +107,14 @@ class Wavelet(LinearOperator):
         return block
 
     def forward(self, x):
+        x = jnp.asarray(x)
         for lev in range(self.levels):
             corner = self._corner(lev)
             x = x.at[corner].set(self._apply(x[corner], self.matrices[lev], False))
         return x
 
     def adjoint(self, y):
+        y = jnp.asarray(y)
         for lev in reversed(range(self.levels)):
             corner = self._corner(lev)
             y = y.at[corner].set(self._apply(y[corner], self.matrices[lev], True))

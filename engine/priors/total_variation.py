@@ -1,0 +1,59 @@
+"""Total variation, anisotropic or isotropic, along 1, 2 (per frame) or 3 (spatio-temporal)
+trailing axes, with its prox by the fast gradient projection on the dual (Beck & Teboulle 2009),
+a convergent inner solver."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from engine.operators.transforms import FiniteDifference
+from engine.priors.base import Prior
+
+
+class TotalVariation(Prior):
+    def __init__(
+        self, weight: float, ndim: int = 2, isotropic: bool = True, iterations: int = 100
+    ) -> None:
+        if ndim not in (1, 2, 3):
+            raise ValueError("TV over 1, 2 or 3 trailing axes")
+        self.weight, self.ndim, self.isotropic, self.iterations = (
+            weight,
+            ndim,
+            isotropic,
+            iterations,
+        )
+
+    def _grad(self, x) -> FiniteDifference:
+        return FiniteDifference(x.shape, self.ndim, x.dtype)
+
+    def _magnitude(self, g):
+        return jnp.sqrt(jnp.sum(g * g, axis=0)) if self.isotropic else jnp.abs(g)
+
+    def value(self, x):
+        return self.weight * jnp.sum(self._magnitude(self._grad(x).forward(x)))
+
+    def _project(self, p):
+        """Onto the dual ball: |p| <= 1 per component (anisotropic) or per pixel (isotropic)."""
+        if self.isotropic:
+            return p / jnp.maximum(1.0, jnp.sqrt(jnp.sum(p * p, axis=0)))[None]
+        return jnp.clip(p, -1.0, 1.0)
+
+    def prox(self, x, step):
+        lam = jnp.asarray(step * self.weight, x.dtype)
+        d = self._grad(x)
+        lipschitz = 4.0 * self.ndim  # ||D||^2 <= 4 per differenced axis
+        safe_lam = jnp.maximum(lam, jnp.finfo(x.dtype).tiny)
+
+        def body(_, carry):
+            p, r, t = carry
+            p_new = self._project(
+                r + d.forward(x - safe_lam * d.adjoint(r)) / (lipschitz * safe_lam)
+            )
+            t_new = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
+            r = p_new + ((t - 1.0) / t_new) * (p_new - p)
+            return p_new, r, t_new
+
+        p0 = jnp.zeros(d.out_shape, x.dtype)
+        p, _, _ = jax.lax.fori_loop(0, self.iterations, body, (p0, p0, jnp.asarray(1.0, x.dtype)))
+        return jnp.where(lam > 0, x - lam * d.adjoint(p), x)
