@@ -9,7 +9,7 @@ import pytest
 
 from engine import runtime
 from engine.operators import DCT, FiniteDifference, Identity, Matrix, Wavelet
-from engine.priors import L1, Box, NonNegative, Support, SumOfPriors, TotalVariation
+from engine.priors import L1, Box, NonNegative, SumOfPriors, Support, TotalVariation
 
 runtime.configure()
 STEP = 0.7
@@ -114,6 +114,7 @@ def test_sum_with_a_support_restriction() -> None:
         [lambda u: u[~support] == 0],
     )
     assert np.all(ours[~support] == 0)
+    assert _objective(prior, ours, x) <= best + 1e-5
     np.testing.assert_allclose(ours, brute, atol=1e-3)
 
 
