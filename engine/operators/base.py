@@ -30,12 +30,12 @@ class LinearOperator(ABC):
     @abstractmethod
     def adjoint(self, y: jax.Array) -> jax.Array: ...
 
-    def norm_squared(self, iterations: int = 100, seed: int = 0) -> float:
+    def norm_squared(self, max_iterations: int = 1000, seed: int = 0) -> float:
         """||A||^2 (largest eigenvalue of A^T A) by power iteration; cached per operator."""
         cache = self.__dict__.setdefault("_norm_squared_cache", {})
-        if (iterations, seed) not in cache:
-            cache[(iterations, seed)] = power_iteration(self, iterations, seed)
-        return cache[(iterations, seed)]
+        if (max_iterations, seed) not in cache:
+            cache[(max_iterations, seed)] = power_iteration(self, max_iterations, seed)
+        return cache[(max_iterations, seed)]
 
     def __matmul__(self, other: LinearOperator) -> LinearOperator:
         return Composed(self, other)
@@ -54,16 +54,31 @@ class LinearOperator(ABC):
         return Adjoint(self)
 
 
-def power_iteration(op: LinearOperator, iterations: int = 100, seed: int = 0) -> float:
+def power_iteration(
+    op: LinearOperator, max_iterations: int = 1000, seed: int = 0, rtol: float = 1e-6
+) -> float:
+    """Largest eigenvalue of A^T A: power iteration until the Rayleigh quotient settles."""
     x = jax.random.normal(jax.random.PRNGKey(seed), op.in_shape, dtype=op.dtype)
     tiny = jnp.finfo(op.dtype).tiny
 
-    def body(_: int, v: jax.Array) -> jax.Array:
-        w = op.adjoint(op.forward(v))
-        return w / jnp.maximum(jnp.linalg.norm(w), tiny)
+    def cond(carry):
+        i, _, value, previous = carry
+        return (i < max_iterations) & (jnp.abs(value - previous) > rtol * jnp.abs(value))
 
-    v = jax.lax.fori_loop(0, iterations, body, x / jnp.linalg.norm(x))
-    return float(jnp.vdot(v, op.adjoint(op.forward(v))).real)
+    def body(carry):
+        i, v, value, _ = carry
+        w = op.adjoint(op.forward(v))
+        new_value = jnp.vdot(v, w).real
+        return i + 1, w / jnp.maximum(jnp.linalg.norm(w), tiny), new_value, value
+
+    start = (
+        0,
+        x / jnp.linalg.norm(x),
+        jnp.asarray(1.0, x.real.dtype),
+        jnp.asarray(0.0, x.real.dtype),
+    )
+    _, _, value, _ = jax.lax.while_loop(cond, body, start)
+    return float(value)
 
 
 class Identity(LinearOperator):

@@ -1,4 +1,26 @@
+"""Solvers: each takes an operator, data and a prior and returns (x, trace)."""
+
 from engine.solvers.driver import Trace, run_iterations
 from engine.solvers.gap import gap_tv
+from engine.solvers.greedy import cosamp, iht, omp
+from engine.solvers.least_squares import cg_normal, debias, lsqr
+from engine.solvers.nnls import nnls, nnls_batched
+from engine.solvers.proximal_gradient import fista
+from engine.solvers.splitting import admm, pdhg
 
-__all__ = ["Trace", "gap_tv", "run_iterations"]
+__all__ = [
+    "Trace",
+    "admm",
+    "cg_normal",
+    "cosamp",
+    "debias",
+    "fista",
+    "gap_tv",
+    "iht",
+    "lsqr",
+    "nnls",
+    "nnls_batched",
+    "omp",
+    "pdhg",
+    "run_iterations",
+]

@@ -41,7 +41,7 @@ def _gap_tv_step(accelerate: bool, tv_iterations: int):
             x = x + op.adjoint(residual / gram)
         if tv_iterations > 0:
             x = tv_denoise_per_frame(x, weight, tv_iterations)
-        return (x, y1), jnp.linalg.norm(residual) / y_norm
+        return (x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
 
@@ -75,6 +75,7 @@ def gap_tv(
         tol=tol,
         time_budget_s=time_budget_s,
         progress=progress,
+        reuse=True,
     )
     trace.step_size = 1.0  # exact projection: (A A^T)^{-1} is applied, no step to choose
     return x, trace

@@ -42,7 +42,7 @@ def test_power_iteration_finds_the_largest_singular_value(name: str) -> None:
         axis=1,
     )
     exact = np.linalg.norm(dense, 2) ** 2
-    assert op.norm_squared(iterations=200) == pytest.approx(exact, rel=1e-6)
+    assert op.norm_squared() == pytest.approx(exact, rel=1e-4)
 
 
 @pytest.mark.parametrize(

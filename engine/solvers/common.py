@@ -1,0 +1,27 @@
+"""What the generic solvers share: the data term, step sizes from the norm estimate."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from engine.operators.base import LinearOperator
+
+# Power iteration approaches ||A||^2 from below; a 5% margin keeps 1/L a safe step.
+NORM_SAFETY = 1.05
+
+
+def lipschitz(op: LinearOperator) -> float:
+    """Lipschitz constant of grad 0.5||Ax - y||^2, from the cached power-iteration estimate."""
+    return max(op.norm_squared() * NORM_SAFETY, float(jnp.finfo(op.dtype).tiny))
+
+
+def data_misfit(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Array:
+    r = op.forward(x) - y
+    return 0.5 * jnp.vdot(r, r).real
+
+
+def relative_residual(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Array:
+    y_norm = jnp.linalg.norm(y)
+    r = jnp.linalg.norm(op.forward(x) - y)
+    return jnp.where(y_norm > 0, r / jnp.where(y_norm > 0, y_norm, 1.0), r)

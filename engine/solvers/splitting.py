@@ -1,0 +1,164 @@
+"""Operator-splitting solvers for 0.5||Ax - y||^2 plus non-smooth terms.
+
+- ADMM (scaled form) for one prior g: x-update by a few warm-started CG steps on
+  (A^T A + rho I), z-update by g's prox, rho = ||A||^2 from the power iteration.
+- PDHG (Chambolle & Pock) for L1 in an orthonormal transform plus TV under an operator, with an
+  optional nonnegativity constraint; tau = sigma = 0.99 / ||K|| for the stacked K = [A; W; D].
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from engine.operators.base import LinearOperator, stack
+from engine.operators.transforms import FiniteDifference
+from engine.priors.base import Prior
+from engine.solvers.common import NORM_SAFETY, data_misfit, relative_residual
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+
+
+def admm(
+    op: LinearOperator,
+    y,
+    prior: Prior,
+    max_iter: int = 300,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+    cg_steps: int = 5,
+) -> tuple[jax.Array, Trace]:
+    y = jnp.asarray(y, op.dtype)
+    rho = max(op.norm_squared(), float(jnp.finfo(op.dtype).tiny))
+    aty = op.adjoint(y)
+    tiny = jnp.finfo(op.dtype).tiny
+
+    def normal(v):
+        return op.adjoint(op.forward(v)) + rho * v
+
+    def x_update(x, rhs):
+        r = rhs - normal(x)
+
+        def body(_, c):
+            x, r, p, rr = c
+            ap = normal(p)
+            alpha = rr / jnp.maximum(jnp.vdot(p, ap).real, tiny)
+            x, r = x + alpha * p, r - alpha * ap
+            rr_new = jnp.vdot(r, r).real
+            return x, r, r + (rr_new / jnp.maximum(rr, tiny)) * p, rr_new
+
+        return jax.lax.fori_loop(0, cg_steps, body, (x, r, r, jnp.vdot(r, r).real))[0]
+
+    def step(state, data):
+        x, z, u = state
+        x = x_update(x, aty + rho * (z - u))
+        z = prior.prox(x + u, 1.0 / rho)
+        u = u + x - z
+        objective = data_misfit(op, z, data) + prior.value(z)
+        return (x, z, u), relative_residual(op, z, data), objective
+
+    zero = jnp.zeros(op.in_shape, op.dtype)
+    (_, z, _), trace = run_iterations(
+        "admm",
+        step,
+        lambda s: s[1],
+        (zero, zero, zero),
+        y,
+        max_iter=max_iter,
+        tol=tol,
+        time_budget_s=time_budget_s,
+        progress=progress,
+        has_objective=True,
+    )
+    trace.step_size = 1.0 / rho
+    trace.notes["rho"] = rho
+    return z, trace
+
+
+def pdhg(
+    op: LinearOperator,
+    y,
+    l1_weight: float = 0.0,
+    l1_transform: LinearOperator | None = None,
+    tv_weight: float = 0.0,
+    tv_ndim: int = 2,
+    tv_isotropic: bool = True,
+    nonnegative: bool = False,
+    max_iter: int = 500,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, Trace]:
+    """min_x 0.5||Ax - y||^2 + l1_weight ||W x||_1 + tv_weight TV(x) [+ x >= 0]."""
+    y = jnp.asarray(y, op.dtype)
+    blocks = [op]
+    if l1_weight > 0:
+        from engine.operators.base import Identity
+
+        blocks.append(l1_transform or Identity(op.in_shape, op.dtype))
+    diff = FiniteDifference(op.in_shape, tv_ndim, op.dtype) if tv_weight > 0 else None
+    if diff is not None:
+        blocks.append(diff)
+    k = stack(blocks)
+    norm_k = float(jnp.sqrt(k.norm_squared() * NORM_SAFETY))
+    tau = sigma = 0.99 / max(norm_k, float(jnp.finfo(op.dtype).tiny))
+    sizes = k.sizes
+
+    def split(v):
+        parts = jnp.split(v, np.cumsum(sizes)[:-1].tolist())
+        return [p.reshape(b.out_shape) for p, b in zip(parts, blocks, strict=True)]
+
+    def dual_prox(v):
+        parts = split(v)
+        out = [(parts[0] - sigma * y) / (1.0 + sigma)]  # conjugate of 0.5||. - y||^2
+        i = 1
+        if l1_weight > 0:
+            out.append(jnp.clip(parts[i], -l1_weight, l1_weight))
+            i += 1
+        if diff is not None:
+            p = parts[i]
+            if tv_isotropic:
+                norm = jnp.sqrt(jnp.sum(p * p, axis=0))[None]
+                out.append(p / jnp.maximum(1.0, norm / tv_weight))
+            else:
+                out.append(jnp.clip(p, -tv_weight, tv_weight))
+        return jnp.concatenate([o.reshape(-1) for o in out])
+
+    def objective(x, data):
+        value = data_misfit(op, x, data)
+        if l1_weight > 0:
+            w = blocks[1]
+            value = value + l1_weight * jnp.sum(jnp.abs(w.forward(x)))
+        if diff is not None:
+            g = diff.forward(x)
+            mag = jnp.sqrt(jnp.sum(g * g, axis=0)) if tv_isotropic else jnp.abs(g)
+            value = value + tv_weight * jnp.sum(mag)
+        return value
+
+    def step(state, data):
+        x, x_bar, v = state
+        v = dual_prox(v + sigma * k.forward(x_bar))
+        x_new = x - tau * k.adjoint(v)
+        if nonnegative:
+            x_new = jnp.maximum(x_new, 0.0)
+        x_bar = 2.0 * x_new - x
+        return (x_new, x_bar, v), relative_residual(op, x_new, data), objective(x_new, data)
+
+    zero = jnp.zeros(op.in_shape, op.dtype)
+    state = (zero, zero, jnp.zeros(k.out_shape, op.dtype))
+    (x, _, _), trace = run_iterations(
+        "pdhg",
+        step,
+        lambda s: s[0],
+        state,
+        y,
+        max_iter=max_iter,
+        tol=tol,
+        time_budget_s=time_budget_s,
+        progress=progress,
+        has_objective=True,
+    )
+    trace.step_size = tau
+    trace.notes["operator_norm"] = norm_k
+    return x, trace
