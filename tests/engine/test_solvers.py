@@ -156,7 +156,7 @@ def test_nnls_matches_scipy_and_batches_over_rays() -> None:
 
 
 def test_nonnegative_fista_never_leaves_the_set() -> None:
-    a, x, y = sparse_problem(seed=8)
+    a, _, y = sparse_problem(seed=8)
     found, _ = fista(Matrix(a), y, NonNegative(), max_iter=50)
     assert np.all(np.asarray(found) >= 0)
 
