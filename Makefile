@@ -24,7 +24,8 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 
 bench: $(STAMP)
-	$(VENV)/bin/python -m bench.sci_gaptv
+	$(VENV)/bin/python -m pip install --quiet -c constraints.txt -e '.[dev,bench]'
+	$(VENV)/bin/python -m bench all
 
 clean:
 	rm -rf $(VENV) demo-output var .pytest_cache

@@ -64,7 +64,7 @@ def _whole_recon_run(scene_name: str) -> float:
         return time.perf_counter() - t0
 
 
-def main() -> int:
+def main(quick: bool = False) -> int:
     rows = []
     for name, snapshots in SCENES.items():
         scene = load_scene(name)

@@ -6,6 +6,7 @@ from engine.solvers.greedy import cosamp, iht, omp
 from engine.solvers.least_squares import cg_normal, debias, lsqr
 from engine.solvers.nnls import nnls, nnls_batched
 from engine.solvers.proximal_gradient import fista
+from engine.solvers.sparse import l1_continuation
 from engine.solvers.splitting import admm, pdhg
 
 __all__ = [
@@ -17,6 +18,7 @@ __all__ = [
     "fista",
     "gap_tv",
     "iht",
+    "l1_continuation",
     "lsqr",
     "nnls",
     "nnls_batched",

@@ -1,7 +1,7 @@
 """Operator-splitting solvers for 0.5||Ax - y||^2 plus non-smooth terms.
 
 - ADMM (scaled form) for one prior g: x-update by a few warm-started CG steps on
-  (A^T A + rho I), z-update by g's prox, rho = ||A||^2 from the power iteration.
+  (A^T A + rho I), z-update by g's prox; rho from ||A||^2, then residual balancing.
 - PDHG (Chambolle & Pock) for L1 in an orthonormal transform plus TV under an operator, with an
   optional nonnegativity constraint; tau = sigma = 0.99 / ||K|| for the stacked K = [A; W; D].
 """
@@ -28,16 +28,22 @@ def admm(
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
     cg_steps: int = 5,
+    x0=None,
 ) -> tuple[jax.Array, Trace]:
+    """min_x 0.5||Ax - y||^2 + prior(x), split as x = z.
+
+    rho starts at ||A||^2 and is then balanced each iteration (Boyd et al. 2011, 3.4.1): doubled
+    when the primal residual ||x - z|| is 10x the dual one rho ||z - z_old||, halved in the
+    opposite case, so no penalty is hand-set."""
     y = jnp.asarray(y, op.dtype)
-    rho = max(op.norm_squared(), float(jnp.finfo(op.dtype).tiny))
+    rho0 = max(op.norm_squared(), float(jnp.finfo(op.dtype).tiny))
     aty = op.adjoint(y)
     tiny = jnp.finfo(op.dtype).tiny
 
-    def normal(v):
-        return op.adjoint(op.forward(v)) + rho * v
+    def x_update(x, rhs, rho):
+        def normal(v):
+            return op.adjoint(op.forward(v)) + rho * v
 
-    def x_update(x, rhs):
         r = rhs - normal(x)
 
         def body(_, c):
@@ -51,19 +57,27 @@ def admm(
         return jax.lax.fori_loop(0, cg_steps, body, (x, r, r, jnp.vdot(r, r).real))[0]
 
     def step(state, data):
-        x, z, u = state
-        x = x_update(x, aty + rho * (z - u))
+        x, z, u, rho = state
+        x = x_update(x, aty + rho * (z - u), rho)
+        z_old = z
         z = prior.prox(x + u, 1.0 / rho)
         u = u + x - z
+        primal = jnp.linalg.norm(x - z)
+        dual = rho * jnp.linalg.norm(z - z_old)
+        factor = jnp.where(primal > 10 * dual, 2.0, jnp.where(dual > 10 * primal, 0.5, 1.0))
+        rho_new = rho * factor
+        u = u / factor  # the scaled dual variable follows rho
         objective = data_misfit(op, z, data) + prior.value(z)
-        return (x, z, u), relative_residual(op, z, data), objective
+        return (x, z, u, rho_new), relative_residual(op, z, data), objective
 
     zero = jnp.zeros(op.in_shape, op.dtype)
-    (_, z, _), trace = run_iterations(
+    start = zero if x0 is None else jnp.asarray(x0, op.dtype)
+    state = (start, start, zero, jnp.asarray(rho0, op.dtype))
+    (_, z, _, rho), trace = run_iterations(
         "admm",
         step,
         lambda s: s[1],
-        (zero, zero, zero),
+        state,
         y,
         max_iter=max_iter,
         tol=tol,
@@ -71,8 +85,9 @@ def admm(
         progress=progress,
         has_objective=True,
     )
-    trace.step_size = 1.0 / rho
-    trace.notes["rho"] = rho
+    trace.step_size = 1.0 / float(rho)
+    trace.notes["rho_initial"] = rho0
+    trace.notes["rho_final"] = float(rho)
     return z, trace
 
 
@@ -89,6 +104,7 @@ def pdhg(
     tol: float | None = None,
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
+    x0=None,
 ) -> tuple[jax.Array, Trace]:
     """min_x 0.5||Ax - y||^2 + l1_weight ||W x||_1 + tv_weight TV(x) [+ x >= 0]."""
     y = jnp.asarray(y, op.dtype)
@@ -145,8 +161,8 @@ def pdhg(
         x_bar = 2.0 * x_new - x
         return (x_new, x_bar, v), relative_residual(op, x_new, data), objective(x_new, data)
 
-    zero = jnp.zeros(op.in_shape, op.dtype)
-    state = (zero, zero, jnp.zeros(k.out_shape, op.dtype))
+    start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
+    state = (start, start, jnp.zeros(k.out_shape, op.dtype))
     (x, _, _), trace = run_iterations(
         "pdhg",
         step,

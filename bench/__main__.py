@@ -1,0 +1,34 @@
+"""`python -m bench NAME` (or `all`): speed-against-error benchmarks, written to bench/results/."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+BENCHMARKS = {
+    "cs_sparse": "bench.cs_sparse",
+    "sci_gaptv": "bench.sci_gaptv",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
+    parser.add_argument("name", choices=[*BENCHMARKS, "all"])
+    parser.add_argument("--quick", action="store_true", help="a smaller grid, for a smoke run")
+    args = parser.parse_args(argv)
+    names = list(BENCHMARKS) if args.name == "all" else [args.name]
+    for name in names:
+        module = importlib.import_module(BENCHMARKS[name])
+        status = (
+            module.main(quick=args.quick)
+            if "quick" in module.main.__code__.co_varnames
+            else module.main()
+        )
+        if status:
+            return status
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
