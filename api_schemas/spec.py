@@ -72,7 +72,7 @@ SYSTEMS: dict[str, type[_Strict]] = {"coded_exposure": CodedExposureModel}
 
 class ReconOptions(_Strict):
     prior: Literal["auto", "tv"] = "auto"
-    solver: Literal["auto", "gap"] = "auto"
+    solver: Literal["auto", "gap", "pdhg"] = "auto"
     max_iter: Annotated[int, Field(ge=1, le=100_000)] | None = None
     tol: Annotated[float, Field(gt=0)] | None = None
     precision: Literal["float32", "float64"] = "float32"
@@ -81,6 +81,11 @@ class ReconOptions(_Strict):
         default=None,
         description="Regularisation weight on the internal [0, 1] data scale; null: the "
         "system's published default.",
+    )
+    noise_sigma: Annotated[float, Field(ge=0)] | None = Field(
+        default=None,
+        description="Standard deviation of the measurement noise, in the measurements' units. "
+        "With it (and no weight), the weight is chosen by the discrepancy principle.",
     )
     data_scale: Annotated[float, Field(gt=0)] | None = Field(
         default=None,

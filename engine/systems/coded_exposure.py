@@ -1,7 +1,12 @@
 """coded_exposure: K coded snapshots of T sub-frames each -> a (K*T, H, W) video.
 
-The published GAP-TV recipe (PnP-SCI): accelerated GAP, 40 iterations, isotropic per-frame TV by
-Chambolle with weight 0.3 on a [0, 1] data scale and 5 inner steps.
+Two recipes:
+- GAP-TV, the published one (PnP-SCI): accelerated GAP, 40 iterations, isotropic per-frame TV
+  by Chambolle with weight 0.3 on a [0, 1] data scale and 5 inner steps. GAP projects exactly
+  onto the measurements, so it also fits their noise.
+- PDHG on 0.5||Ax - y||^2 + w TV(x), x >= 0, for noisy captures: with `noise_sigma` given the
+  weight w is the discrepancy principle's, so the result fits the data only to the noise.
+`solver: auto` takes PDHG when a positive noise_sigma is given, else GAP-TV.
 """
 
 from __future__ import annotations
@@ -9,15 +14,117 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from api_schemas import JobSpec
+from api_schemas import InputProblem, JobSpec
+from engine.auto import discrepancy_weight
 from engine.operators import CodedExposure
-from engine.solvers import gap_tv
-from engine.solvers.driver import ProgressCallback
+from engine.solvers import gap_tv, pdhg
+from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT = 0.3
 TV_INNER_ITERATIONS = 5
 GAP_ITERATIONS = 40
+PDHG_ITERATIONS = 300
+# Bracket for the discrepancy search on the internal [0, 1] scale.
+PDHG_WEIGHT_RANGE = (1e-5, 10.0)
+
+
+def _gap(spec: JobSpec, op, y, progress) -> tuple[jnp.ndarray, Trace, dict]:
+    recon = spec.recon
+    weight = TV_WEIGHT if recon.weight is None else recon.weight
+    x, trace = gap_tv(
+        op.mask,
+        y,
+        weight,
+        TV_INNER_ITERATIONS,
+        max_iter=recon.max_iter or GAP_ITERATIONS,
+        accelerate=True,
+        tol=recon.tol,
+        time_budget_s=recon.time_budget_s,
+        progress=progress,
+    )
+    model = {
+        "prior": "tv_per_frame",
+        "prior_reason": "requested"
+        if recon.prior == "tv"
+        else "auto: per-frame isotropic TV, the published GAP-TV prior",
+        "solver": "gap_accelerated",
+        "solver_reason": "requested"
+        if recon.solver == "gap"
+        else "auto: no noise level "
+        "given, so the published GAP-TV recipe; its projection is exact because A A^T is "
+        "diagonal",
+        "weight": float(weight),
+        "weight_reason": "given by recon.weight"
+        if recon.weight is not None
+        else (f"published GAP-TV weight {TV_WEIGHT} on the internal [0, 1] scale"),
+        "tv_inner_iterations": TV_INNER_ITERATIONS,
+    }
+    return x, trace, model
+
+
+def _pdhg(spec: JobSpec, op, y, sigma: float | None, progress) -> tuple[jnp.ndarray, Trace, dict]:
+    recon = spec.recon
+    iterations = recon.max_iter or PDHG_ITERATIONS
+
+    def run(weight: float, report_progress=None):
+        return pdhg(
+            op,
+            y,
+            tv_weight=weight,
+            tv_ndim=2,
+            nonnegative=True,
+            max_iter=iterations,
+            tol=recon.tol,
+            time_budget_s=recon.time_budget_s,
+            progress=report_progress,
+        )
+
+    model = {
+        "prior": "tv_per_frame_nonnegative",
+        "solver": "pdhg",
+        "solver_reason": "requested"
+        if recon.solver == "pdhg"
+        else "auto: a noise level is given, so a solver that fits the data only to the noise",
+    }
+    if recon.weight is not None:
+        x, trace = run(recon.weight, progress)
+        model.update(weight=float(recon.weight), weight_reason="given by recon.weight")
+        return x, trace, model
+    if sigma is None:
+        raise InputProblem(
+            "solver 'pdhg' needs recon.weight or recon.noise_sigma (the noise "
+            "level, for the discrepancy principle)."
+        )
+    traces: list[Trace] = []
+
+    def solve_for(weight: float):
+        x, trace = run(weight)
+        traces.append(trace)
+        if progress is not None:
+            progress(min(len(traces) / 17, 0.99))
+        return x
+
+    choice = discrepancy_weight(
+        solve_for,
+        lambda x: float(jnp.linalg.norm(op.forward(x) - y)),
+        sigma,
+        int(np.prod(y.shape)),
+        *PDHG_WEIGHT_RANGE,
+    )
+    trace = traces[-1]
+    trace.iterations = sum(t.iterations for t in traces)
+    trace.compile_s = sum(t.compile_s for t in traces)
+    trace.solve_s = sum(t.solve_s for t in traces)
+    trace.stop_reason = f"{len(traces)} PDHG solves for the discrepancy search; last: " + (
+        trace.stop_reason
+    )
+    model.update(
+        weight=choice.weight,
+        weight_reason=choice.reason,
+        weight_trials=[[w, r] for w, r in choice.trials],
+    )
+    return jnp.asarray(choice.x), trace, model
 
 
 def solve(
@@ -38,23 +145,16 @@ def solve(
     unobserved = int(np.count_nonzero(~observed))
     level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
     scale, scale_reason = data_scale(recon.data_scale, level, np.broadcast_to(observed, meas.shape))
-
-    weight = TV_WEIGHT if recon.weight is None else recon.weight
-    max_iter = recon.max_iter or GAP_ITERATIONS
     op = CodedExposure(jnp.asarray(mask), snapshots=meas.shape[0])
     y = jnp.asarray(meas / np.asarray(scale, dtype))
 
-    x, trace = gap_tv(
-        op.mask,
-        y,
-        weight,
-        TV_INNER_ITERATIONS,
-        max_iter=max_iter,
-        accelerate=True,
-        tol=recon.tol,
-        time_budget_s=recon.time_budget_s,
-        progress=progress,
-    )
+    sigma = None if recon.noise_sigma is None else recon.noise_sigma / scale
+    use_pdhg = recon.solver == "pdhg" or (recon.solver == "auto" and bool(sigma))
+    if use_pdhg:
+        x, trace, chosen = _pdhg(spec, op, y, sigma, progress)
+    else:
+        x, trace, chosen = _gap(spec, op, y, progress)
+
     y_norm = float(jnp.linalg.norm(y))
     r_norm = float(jnp.linalg.norm(op.forward(x) - y))
     residual = r_norm / y_norm if y_norm > 0 else r_norm
@@ -70,25 +170,10 @@ def solve(
         "snapshots": int(meas.shape[0]),
         "frames_per_snapshot": int(frames),
         "frame_shape": [int(height), int(width)],
-        "prior": "tv_per_frame",
-        "prior_reason": (
-            "requested"
-            if recon.prior == "tv"
-            else "auto: per-frame isotropic TV, the published "
-            "GAP-TV prior (the only coded-exposure prior in this version)"
-        ),
-        "solver": "gap_accelerated",
-        "solver_reason": "requested"
-        if recon.solver == "gap"
-        else "auto: accelerated GAP, the "
-        "published GAP-TV solver; the projection is exact because A A^T is diagonal",
-        "weight": float(weight),
-        "weight_reason": "given by recon.weight"
-        if recon.weight is not None
-        else (f"published GAP-TV weight {TV_WEIGHT} on the internal [0, 1] scale"),
-        "tv_inner_iterations": TV_INNER_ITERATIONS,
+        **chosen,
         "data_scale": scale,
         "data_scale_reason": scale_reason,
+        "noise_sigma": recon.noise_sigma,
         "unobserved_pixels": unobserved,
     }
     x_out = np.asarray(x) * np.asarray(scale, dtype)

@@ -138,3 +138,27 @@ def test_tolerance_stops_early(capture) -> None:
     result = engine.reconstruct(_spec(tol=5e-2, max_iter=200), capture)
     assert result.report.solver.iterations < 200
     assert "tol" in result.report.solver.stop_reason
+
+
+def test_noise_level_given_picks_pdhg_with_the_discrepancy_weight() -> None:
+    capture = simulate_coded_exposure(
+        snapshots=1, frames_per_snapshot=8, height=32, width=32, seed=4, noise_rms=0.05
+    )
+    truth_meas = (capture["ground_truth"].reshape(1, 8, 32, 32) * capture["mask"][None]).sum(1)
+    sigma = float(np.std(capture["measurements"] - truth_meas))
+    result = engine.reconstruct(_spec(data_scale=255.0, noise_sigma=sigma), capture)
+    model = result.report.model
+    assert model["solver"] == "pdhg"
+    assert "discrepancy principle" in model["weight_reason"]
+    # the data are fitted to the noise, not beyond: ||Ax - y|| ~ sigma sqrt(m)
+    target = sigma * np.sqrt(32 * 32)
+    fit = result.report.residual * np.linalg.norm(capture["measurements"])
+    assert 0.8 * target <= fit <= 1.0001 * target
+    gap = engine.reconstruct(_spec(data_scale=255.0), capture)
+    assert np.all(result.array >= 0)
+    assert result.report.metrics.psnr > gap.report.metrics.psnr - 1.0
+
+
+def test_pdhg_without_a_weight_or_noise_level_is_refused(capture) -> None:
+    with pytest.raises(InputProblem, match=r"needs recon\.weight or recon\.noise_sigma"):
+        engine.reconstruct(_spec(solver="pdhg"), capture)
