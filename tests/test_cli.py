@@ -77,3 +77,33 @@ def test_serve_without_redis_says_how_to_install_it(tmp_path: Path) -> None:
         "redis-server was not found on PATH; install it (Debian/Ubuntu: 'apt-get install "
         "redis-server'" in done.stderr
     )
+
+
+def _capture_files(tmp_path: Path, **casts) -> list[str]:
+    capture = simulate_coded_exposure(snapshots=1, frames_per_snapshot=8, height=32, width=32)
+    args = []
+    for role, array in capture.items():
+        np.save(tmp_path / f"{role}.npy", array.astype(casts.get(role, array.dtype)))
+        args += ["--input", f"{role}={tmp_path / f'{role}.npy'}"]
+    (tmp_path / "spec.json").write_text(
+        json.dumps({"model": {"system": "coded_exposure"}, "recon": {"data_scale": 255}})
+    )
+    return args
+
+
+def test_run_with_half_and_8_bit_inputs(tmp_path: Path) -> None:
+    args = _capture_files(tmp_path, measurements=np.float16, mask=np.uint8)
+    done = _recon("run", str(tmp_path / "spec.json"), *args, "--out", str(tmp_path / "out"))
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["metrics"]["psnr"] > 22.0
+    assert np.load(tmp_path / "out" / "result.npy").dtype == np.float32
+
+
+def test_run_refuses_nan_naming_role_and_index(tmp_path: Path) -> None:
+    args = _capture_files(tmp_path)
+    meas = np.load(tmp_path / "measurements.npy")
+    meas[0, 4, 9] = np.nan
+    np.save(tmp_path / "measurements.npy", meas)
+    done = _recon("run", str(tmp_path / "spec.json"), *args, "--out", str(tmp_path / "out"))
+    assert done.returncode == 2
+    assert done.stderr.startswith("recon run: measurements contains nan at index [0, 4, 9]")

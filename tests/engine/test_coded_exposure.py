@@ -162,3 +162,18 @@ def test_noise_level_given_picks_pdhg_with_the_discrepancy_weight() -> None:
 def test_pdhg_without_a_weight_or_noise_level_is_refused(capture) -> None:
     with pytest.raises(InputProblem, match=r"needs recon\.weight or recon\.noise_sigma"):
         engine.reconstruct(_spec(solver="pdhg"), capture)
+
+
+def test_plain_gap_also_recovers(capture) -> None:
+    """GAP without acceleration (the other published variant) through the solver API."""
+    import jax.numpy as jnp
+
+    from engine.solvers import gap_tv
+
+    mask = jnp.asarray(capture["mask"])
+    y = jnp.asarray(capture["measurements"] / 255.0)
+    plain, trace = gap_tv(mask, y, 0.3, 5, max_iter=80, accelerate=False)
+    truth = capture["ground_truth"] / 255.0
+    psnr = 10 * np.log10(truth.max() ** 2 / np.mean((np.asarray(plain) - truth) ** 2))
+    assert trace.solver == "gap"
+    assert psnr > 22.0
