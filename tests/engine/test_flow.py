@@ -36,4 +36,5 @@ def test_warping_by_the_flow_aligns_the_frames() -> None:
 def test_float32_flow_is_finite_on_flat_frames() -> None:
     flat = np.full((32, 32), 0.5, np.float32)
     u, v = flow(flat, flat)
-    assert u.dtype == np.float32 and np.all(np.isfinite(np.asarray(u))) and np.all(u == 0)
+    for field in (u, v):
+        assert field.dtype == np.float32 and np.all(np.asarray(field) == 0)
