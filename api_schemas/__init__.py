@@ -9,6 +9,7 @@ from api_schemas.report import Metrics, Report, SolverReport
 from api_schemas.spec import (
     SYSTEMS,
     CodedExposureModel,
+    FlexibleVoxelsModel,
     JobSpec,
     OutputKind,
     ReconOptions,
@@ -19,6 +20,7 @@ __all__ = [
     "SYSTEMS",
     "TERMINAL_STATES",
     "CodedExposureModel",
+    "FlexibleVoxelsModel",
     "InputProblem",
     "JobSpec",
     "JobState",

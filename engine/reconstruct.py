@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import resource
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,6 +22,7 @@ from engine.systems import SOLVE
 class Result:
     array: np.ndarray
     report: Report
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _peak_memory_mb() -> float:
@@ -43,8 +44,9 @@ def reconstruct(
 
     t0 = time.perf_counter()
     outcome = SOLVE[spec.system](spec, inputs, dtype, progress)
-    if first_bad_index(outcome.x) is not None:
-        raise SolverDiverged(f"{spec.system} output", outcome.trace.iterations)
+    for name, array in {"result": outcome.x, **outcome.extras}.items():
+        if np.issubdtype(array.dtype, np.floating) and first_bad_index(array) is not None:
+            raise SolverDiverged(f"{spec.system} {name}", outcome.trace.iterations)
     total = time.perf_counter() - t0
 
     t_metrics = time.perf_counter()
@@ -77,4 +79,4 @@ def reconstruct(
         metrics=metrics,
         warnings=outcome.warnings,
     )
-    return Result(array=outcome.x.reshape(result_shape), report=report)
+    return Result(array=outcome.x.reshape(result_shape), report=report, extras=outcome.extras)

@@ -86,6 +86,21 @@ def _write_preview(path: Path, array: np.ndarray) -> None:
     _write_image_stack(path, tile_frames(array)[None], "uint8")
 
 
+def write_extras(out_dir: str | Path, extras: dict[str, np.ndarray]) -> list[str]:
+    """A system's further arrays (interpretations, maps), each as <name>.npy, as stored."""
+    names = []
+    for name, array in extras.items():
+        file_name = f"{name}.npy"
+
+        def save(p: Path, a=array) -> None:
+            with p.open("wb") as f:
+                np.save(f, a.astype(np.float32) if a.dtype.kind == "f" else a)
+
+        _atomic(Path(out_dir) / file_name, save)
+        names.append(file_name)
+    return names
+
+
 def write_report(out_dir: Path, report: Report) -> Path:
     path = Path(out_dir) / REPORT_FILE
     _atomic(path, lambda p: p.write_text(json.dumps(report.model_dump(mode="json"), indent=2)))

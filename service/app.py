@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from datetime import UTC, datetime
 from pathlib import Path
@@ -23,12 +24,12 @@ from jobqueue import connect, job_queue, job_status
 from jobqueue.connection import JOB_FUNCTION
 from recon_io import read_array
 from recon_io.store import JobStore
-from recon_io.writers import OUTPUT_FILES, REPORT_FILE
 from service.limits import BodyLimitMiddleware, BodyTooLarge
 from service.problems import Problem, problem_response
 from service.settings import Settings
 
-DOWNLOADABLE = frozenset([*OUTPUT_FILES.values(), REPORT_FILE])
+# Output names are made by the workers, never by a client; this pattern admits only those.
+DOWNLOADABLE = re.compile(r"^[a-z][a-z0-9_]*\.(npy|tif|png|json)$")
 MEDIA_TYPES = {
     ".npy": "application/octet-stream",
     ".tif": "image/tiff",
@@ -183,7 +184,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def get_output(job_id: str, name: str) -> FileResponse:
         _fetch(job_id)
         path = store.outputs_dir(job_id) / name
-        if name not in DOWNLOADABLE or not path.is_file():
+        if not DOWNLOADABLE.match(name) or not path.is_file():
             available = ", ".join(store.list_outputs(job_id)) or "none yet"
             raise Problem(404, f"job {job_id} has no output {name!r}; available: {available}.")
         return FileResponse(path, media_type=MEDIA_TYPES.get(path.suffix), filename=name)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from api_schemas import JobSpec, Report
 from recon_io import read_array, write_outputs
-from recon_io.writers import write_report
+from recon_io.writers import write_extras, write_report
 
 
 def run_files(
@@ -36,6 +36,7 @@ def run_files(
 
     stage("write")
     write_outputs(out_dir, result.array, spec.outputs)
+    write_extras(out_dir, result.extras)
     t_written = time.perf_counter()
 
     report = result.report

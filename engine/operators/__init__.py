@@ -1,4 +1,4 @@
-from engine.operators import transforms
+from engine.operators import flexible_voxels, transforms
 from engine.operators.base import (
     OPERATOR_REGISTRY,
     Composed,
@@ -31,6 +31,7 @@ __all__ = [
     "Summed",
     "Wavelet",
     "daubechies_lowpass",
+    "flexible_voxels",
     "power_iteration",
     "register_operator",
     "stack",

@@ -17,6 +17,8 @@ class SystemOutcome:
     residual: float  # ||A x - y|| / ||y||
     model: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
+    # further arrays a system hands back (written as <name>.npy beside the result)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def data_scale(

@@ -65,7 +65,7 @@ CASES = {
     "unknown system": (
         {"spec": json.dumps({"model": {"system": "holography"}})},
         [GOOD_MEAS, GOOD_MASK],
-        "unknown system 'holography'; known systems: coded_exposure.",
+        "unknown system 'holography'; known systems: coded_exposure, flexible_voxels.",
         None,
     ),
     "unreadable part": (
@@ -92,6 +92,23 @@ CASES = {
         {},
         [GOOD_MEAS, GOOD_MASK],
         "the 'spec' part is missing; send the job spec JSON as a form field named 'spec'.",
+        None,
+    ),
+    "firing order not a permutation": (
+        {
+            "spec": json.dumps(
+                {
+                    "model": {
+                        "system": "flexible_voxels",
+                        "block": 2,
+                        "firing_order": [[0, 1], [1, 3]],
+                    }
+                }
+            )
+        },
+        [GOOD_MEAS],
+        "spec field 'model.flexible_voxels': firing_order must be a permutation of 0..3: every "
+        "sub-interval exactly once per block.",
         None,
     ),
     "wrong dtype": (

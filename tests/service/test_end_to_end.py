@@ -178,3 +178,19 @@ def test_a_failing_job_ends_executor_error(service: RunningService, capture) -> 
 
 def test_staging_is_emptied_after_uploads(service: RunningService, completed) -> None:
     assert not any(Path(service.data_dir, "staging").iterdir())
+
+
+def test_flexible_voxels_job_serves_its_interpretation_map(service: RunningService) -> None:
+    from scenes import simulate_flexible_voxels
+
+    capture = simulate_flexible_voxels(frames=2, block=2, height=32, width=32, speed_px=0.5)
+    spec = {"model": {"system": "flexible_voxels", "block": 2}, "outputs": ["npy"]}
+    with service.client() as client:
+        response = client.post("/v1/jobs", data={"spec": json.dumps(spec)}, files=_files(capture))
+        assert response.status_code == 202, response.text
+        status = _wait(client, response.json()["id"])
+        assert status["state"] == "COMPLETE", status
+        assert "interpretation_map.npy" in status["outputs"]
+        raw = client.get(f"/v1/jobs/{status['id']}/outputs/interpretation_map.npy")
+    choice = np.load(io.BytesIO(raw.content))
+    assert choice.shape == (2, 32, 32) and set(np.unique(choice)) <= {1, 2, 4}

@@ -1,0 +1,94 @@
+"""flexible_voxels: the multi-resolution order, rebinning, the motion-aware merge, bad input."""
+
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import InputProblem, parse_spec
+from engine.metrics import psnr_per_frame
+from engine.operators.flexible_voxels import multiresolution_order
+from scenes import simulate_flexible_voxels
+
+SPEC = {"model": {"system": "flexible_voxels", "block": 4}}
+
+
+@pytest.mark.parametrize("block", [2, 4, 8])
+def test_every_bin_of_every_factor_is_spread_evenly(block: int) -> None:
+    order = multiresolution_order(block)
+    k = block * block
+    assert sorted(order.ravel()) == list(range(k))
+    for r in [d for d in range(1, k + 1) if k % d == 0]:
+        length = k // r
+        for q in range(r):
+            rows, cols = np.nonzero(order // length == q)
+            # length pixels per bin, one in each cell of a regular sub-grid of the block
+            cell = (
+                int(np.sqrt(k // length)) if int(np.sqrt(k // length)) ** 2 == k // length else None
+            )
+            if cell is not None:
+                cells = {(r_ // cell, c_ // cell) for r_, c_ in zip(rows, cols, strict=True)}
+                assert len(cells) == length
+
+
+def test_the_seed_order_for_two_by_two() -> None:
+    np.testing.assert_array_equal(multiresolution_order(2), [[0, 2], [3, 1]])
+
+
+def test_a_static_scene_is_read_at_full_resolution_exactly() -> None:
+    capture = simulate_flexible_voxels(speed_px=0.0)
+    result = engine.reconstruct(SPEC, capture)
+    assert np.all(result.extras["interpretation_map"] == 1)
+    np.testing.assert_allclose(result.array, capture["ground_truth"], atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def fast_object():
+    capture = simulate_flexible_voxels(speed_px=1.0, seed=0)
+    return capture, engine.reconstruct(SPEC, capture)
+
+
+def test_motion_aware_video_beats_every_single_interpretation(fast_object) -> None:
+    capture, result = fast_object
+    truth = capture["ground_truth"]
+    peak = truth.max()
+    merged = psnr_per_frame(result.array, truth, peak).mean()
+    singles = {
+        name: psnr_per_frame(a, truth, peak).mean()
+        for name, a in result.extras.items()
+        if name.startswith("interpretation_r")
+    }
+    assert len(singles) == 5  # r = 1, 2, 4, 8, 16
+    # measured 25.75 dB against the best single (r = 4) at 25.46
+    assert merged > max(singles.values()) + 0.1
+    assert result.report.residual < 1e-6  # every measured pixel is kept exactly
+
+
+def test_the_map_says_which_interpretation_each_region_used(fast_object) -> None:
+    _, result = fast_object
+    choice = result.extras["interpretation_map"]
+    assert choice.shape == (2, 64, 64)
+    assert set(np.unique(choice)) <= {1, 2, 4, 8, 16}
+    # the background far from the disc's path is static: full resolution there
+    assert np.all(choice[:, :8, :] == 1)
+    # on the path of the disc the fastest reading is used
+    assert np.any(choice[:, 28:36, 20:40] == 16)
+    shares = result.report.model["share_of_pixels_per_interpretation"]
+    assert sum(shares.values()) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    ("model", "phrase"),
+    [
+        ({"block": 3}, "block 3 is not a power of two"),
+        ({"block": 2, "firing_order": [[0, 1], [1, 3]]}, "must be a permutation of 0..3"),
+        ({"block": 2, "firing_order": [[0, 1, 2, 3]]}, "must be 2 x 2"),
+    ],
+)
+def test_bad_firing_orders_are_refused(model, phrase: str) -> None:
+    with pytest.raises(InputProblem, match=phrase):
+        parse_spec({"model": {"system": "flexible_voxels", **model}})
+
+
+def test_frames_not_divisible_by_the_block_are_refused() -> None:
+    with pytest.raises(InputProblem, match="not divisible by the block 4"):
+        engine.reconstruct(SPEC, {"measurements": np.zeros((2, 30, 32), np.float32)})
