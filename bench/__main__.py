@@ -9,6 +9,7 @@ import sys
 BENCHMARKS = {
     "cs_sparse": "bench.cs_sparse",
     "sci_gaptv": "bench.sci_gaptv",
+    "sci_priors": "bench.sci_priors",
 }
 
 

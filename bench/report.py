@@ -27,7 +27,7 @@ def write_table(name: str, rows: Sequence[dict], title: str, notes: Sequence[str
 
 def _fmt(value) -> str:
     if isinstance(value, float):
-        return f"{value:.3g}"
+        return f"{value:.2f}" if 1 <= abs(value) < 1e4 else f"{value:.3g}"
     return str(value)
 
 

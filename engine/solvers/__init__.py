@@ -1,7 +1,7 @@
 """Solvers: each takes an operator, data and a prior and returns (x, trace)."""
 
 from engine.solvers.driver import Trace, run_iterations
-from engine.solvers.gap import gap_tv
+from engine.solvers.gap import gap_denoise, gap_tv
 from engine.solvers.greedy import cosamp, iht, omp
 from engine.solvers.least_squares import cg_normal, debias, lsqr
 from engine.solvers.nnls import nnls, nnls_batched
@@ -16,6 +16,7 @@ __all__ = [
     "cosamp",
     "debias",
     "fista",
+    "gap_denoise",
     "gap_tv",
     "iht",
     "l1_continuation",

@@ -11,8 +11,12 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from engine.operators.coded_exposure import CodedExposure
+from engine.operators.transforms import DCT, Wavelet
+from engine.priors.base import L1
+from engine.priors.total_variation import TotalVariation
 from engine.priors.tv import tv_denoise_per_frame
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
@@ -21,9 +25,31 @@ def _iterate(state):
     return state[0]
 
 
+DENOISERS = ("tv_per_frame", "tv_3d", "dct_3d", "wavelet_3d")
+
+
+def _denoise(name: str, inner: int, x: jax.Array, weight: jax.Array, frames: int) -> jax.Array:
+    """The plug-in denoiser; 3-D priors act on each snapshot's (T, H, W) block."""
+    if name == "tv_per_frame":
+        return tv_denoise_per_frame(x, weight, inner)
+    block = x.reshape(-1, frames, *x.shape[1:])
+    if name == "tv_3d":
+        out = TotalVariation(weight, ndim=3, iterations=inner).prox(block, 1.0)
+    elif name == "dct_3d":
+        out = L1(weight, DCT(block.shape, 3, block.dtype)).prox(block, 1.0)
+    elif name == "wavelet_3d":
+        levels = min(2, int(np.log2(frames & -frames)))
+        out = L1(weight, Wavelet(block.shape, 3, "db2", levels=levels, dtype=block.dtype)).prox(
+            block, 1.0
+        )
+    else:
+        raise ValueError(f"unknown GAP denoiser {name!r}; known: {', '.join(DENOISERS)}")
+    return out.reshape(x.shape)
+
+
 @functools.cache
-def _gap_tv_step(accelerate: bool, tv_iterations: int):
-    """One GAP iteration with per-frame TV; tv_iterations 0 means no denoiser (weight 0).
+def _gap_step(accelerate: bool, denoiser: str | None, inner: int):
+    """One GAP iteration then the denoiser (None: no denoiser, weight 0).
 
     It reports the relative residual ||y - A x|| / ||y|| of the iterate it starts from.
     """
@@ -39,29 +65,33 @@ def _gap_tv_step(accelerate: bool, tv_iterations: int):
             x = x + op.adjoint((y1 - yb) / gram)
         else:
             x = x + op.adjoint(residual / gram)
-        if tv_iterations > 0:
-            x = tv_denoise_per_frame(x, weight, tv_iterations)
+        if denoiser is not None:
+            x = _denoise(denoiser, inner, x, weight, mask.shape[0])
         return (x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
 
 
-def gap_tv(
+def gap_denoise(
     mask: jax.Array,
     y: jax.Array,
+    denoiser: str,
     weight: float,
-    tv_iterations: int,
+    inner: int,
     max_iter: int,
     accelerate: bool = True,
     tol: float | None = None,
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
 ) -> tuple[jax.Array, Trace]:
+    """GAP with a plug-in denoiser from DENOISERS (`inner`: its inner iterations)."""
+    if denoiser not in DENOISERS:
+        raise ValueError(f"unknown GAP denoiser {denoiser!r}; known: {', '.join(DENOISERS)}")
     op = CodedExposure(mask, snapshots=y.shape[0])
     gram = op.gram_diagonal()
     # Pixels no sub-frame ever sees carry no data; dividing by 1 leaves them to the prior.
     gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
-    step = _gap_tv_step(accelerate, tv_iterations if weight > 0 else 0)
+    step = _gap_step(accelerate, denoiser if weight > 0 else None, inner)
     y_norm = jnp.linalg.norm(y)
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
     data = (op.mask, y, gram, jnp.asarray(weight if weight > 0 else 1.0, y.dtype), y_norm)
@@ -78,4 +108,31 @@ def gap_tv(
         reuse=True,
     )
     trace.step_size = 1.0  # exact projection: (A A^T)^{-1} is applied, no step to choose
+    trace.notes["denoiser"] = denoiser
     return x, trace
+
+
+def gap_tv(
+    mask: jax.Array,
+    y: jax.Array,
+    weight: float,
+    tv_iterations: int,
+    max_iter: int,
+    accelerate: bool = True,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, Trace]:
+    """The published GAP-TV: per-frame Chambolle TV (scikit-image's capped iteration)."""
+    return gap_denoise(
+        mask,
+        y,
+        "tv_per_frame",
+        weight,
+        tv_iterations,
+        max_iter,
+        accelerate,
+        tol,
+        time_budget_s,
+        progress,
+    )

@@ -17,7 +17,7 @@ import numpy as np
 from api_schemas import InputProblem, JobSpec
 from engine.auto import discrepancy_weight
 from engine.operators import CodedExposure
-from engine.solvers import gap_tv, pdhg
+from engine.solvers import gap_denoise, pdhg
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
@@ -29,36 +29,59 @@ PDHG_ITERATIONS = 300
 PDHG_WEIGHT_RANGE = (1e-5, 10.0)
 
 
+# prior -> (GAP denoiser, default weight on the [0, 1] scale, inner iterations, weight's origin)
+_SWEPT = "from a sweep on a simulated 128x128 moving scene (scenes/), not the benchmark scenes"
+GAP_PRIORS = {
+    "tv": ("tv_per_frame", TV_WEIGHT, TV_INNER_ITERATIONS, "published GAP-TV weight"),
+    "tv_3d": ("tv_3d", 0.3, 10, _SWEPT),
+    "dct_3d": ("dct_3d", 0.08, 1, _SWEPT),
+    "wavelet_3d": ("wavelet_3d", 0.15, 1, _SWEPT),
+}
+
+
 def _gap(spec: JobSpec, op, y, progress) -> tuple[jnp.ndarray, Trace, dict]:
     recon = spec.recon
-    weight = TV_WEIGHT if recon.weight is None else recon.weight
-    x, trace = gap_tv(
+    prior = "tv" if recon.prior == "auto" else recon.prior
+    denoiser, default_weight, inner, origin = GAP_PRIORS[prior]
+    weight = default_weight if recon.weight is None else recon.weight
+    x, trace = gap_denoise(
         op.mask,
         y,
+        denoiser,
         weight,
-        TV_INNER_ITERATIONS,
+        inner,
         max_iter=recon.max_iter or GAP_ITERATIONS,
         accelerate=True,
         tol=recon.tol,
         time_budget_s=recon.time_budget_s,
         progress=progress,
     )
+    if recon.prior == "auto":
+        prior_reason = (
+            "auto: per-frame isotropic TV, the published GAP-TV prior (the 3-D "
+            "priors scored lower on the simulated and benchmark scenes)"
+        )
+    else:
+        prior_reason = "requested"
+    if recon.solver == "gap":
+        solver_reason = "requested"
+    else:
+        solver_reason = (
+            "auto: no noise level given, so GAP, whose projection is exact "
+            "because A A^T is diagonal"
+        )
+    if recon.weight is not None:
+        weight_reason = "given by recon.weight"
+    else:
+        weight_reason = f"{origin}: {default_weight} on the internal [0, 1] scale"
     model = {
-        "prior": "tv_per_frame",
-        "prior_reason": "requested"
-        if recon.prior == "tv"
-        else "auto: per-frame isotropic TV, the published GAP-TV prior",
+        "prior": denoiser,
+        "prior_reason": prior_reason,
         "solver": "gap_accelerated",
-        "solver_reason": "requested"
-        if recon.solver == "gap"
-        else "auto: no noise level "
-        "given, so the published GAP-TV recipe; its projection is exact because A A^T is "
-        "diagonal",
+        "solver_reason": solver_reason,
         "weight": float(weight),
-        "weight_reason": "given by recon.weight"
-        if recon.weight is not None
-        else (f"published GAP-TV weight {TV_WEIGHT} on the internal [0, 1] scale"),
-        "tv_inner_iterations": TV_INNER_ITERATIONS,
+        "weight_reason": weight_reason,
+        "denoiser_inner_iterations": inner,
     }
     return x, trace, model
 

@@ -177,3 +177,15 @@ def test_plain_gap_also_recovers(capture) -> None:
     psnr = 10 * np.log10(truth.max() ** 2 / np.mean((np.asarray(plain) - truth) ** 2))
     assert trace.solver == "gap"
     assert psnr > 22.0
+
+
+@pytest.mark.parametrize("prior", ["tv_3d", "dct_3d", "wavelet_3d"])
+def test_every_prior_beats_the_back_projection(capture, prior: str) -> None:
+    result = engine.reconstruct(_spec(data_scale=255.0, prior=prior), capture)
+    mask, meas, truth = capture["mask"], capture["measurements"], capture["ground_truth"]
+    naive = np.repeat(meas / np.maximum(mask.sum(0), 1), 8, axis=0)
+    naive_psnr = 10 * np.log10(truth.max() ** 2 / np.mean((naive - truth) ** 2))
+    assert np.all(np.isfinite(result.array))
+    assert result.report.model["prior"] == prior
+    # measured on this scene: tv_3d 24.4, dct_3d 23.9, wavelet_3d 21.0 dB; back-projection 19.2
+    assert result.report.metrics.psnr > naive_psnr + 1.0

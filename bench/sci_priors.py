@@ -1,0 +1,96 @@
+"""Every coded-exposure prior and solver on the three SCI scenes: time against PSNR.
+
+    .venv/bin/python -m bench sci_priors
+
+Writes bench/results/sci_priors.{md,csv,png}; published rows are quoted beside ours.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.report import plot_time_vs_error, write_table
+from bench.sci_data import PUBLISHED_GAPTV, SCENES, load_scene, protocol_metrics
+
+RECIPES = {
+    "gap + tv per frame (published GAP-TV)": {"prior": "tv"},
+    "gap + tv 3-D": {"prior": "tv_3d"},
+    "gap + dct 3-D": {"prior": "dct_3d"},
+    "gap + wavelet 3-D (db2)": {"prior": "wavelet_3d"},
+    "pdhg + tv per frame, x >= 0 (weight 0.01)": {"solver": "pdhg", "weight": 0.01},
+}
+PUBLISHED = {  # ../shared/data/sci/README.md: PSNR per scene, seconds per snapshot as published
+    "DeSCI (published)": ((43.10, 38.48, 28.71), 6180.0),
+    "PnP-FFDNet (published, GPU)": ((39.68, 32.44, 24.01), 3.0),
+    "PnP-FastDVDnet (published, GPU)": ((41.82, 36.29, 27.95), 6.0),
+}
+
+
+def main(quick: bool = False) -> int:
+    import engine
+
+    rows = []
+    scenes = {name: load_scene(name) for name in SCENES}
+    for recipe, recon in RECIPES.items():
+        psnrs, seconds = [], []
+        for name, snapshots in SCENES.items():
+            scene = scenes[name]
+            out = []
+            for k in range(1 if quick else snapshots):
+                spec = {
+                    "model": {"system": "coded_exposure"},
+                    "recon": {"data_scale": 255.0, **recon},
+                }
+                result = engine.reconstruct(
+                    spec, {"measurements": scene["meas"][k], "mask": scene["mask"]}
+                )
+                out.append(result.array)
+                seconds.append(result.report.timings_s["solve"])
+            psnrs.append(protocol_metrics(np.concatenate(out), scene["orig"][: 8 * len(out)])[0])
+        rows.append(
+            {
+                "recipe": recipe,
+                "drop": psnrs[0],
+                "runner": psnrs[1],
+                "traffic": psnrs[2],
+                "mean_psnr": float(np.mean(psnrs)),
+                "s_per_snapshot": float(np.mean(seconds)),
+            }
+        )
+        print(rows[-1], flush=True)
+    for recipe, (psnrs, secs) in PUBLISHED.items():
+        rows.append(
+            {
+                "recipe": recipe,
+                "drop": psnrs[0],
+                "runner": psnrs[1],
+                "traffic": psnrs[2],
+                "mean_psnr": float(np.mean(psnrs)),
+                "s_per_snapshot": secs,
+            }
+        )
+    notes = [
+        "Ours: float32 on this 2-core CPU, seconds per snapshot after compile; PSNR by the "
+        "benchmark protocol (../shared/data/sci/README.md). Published GAP-TV: "
+        + ", ".join(f"{v[0]:.2f}" for v in PUBLISHED_GAPTV.values())
+        + " dB.",
+        "The 3-D priors' weights come from a sweep on a simulated 128x128 scene, not from these "
+        "scenes; none of them beats per-frame TV here.",
+    ]
+    write_table(
+        "sci_priors", rows, "Coded exposure: every prior and solver on the SCI scenes", notes
+    )
+    plot_rows = [{**r, "error": 10 ** (-r["mean_psnr"] / 20)} for r in rows]
+    plot_time_vs_error(
+        "sci_priors",
+        plot_rows,
+        "recipe",
+        "s_per_snapshot",
+        "error",
+        "SCI scenes: seconds per snapshot against 10^(-PSNR/20) (mean of 3)",
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
