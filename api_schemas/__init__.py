@@ -12,6 +12,7 @@ from api_schemas.spec import (
     FlexibleVoxelsModel,
     JobSpec,
     OutputKind,
+    P2C2Model,
     ReconOptions,
     parse_spec,
 )
@@ -27,6 +28,7 @@ __all__ = [
     "JobStatus",
     "Metrics",
     "OutputKind",
+    "P2C2Model",
     "ReconOptions",
     "Report",
     "SolverReport",

@@ -130,10 +130,56 @@ class FlexibleVoxelsModel(_Strict):
         return result
 
 
-SensingModel = Annotated[CodedExposureModel | FlexibleVoxelsModel, Field(discriminator="system")]
+class P2C2Model(_Strict):
+    """Programmable pixel compressive camera (Reddy et al.): the coded-exposure sum of each
+    snapshot, then summed over s x s pixel blocks by a low-resolution sensor."""
+
+    system: Literal["p2c2"] = "p2c2"
+    spatial_factor: Annotated[int, Field(ge=1, le=16)] = 2
+    flow_iterations: Annotated[int, Field(ge=0, le=10)] = 2
+
+    required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
+    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+
+    def result_shape(self, shapes: dict[str, Shape]) -> Shape:
+        mask = tuple(shapes["mask"])
+        meas = tuple(shapes["measurements"])
+        s = self.spatial_factor
+        if len(mask) != 3:
+            raise InputProblem(f"mask must be 3-D (T, H, W); got shape {list(mask)}.", role="mask")
+        if mask[1] % s or mask[2] % s:
+            raise InputProblem(
+                f"mask frames are {mask[1]}x{mask[2]}, not divisible by spatial_factor {s}.",
+                role="mask",
+            )
+        if len(meas) == 2:
+            meas = (1, *meas)
+        expected = (mask[1] // s, mask[2] // s)
+        if len(meas) != 3 or meas[1:] != expected:
+            raise InputProblem(
+                f"measurements must be (K, {expected[0]}, {expected[1]}): the mask's "
+                f"{mask[1]}x{mask[2]} divided by spatial_factor {s}; got shape "
+                f"{list(shapes['measurements'])}.",
+                role="measurements",
+            )
+        result = (meas[0] * mask[0], mask[1], mask[2])
+        truth = shapes.get("ground_truth")
+        if truth is not None and tuple(truth) != result:
+            raise InputProblem(
+                f"ground_truth has shape {list(truth)} but the result will be {list(result)} "
+                "(K*T, H, W).",
+                role="ground_truth",
+            )
+        return result
+
+
+SensingModel = Annotated[
+    CodedExposureModel | FlexibleVoxelsModel | P2C2Model, Field(discriminator="system")
+]
 SYSTEMS: dict[str, type[_Strict]] = {
     "coded_exposure": CodedExposureModel,
     "flexible_voxels": FlexibleVoxelsModel,
+    "p2c2": P2C2Model,
 }
 
 

@@ -2,5 +2,11 @@
 
 from scenes.coded_exposure import moving_scene, simulate_coded_exposure
 from scenes.flexible_voxels import simulate_flexible_voxels
+from scenes.p2c2 import simulate_p2c2
 
-__all__ = ["moving_scene", "simulate_coded_exposure", "simulate_flexible_voxels"]
+__all__ = [
+    "moving_scene",
+    "simulate_coded_exposure",
+    "simulate_flexible_voxels",
+    "simulate_p2c2",
+]

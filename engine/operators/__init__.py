@@ -1,4 +1,4 @@
-from engine.operators import flexible_voxels, transforms
+from engine.operators import flexible_voxels, p2c2, transforms
 from engine.operators.base import (
     OPERATOR_REGISTRY,
     Composed,
@@ -32,6 +32,7 @@ __all__ = [
     "Wavelet",
     "daubechies_lowpass",
     "flexible_voxels",
+    "p2c2",
     "power_iteration",
     "register_operator",
     "stack",

@@ -13,7 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.flow import warp
 from engine.operators.coded_exposure import CodedExposure
+from engine.operators.p2c2 import P2C2
 from engine.operators.transforms import DCT, Wavelet
 from engine.priors.base import L1
 from engine.priors.total_variation import TotalVariation
@@ -25,14 +27,30 @@ def _iterate(state):
     return state[0]
 
 
-DENOISERS = ("tv_per_frame", "tv_3d", "dct_3d", "wavelet_3d")
+DENOISERS = ("tv_per_frame", "tv_per_frame_motion", "tv_3d", "dct_3d", "wavelet_3d")
 
 
-def _denoise(name: str, inner: int, x: jax.Array, weight: jax.Array, frames: int) -> jax.Array:
+def motion_average(frames: jax.Array, motion) -> jax.Array:
+    """Average each frame with its neighbours carried along the flow where the flow is trusted:
+    a brightness-constancy step. motion = (u, v, ok_fw, ub, vb, ok_bw) for the N - 1 pairs."""
+    u, v, ok_fw, ub, vb, ok_bw = motion
+    nxt = jax.vmap(warp)(frames[1:], u, v) * ok_fw  # frame n+1 seen from frame n
+    prv = jax.vmap(warp)(frames[:-1], ub, vb) * ok_bw  # frame n-1 seen from frame n
+    total = frames.at[:-1].add(nxt).at[1:].add(prv)
+    count = jnp.ones_like(frames).at[:-1].add(ok_fw).at[1:].add(ok_bw)
+    return total / count
+
+
+def _denoise(
+    name: str, inner: int, x: jax.Array, weight: jax.Array, frames: int, extra
+) -> jax.Array:
     """The plug-in denoiser; 3-D priors act on each snapshot's (T, H, W) block."""
     if name == "tv_per_frame":
         return tv_denoise_per_frame(x, weight, inner)
-    block = x.reshape(-1, frames, *x.shape[1:])
+    if name == "tv_per_frame_motion":
+        flat = tv_denoise_per_frame(x, weight, inner).reshape(-1, *x.shape[-2:])
+        return motion_average(flat, extra).reshape(x.shape)
+    block = x.reshape(-1, frames, *x.shape[-2:])
     if name == "tv_3d":
         out = TotalVariation(weight, ndim=3, iterations=inner).prox(block, 1.0)
     elif name == "dct_3d":
@@ -47,8 +65,19 @@ def _denoise(name: str, inner: int, x: jax.Array, weight: jax.Array, frames: int
     return out.reshape(x.shape)
 
 
+def _operator(kind: tuple, mask: jax.Array, snapshots: int):
+    if kind[0] == "p2c2":
+        return P2C2(mask, snapshots=snapshots, factor=kind[1])
+    return CodedExposure(mask, snapshots=snapshots)
+
+
+def gram_diagonal(op) -> jax.Array:
+    """diag(A A^T) for the operators whose A A^T is diagonal (coded exposure, P2C2)."""
+    return op.forward(op.adjoint(jnp.ones(op.out_shape, op.dtype)))
+
+
 @functools.cache
-def _gap_step(accelerate: bool, denoiser: str | None, inner: int):
+def _gap_step(accelerate: bool, denoiser: str | None, inner: int, kind: tuple):
     """One GAP iteration then the denoiser (None: no denoiser, weight 0).
 
     It reports the relative residual ||y - A x|| / ||y|| of the iterate it starts from.
@@ -56,8 +85,8 @@ def _gap_step(accelerate: bool, denoiser: str | None, inner: int):
 
     def step(state, data):
         x, y1 = state
-        mask, y, gram, weight, y_norm = data
-        op = CodedExposure(mask, snapshots=y.shape[0])
+        mask, y, gram, weight, y_norm, extra = data
+        op = _operator(kind, mask, y.shape[0])
         yb = op.forward(x)
         residual = y - yb
         if accelerate:
@@ -66,7 +95,7 @@ def _gap_step(accelerate: bool, denoiser: str | None, inner: int):
         else:
             x = x + op.adjoint(residual / gram)
         if denoiser is not None:
-            x = _denoise(denoiser, inner, x, weight, mask.shape[0])
+            x = _denoise(denoiser, inner, x, weight, mask.shape[0], extra)
         return (x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
@@ -83,23 +112,28 @@ def gap_denoise(
     tol: float | None = None,
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
+    kind: tuple = ("coded_exposure",),
+    extra=(),
+    x0=None,
 ) -> tuple[jax.Array, Trace]:
-    """GAP with a plug-in denoiser from DENOISERS (`inner`: its inner iterations)."""
+    """GAP with a plug-in denoiser from DENOISERS (`inner`: its inner iterations), for an
+    operator `kind` whose A A^T is diagonal: ("coded_exposure",) or ("p2c2", s). `extra` is
+    data the denoiser needs (the flow for tv_per_frame_motion)."""
     if denoiser not in DENOISERS:
         raise ValueError(f"unknown GAP denoiser {denoiser!r}; known: {', '.join(DENOISERS)}")
-    op = CodedExposure(mask, snapshots=y.shape[0])
-    gram = op.gram_diagonal()
+    op = _operator(kind, mask, y.shape[0])
+    gram = gram_diagonal(op)
     # Pixels no sub-frame ever sees carry no data; dividing by 1 leaves them to the prior.
     gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
-    step = _gap_step(accelerate, denoiser if weight > 0 else None, inner)
+    step = _gap_step(accelerate, denoiser if weight > 0 else None, inner, kind)
     y_norm = jnp.linalg.norm(y)
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
-    data = (op.mask, y, gram, jnp.asarray(weight if weight > 0 else 1.0, y.dtype), y_norm)
+    data = (op.mask, y, gram, jnp.asarray(weight if weight > 0 else 1.0, y.dtype), y_norm, extra)
     (x, _), trace = run_iterations(
         "gap_accelerated" if accelerate else "gap",
         step,
         _iterate,
-        (op.adjoint(y), jnp.zeros_like(y)),
+        (op.adjoint(y) if x0 is None else jnp.asarray(x0, y.dtype), jnp.zeros_like(y)),
         data,
         max_iter=max_iter,
         tol=tol,

@@ -17,9 +17,11 @@ from engine.solvers.proximal_gradient import fista
 from engine.solvers.splitting import admm, pdhg
 
 
-def _stage(solver: str, op, y, weight: float, iterations: int, tol: float, x0):
+def _stage(solver: str, op, y, weight: float, iterations: int, tol: float, x0, transform=None):
     if solver == "fista":
-        return fista(op, y, L1(weight), max_iter=iterations, tol=tol, x0=x0)
+        return fista(op, y, L1(weight, transform), max_iter=iterations, tol=tol, x0=x0)
+    if transform is not None:
+        raise ValueError("a sparsifying transform is supported with solver 'fista' only")
     if solver == "admm":
         return admm(op, y, L1(weight), max_iter=iterations, tol=tol, x0=x0)
     if solver == "pdhg":
@@ -36,18 +38,24 @@ def l1_continuation(
     tol: float = 1e-7,
     debias_result: bool = True,
     solver: str = "fista",
+    transform: LinearOperator | None = None,
+    x0=None,
+    final_ratio: float = 1e-6,
 ) -> tuple[jnp.ndarray, Trace]:
+    """Continuation from half of max|A^T y| (in the transform) down to final_weight, or to
+    final_ratio of the start when none is given."""
     y = jnp.asarray(y, op.dtype)
-    start = 0.5 * float(jnp.max(jnp.abs(op.adjoint(y))))
-    final = start * 1e-6 if final_weight is None else final_weight
+    aty = op.adjoint(y)
+    start = 0.5 * float(jnp.max(jnp.abs(aty if transform is None else transform.forward(aty))))
+    final = start * final_ratio if final_weight is None else final_weight
     if start > 0:
         weights = [start * (final / start) ** (s / (stages - 1)) for s in range(stages)]
     else:
         weights = [0.0]
-    x = None
+    x = x0
     total = Trace(solver=f"{solver}_l1_continuation")
     for weight in weights:
-        x, trace = _stage(solver, op, y, weight, iterations_per_stage, tol, x)
+        x, trace = _stage(solver, op, y, weight, iterations_per_stage, tol, x, transform)
         total.iterations += trace.iterations
         total.residual_history += trace.residual_history
         total.objective_history += trace.objective_history

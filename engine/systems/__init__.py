@@ -1,11 +1,12 @@
 """One module per sensing system: descriptor + arrays -> plan -> solve."""
 
-from engine.systems import coded_exposure, flexible_voxels
+from engine.systems import coded_exposure, flexible_voxels, p2c2
 from engine.systems.common import SystemOutcome
 
 SOLVE = {
     "coded_exposure": coded_exposure.solve,
     "flexible_voxels": flexible_voxels.solve,
+    "p2c2": p2c2.solve,
 }
 
 __all__ = ["SOLVE", "SystemOutcome"]

@@ -65,7 +65,7 @@ CASES = {
     "unknown system": (
         {"spec": json.dumps({"model": {"system": "holography"}})},
         [GOOD_MEAS, GOOD_MASK],
-        "unknown system 'holography'; known systems: coded_exposure, flexible_voxels.",
+        "unknown system 'holography'; known systems: coded_exposure, flexible_voxels, p2c2.",
         None,
     ),
     "unreadable part": (

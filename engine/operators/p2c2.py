@@ -1,0 +1,78 @@
+"""P2C2: coded exposure at full resolution, then s x s binning by the sensor, and the
+brightness-constancy operator that ties neighbouring frames along a flow field."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.ndimage import map_coordinates
+
+from engine.operators.base import LinearOperator, register_operator
+
+
+class P2C2(LinearOperator):
+    """x (K, T, H, W) -> y (K, H/s, W/s): y_k = bin_s(sum_t mask_t x_{k,t})."""
+
+    def __init__(self, mask, snapshots: int, factor: int) -> None:
+        self.mask = jnp.asarray(mask)
+        t, h, w = self.mask.shape
+        self.factor = factor
+        self.dtype = np.dtype(self.mask.dtype)
+        self.in_shape = (snapshots, t, h, w)
+        self.out_shape = (snapshots, h // factor, w // factor)
+
+    def forward(self, x):
+        coded = x[:, 0] * self.mask[0]
+        for t in range(1, self.mask.shape[0]):
+            coded = coded + x[:, t] * self.mask[t]
+        k, h, w = coded.shape
+        s = self.factor
+        return coded.reshape(k, h // s, s, w // s, s).sum(axis=(2, 4))
+
+    def adjoint(self, y):
+        s = self.factor
+        up = jnp.repeat(jnp.repeat(y, s, axis=1), s, axis=2)
+        return up[:, None] * self.mask[None]
+
+
+class BrightnessConstancy(LinearOperator):
+    """x (K, T, H, W) as one sequence of N = K*T frames -> (N-1, H, W):
+    r_n = valid_n * (x_{n+1} sampled at p + flow_n(p) - x_n(p)). Adjoint by JAX's transpose."""
+
+    def __init__(self, shape, u, v, valid) -> None:
+        self.in_shape = tuple(shape)
+        n = shape[0] * shape[1]
+        h, w = shape[2], shape[3]
+        self.out_shape = (n - 1, h, w)
+        self.u, self.v, self.valid = jnp.asarray(u), jnp.asarray(v), jnp.asarray(valid)
+        self.dtype = np.dtype(self.u.dtype)
+        rows, cols = jnp.meshgrid(jnp.arange(h), jnp.arange(w), indexing="ij")
+        self.coords = (rows[None] + self.v, cols[None] + self.u)
+        self._transpose = jax.linear_transpose(self.forward, jnp.zeros(self.in_shape, self.dtype))
+
+    def forward(self, x):
+        frames = x.reshape(-1, *x.shape[2:])
+
+        def sample(frame, r, c):
+            return map_coordinates(frame, [r, c], order=1, mode="nearest")
+
+        warped = jax.vmap(sample)(frames[1:], *self.coords)
+        return self.valid * (warped - frames[:-1])
+
+    def adjoint(self, y):
+        return self._transpose(y)[0]
+
+
+@register_operator("p2c2")
+def _sample_p2c2(rng, dtype):
+    return P2C2(rng.random((3, 4, 6)).astype(dtype), snapshots=2, factor=2)
+
+
+@register_operator("brightness_constancy")
+def _sample_bc(rng, dtype):
+    shape = (1, 3, 5, 6)
+    u = rng.uniform(-1, 1, (2, 5, 6)).astype(dtype)
+    v = rng.uniform(-1, 1, (2, 5, 6)).astype(dtype)
+    valid = (rng.random((2, 5, 6)) > 0.2).astype(dtype)
+    return BrightnessConstancy(shape, u, v, valid)

@@ -1,0 +1,123 @@
+"""p2c2 (Reddy et al.): coded exposure seen by a sensor s times coarser.
+
+A A^T is diagonal here too (each low-resolution pixel sums its own s x s block), so GAP's exact
+projection applies. Recovery:
+1. GAP with per-frame TV. The seed starts from wavelet/DCT sparsity; measured on the simulated
+   scene, L1 in a 3-D DCT or Haar basis (FISTA, continuation) gave 20.0 dB, no better than
+   upsampling the coarse frames (20.1), while GAP-TV gives 22.3, so TV starts the loop.
+2. Optical flow on that video, forward and backward, keeping only pixels where the two cancel
+   (occlusions fail the check).
+3. GAP again from there, its denoiser now TV followed by brightness constancy: each frame is
+   averaged with its neighbours carried along the trusted flow. Steps 2-3 repeat
+   `flow_iterations` times.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from api_schemas import JobSpec
+from engine.flow import flow, warp
+from engine.operators.p2c2 import P2C2
+from engine.solvers.driver import ProgressCallback, Trace
+from engine.solvers.gap import gap_denoise
+from engine.systems.common import SystemOutcome, data_scale
+
+CONSISTENCY_PX = 0.5  # forward + backward flow must cancel to within this to be trusted
+TV_WEIGHT, TV_INNER, GAP_ITERATIONS = 0.3, 5, 40
+
+
+def consistent_flow(frames: jnp.ndarray):
+    """(u, v, ok_fw, ub, vb, ok_bw) between consecutive frames, with the consistency masks."""
+    u, v = jax.vmap(flow)(frames[:-1], frames[1:])
+    ub, vb = jax.vmap(flow)(frames[1:], frames[:-1])
+    fw_miss = jnp.hypot(u + jax.vmap(warp)(ub, u, v), v + jax.vmap(warp)(vb, u, v))
+    bw_miss = jnp.hypot(ub + jax.vmap(warp)(u, ub, vb), vb + jax.vmap(warp)(v, ub, vb))
+    ok_fw = (fw_miss < CONSISTENCY_PX).astype(frames.dtype)
+    ok_bw = (bw_miss < CONSISTENCY_PX).astype(frames.dtype)
+    return u, v, ok_fw, ub, vb, ok_bw
+
+
+def _merge(total: Trace, trace: Trace) -> None:
+    total.iterations += trace.iterations
+    total.compile_s += trace.compile_s
+    total.solve_s += trace.solve_s
+    total.residual_history += trace.residual_history
+
+
+def solve(
+    spec: JobSpec,
+    arrays: dict[str, np.ndarray],
+    dtype: np.dtype,
+    progress: ProgressCallback | None = None,
+) -> SystemOutcome:
+    model_spec, recon = spec.model, spec.recon
+    s = model_spec.spatial_factor
+    mask = arrays["mask"].astype(dtype)
+    meas = arrays["measurements"].astype(dtype)
+    if meas.ndim == 2:
+        meas = meas[None]
+    k = meas.shape[0]
+    t, h, w = mask.shape
+    op = P2C2(jnp.asarray(mask), snapshots=k, factor=s)
+
+    code_sum = np.asarray(op.forward(jnp.ones(op.in_shape, dtype)))  # per low-res pixel
+    observed = code_sum > 0
+    level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
+    scale, scale_reason = data_scale(recon.data_scale, level, observed)
+    y = jnp.asarray(meas / np.asarray(scale, dtype))
+    weight = TV_WEIGHT if recon.weight is None else recon.weight
+    iterations = recon.max_iter or GAP_ITERATIONS
+    kind = ("p2c2", s)
+
+    total = Trace(solver="p2c2_gap_tv_then_flow")
+    x, trace = gap_denoise(op.mask, y, "tv_per_frame", weight, TV_INNER, iterations, kind=kind)
+    _merge(total, trace)
+    rounds = []
+    for round_index in range(model_spec.flow_iterations):
+        if progress is not None:
+            progress((round_index + 1) / (model_spec.flow_iterations + 1))
+        motion = consistent_flow(x.reshape(k * t, h, w))
+        x, trace = gap_denoise(
+            op.mask,
+            y,
+            "tv_per_frame_motion",
+            weight,
+            TV_INNER,
+            iterations,
+            kind=kind,
+            extra=motion,
+            x0=x,
+        )
+        _merge(total, trace)
+        rounds.append(
+            {"trusted_flow_fraction": float((jnp.mean(motion[2]) + jnp.mean(motion[5])) / 2)}
+        )
+    total.stop_reason = (
+        f"GAP-TV, then {model_spec.flow_iterations} flow-constrained GAP runs "
+        f"of {iterations} iterations"
+    )
+    if progress is not None:
+        progress(1.0)
+    y_norm = float(jnp.linalg.norm(y))
+    r_norm = float(jnp.linalg.norm(op.forward(x) - y))
+    model = {
+        "system": "p2c2",
+        "spatial_factor": s,
+        "snapshots": k,
+        "frames_per_snapshot": t,
+        "prior": "tv_per_frame, then tv_per_frame + brightness constancy along the flow",
+        "prior_reason": "GAP-TV starts the loop: DCT/Haar sparsity measured no better than "
+        "upsampling on the simulated scene",
+        "weight": float(weight),
+        "flow": f"pyramidal Horn-Schunck, forward/backward consistency < {CONSISTENCY_PX} px",
+        "flow_rounds": rounds,
+        "data_scale": scale,
+        "data_scale_reason": scale_reason,
+    }
+    x_out = np.asarray(x).reshape(k * t, h, w) * np.asarray(scale, dtype)
+    return SystemOutcome(
+        x=x_out, trace=total, residual=r_norm / y_norm if y_norm else r_norm, model=model
+    )
