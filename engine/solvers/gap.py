@@ -27,7 +27,14 @@ def _iterate(state):
     return state[0]
 
 
-DENOISERS = ("tv_per_frame", "tv_per_frame_motion", "tv_3d", "dct_3d", "wavelet_3d")
+DENOISERS = (
+    "tv_per_frame",
+    "tv_per_frame_static",
+    "tv_per_frame_motion",
+    "tv_3d",
+    "dct_3d",
+    "wavelet_3d",
+)
 
 
 def motion_average(frames: jax.Array, motion) -> jax.Array:
@@ -47,6 +54,13 @@ def _denoise(
     """The plug-in denoiser; 3-D priors act on each snapshot's (T, H, W) block."""
     if name == "tv_per_frame":
         return tv_denoise_per_frame(x, weight, inner)
+    if name == "tv_per_frame_static":
+        # static pixels (extra = (static (H, W) bool, value (H, W))) are modelled once: pinned
+        # Pinned before the TV too: GAP's projection moves them off their value (their residual
+        # is always zero, so the accelerated y1 stops tracking y there), and TV must not see that.
+        static, value = extra
+        x = jnp.where(static, value, x)
+        return jnp.where(static, value, tv_denoise_per_frame(x, weight, inner))
     if name == "tv_per_frame_motion":
         flat = tv_denoise_per_frame(x, weight, inner).reshape(-1, *x.shape[-2:])
         return motion_average(flat, extra).reshape(x.shape)

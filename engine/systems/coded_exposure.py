@@ -39,11 +39,56 @@ GAP_PRIORS = {
 }
 
 
-def _gap(spec: JobSpec, op, y, progress) -> tuple[jnp.ndarray, Trace, dict]:
+STATIC_TOLERANCE = 0.01  # of full scale: snapshots agreeing this well on a pixel = static
+STATIC_RADIUS = 2
+
+
+def static_pixels(y: jnp.ndarray, code_sum: np.ndarray, sigma: float | None):
+    """Pixels whose coded values are explained by one constant over all K*T sub-frames.
+
+    With the same mask in every snapshot, a static pixel's y_k / sum_t mask_t is the same for
+    every k. Needs K >= 2: one snapshot is always explained by a constant, so nothing is called
+    static then. Returns (static (H, W), value (H, W), tolerance)."""
+    level = np.asarray(y) / np.where(code_sum > 0, code_sum, 1.0)[None]
+    tolerance = STATIC_TOLERANCE
+    if sigma:
+        tolerance = max(tolerance, 3.0 * sigma / float(np.min(code_sum[code_sum > 0])))
+    if y.shape[0] < 2:
+        return np.zeros(code_sum.shape, bool), level[0], tolerance
+    spread = level.max(axis=0) - level.min(axis=0)
+    agree = (spread <= tolerance) & (code_sum > 0)
+    # A moving pixel's sums can agree by chance; static regions are contiguous, so a pixel is
+    # static only if its whole 5x5 neighbourhood agrees (this removed every false static pixel
+    # on the simulated scene, which the bare test called static at 3.5% of the frame).
+    from scipy.ndimage import binary_erosion
+
+    static = binary_erosion(agree, np.ones((2 * STATIC_RADIUS + 1,) * 2, bool))
+    return static, level.mean(axis=0), tolerance
+
+
+def _gap(spec: JobSpec, op, y, progress, sigma=None) -> tuple[jnp.ndarray, Trace, dict]:
     recon = spec.recon
     prior = "tv" if recon.prior == "auto" else recon.prior
     denoiser, default_weight, inner, origin = GAP_PRIORS[prior]
     weight = default_weight if recon.weight is None else recon.weight
+    extra, static_report = (), {}
+    if recon.prior == "auto":
+        code_sum = np.asarray(jnp.sum(op.mask, axis=0))
+        static, value, tolerance = static_pixels(y, code_sum, sigma)
+        fraction = float(np.mean(static))
+        if y.shape[0] >= 2:
+            static_reason = (
+                f"auto: pixels whose y_k / sum_t mask_t agree across all {y.shape[0]} "
+                f"snapshots to within {tolerance:.3g} of full scale, over a whole "
+                f"{2 * STATIC_RADIUS + 1}x{2 * STATIC_RADIUS + 1} neighbourhood, are one "
+                "constant over every sub-frame, fixed at it and not re-estimated per frame"
+            )
+        else:
+            static_reason = "auto: one snapshot cannot tell static pixels apart"
+        static_report = {"static_fraction": fraction, "static_reason": static_reason}
+        if fraction > 0:
+            denoiser = "tv_per_frame_static"
+            extra = (jnp.asarray(static), jnp.asarray(value, y.dtype))
     x, trace = gap_denoise(
         op.mask,
         y,
@@ -55,6 +100,7 @@ def _gap(spec: JobSpec, op, y, progress) -> tuple[jnp.ndarray, Trace, dict]:
         tol=recon.tol,
         time_budget_s=recon.time_budget_s,
         progress=progress,
+        extra=extra,
     )
     if recon.prior == "auto":
         prior_reason = (
@@ -82,6 +128,7 @@ def _gap(spec: JobSpec, op, y, progress) -> tuple[jnp.ndarray, Trace, dict]:
         "weight": float(weight),
         "weight_reason": weight_reason,
         "denoiser_inner_iterations": inner,
+        **static_report,
     }
     return x, trace, model
 
@@ -176,7 +223,7 @@ def solve(
     if use_pdhg:
         x, trace, chosen = _pdhg(spec, op, y, sigma, progress)
     else:
-        x, trace, chosen = _gap(spec, op, y, progress)
+        x, trace, chosen = _gap(spec, op, y, progress, sigma)
 
     y_norm = float(jnp.linalg.norm(y))
     r_norm = float(jnp.linalg.norm(op.forward(x) - y))

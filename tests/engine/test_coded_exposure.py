@@ -189,3 +189,29 @@ def test_every_prior_beats_the_back_projection(capture, prior: str) -> None:
     assert result.report.model["prior"] == prior
     # measured on this scene: tv_3d 24.4, dct_3d 23.9, wavelet_3d 21.0 dB; back-projection 19.2
     assert result.report.metrics.psnr > naive_psnr + 1.0
+
+
+def test_auto_models_static_pixels_once() -> None:
+    capture = simulate_coded_exposure(
+        snapshots=2, frames_per_snapshot=8, height=64, width=64, seed=0
+    )
+    auto = engine.reconstruct(_spec(data_scale=255.0), capture)
+    plain = engine.reconstruct(_spec(data_scale=255.0, prior="tv"), capture)
+    truth = capture["ground_truth"]
+    truly_static = np.ptp(truth, axis=0) == 0
+    fraction = auto.report.model["static_fraction"]
+    assert 0.3 < fraction <= truly_static.mean()  # measured 0.55 of 0.76 truly static
+    assert "not re-estimated per frame" in auto.report.model["static_reason"]
+    # static pixels come out as one constant over every frame, the true one
+    constant = np.ptp(auto.array, axis=0) == 0
+    assert constant.mean() >= fraction
+    np.testing.assert_allclose(auto.array[:, constant], truth[:, constant], atol=1e-3)
+    assert auto.report.metrics.psnr >= plain.report.metrics.psnr  # measured +0.05 dB
+    assert "static_fraction" not in plain.report.model
+
+
+def test_one_snapshot_has_no_static_pixels(capture) -> None:
+    single = {"measurements": capture["measurements"][:1], "mask": capture["mask"]}
+    result = engine.reconstruct(SPEC, single)
+    assert result.report.model["static_fraction"] == 0.0
+    assert "cannot tell" in result.report.model["static_reason"]
