@@ -23,6 +23,18 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+def _check_truth(shapes: dict[str, Shape], result: Shape, layout: str) -> Shape:
+    """ground_truth, when given, must have the result's shape."""
+    truth = shapes.get("ground_truth")
+    if truth is not None and tuple(truth) != result:
+        raise InputProblem(
+            f"ground_truth has shape {list(truth)} but the result will be {list(result)} "
+            f"{layout}; give the video the measurements were made from.",
+            role="ground_truth",
+        )
+    return result
+
+
 class CodedExposureModel(_Strict):
     """Pixel-wise coded exposure (Hitomi et al.; CACTI): y_k = sum_t mask_t * x_{kT+t}."""
 
@@ -56,14 +68,7 @@ class CodedExposureModel(_Strict):
                 role="measurements",
             )
         result = (meas[0] * mask[0], mask[1], mask[2])
-        truth = shapes.get("ground_truth")
-        if truth is not None and tuple(truth) != result:
-            raise InputProblem(
-                f"ground_truth has shape {list(truth)} but the result will be {list(result)} "
-                "(K*T, H, W); give the video the measurements were made from.",
-                role="ground_truth",
-            )
-        return result
+        return _check_truth(shapes, result, "(K*T, H, W)")
 
 
 class FlexibleVoxelsModel(_Strict):
@@ -120,14 +125,7 @@ class FlexibleVoxelsModel(_Strict):
                 role="measurements",
             )
         result = (meas[0] * b * b, meas[1], meas[2])
-        truth = shapes.get("ground_truth")
-        if truth is not None and tuple(truth) != result:
-            raise InputProblem(
-                f"ground_truth has shape {list(truth)} but the result will be {list(result)} "
-                "(F*b*b, H, W).",
-                role="ground_truth",
-            )
-        return result
+        return _check_truth(shapes, result, "(F*b*b, H, W)")
 
 
 class P2C2Model(_Strict):
@@ -163,14 +161,7 @@ class P2C2Model(_Strict):
                 role="measurements",
             )
         result = (meas[0] * mask[0], mask[1], mask[2])
-        truth = shapes.get("ground_truth")
-        if truth is not None and tuple(truth) != result:
-            raise InputProblem(
-                f"ground_truth has shape {list(truth)} but the result will be {list(result)} "
-                "(K*T, H, W).",
-                role="ground_truth",
-            )
-        return result
+        return _check_truth(shapes, result, "(K*T, H, W)")
 
 
 SensingModel = Annotated[
