@@ -15,6 +15,11 @@ class SolverReport(BaseModel):
     residual_history: list[float] = Field(
         default_factory=list, description="||y - A x|| / ||y|| entering each iteration"
     )
+    objective_history: list[float] = Field(
+        default_factory=list,
+        description="the objective after each iteration, where the solver "
+        "minimises one (empty for GAP, whose denoiser is a plug-in)",
+    )
 
 
 class Metrics(BaseModel):

@@ -67,6 +67,7 @@ def reconstruct(
             stop_reason=trace.stop_reason,
             step_size=trace.step_size,
             residual_history=trace.residual_history,
+            objective_history=trace.objective_history,
         ),
         residual=outcome.residual,
         timings_s={

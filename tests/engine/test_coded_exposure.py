@@ -150,6 +150,8 @@ def test_noise_level_given_picks_pdhg_with_the_discrepancy_weight() -> None:
     model = result.report.model
     assert model["solver"] == "pdhg"
     assert "discrepancy principle" in model["weight_reason"]
+    history = result.report.solver.objective_history
+    assert history and all(np.isfinite(history))  # PDHG minimises an objective: it is reported
     # the data are fitted to the noise, not beyond: ||Ax - y|| ~ sigma sqrt(m)
     target = sigma * np.sqrt(32 * 32)
     fit = result.report.residual * np.linalg.norm(capture["measurements"])
