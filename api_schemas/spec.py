@@ -175,7 +175,7 @@ SYSTEMS: dict[str, type[_Strict]] = {
 
 
 class ReconOptions(_Strict):
-    prior: Literal["auto", "tv", "tv_3d", "dct_3d", "wavelet_3d"] = "auto"
+    prior: Literal["auto", "tv", "tv_motion", "tv_3d", "dct_3d", "wavelet_3d"] = "auto"
     solver: Literal["auto", "gap", "pdhg"] = "auto"
     max_iter: Annotated[int, Field(ge=1, le=100_000)] | None = None
     tol: Annotated[float, Field(gt=0)] | None = None

@@ -14,6 +14,7 @@ from bench.sci_data import PUBLISHED_GAPTV, SCENES, load_scene, protocol_metrics
 
 RECIPES = {
     "gap + tv per frame (published GAP-TV)": {"prior": "tv"},
+    "gap + tv, then 2 motion-compensated rounds": {"prior": "tv_motion"},
     "gap + tv 3-D": {"prior": "tv_3d"},
     "gap + dct 3-D": {"prior": "dct_3d"},
     "gap + wavelet 3-D (db2)": {"prior": "wavelet_3d"},

@@ -93,3 +93,17 @@ def flow(
         for _ in range(warps):
             u, v = _horn_schunck_level(a, b, u, v, alpha, iterations)
     return u, v
+
+
+CONSISTENCY_PX = 0.5  # forward + backward flow must cancel to within this to be trusted
+
+
+def consistent_flow(frames: jnp.ndarray):
+    """(u, v, ok_fw, ub, vb, ok_bw) between consecutive frames, with the consistency masks."""
+    u, v = jax.vmap(flow)(frames[:-1], frames[1:])
+    ub, vb = jax.vmap(flow)(frames[1:], frames[:-1])
+    fw_miss = jnp.hypot(u + jax.vmap(warp)(ub, u, v), v + jax.vmap(warp)(vb, u, v))
+    bw_miss = jnp.hypot(ub + jax.vmap(warp)(u, ub, vb), vb + jax.vmap(warp)(v, ub, vb))
+    ok_fw = (fw_miss < CONSISTENCY_PX).astype(frames.dtype)
+    ok_bw = (bw_miss < CONSISTENCY_PX).astype(frames.dtype)
+    return u, v, ok_fw, ub, vb, ok_bw

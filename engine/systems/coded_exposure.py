@@ -16,6 +16,7 @@ import numpy as np
 
 from api_schemas import InputProblem, JobSpec
 from engine.auto import discrepancy_weight
+from engine.flow import consistent_flow
 from engine.operators import CodedExposure
 from engine.solvers import gap_denoise, pdhg
 from engine.solvers.driver import ProgressCallback, Trace
@@ -36,7 +37,9 @@ GAP_PRIORS = {
     "tv_3d": ("tv_3d", 0.3, 10, _SWEPT),
     "dct_3d": ("dct_3d", 0.08, 1, _SWEPT),
     "wavelet_3d": ("wavelet_3d", 0.15, 1, _SWEPT),
+    "tv_motion": ("tv_per_frame", TV_WEIGHT, TV_INNER_ITERATIONS, "published GAP-TV weight"),
 }
+MOTION_ROUNDS = 2  # flow rounds of the tv_motion prior; neither it nor the weight was tuned
 
 
 STATIC_TOLERANCE = 0.01  # of full scale: snapshots agreeing this well on a pixel = static
@@ -102,6 +105,9 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None) -> tuple[jnp.ndarray, Trace
         progress=progress,
         extra=extra,
     )
+    motion_report = {}
+    if prior == "tv_motion":
+        x, trace, motion_report = _motion_rounds(op, y, x, trace, weight, inner, recon)
     if recon.prior == "auto":
         prior_reason = (
             "auto: per-frame isotropic TV, the published GAP-TV prior (the 3-D "
@@ -129,8 +135,42 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None) -> tuple[jnp.ndarray, Trace
         "weight_reason": weight_reason,
         "denoiser_inner_iterations": inner,
         **static_report,
+        **motion_report,
     }
     return x, trace, model
+
+
+def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon):
+    """GAP-TV again from x, its denoiser now TV then averaging along forward/backward-
+    consistent flow between neighbouring frames (brightness constancy), MOTION_ROUNDS times."""
+    rounds = []
+    for _ in range(MOTION_ROUNDS):
+        motion = consistent_flow(x)
+        x, more = gap_denoise(
+            op.mask,
+            y,
+            "tv_per_frame_motion",
+            weight,
+            inner,
+            max_iter=recon.max_iter or GAP_ITERATIONS,
+            extra=motion,
+            x0=x,
+        )
+        trace.iterations += more.iterations
+        trace.compile_s += more.compile_s
+        trace.solve_s += more.solve_s
+        trace.residual_history += more.residual_history
+        rounds.append(
+            {"trusted_flow_fraction": float((jnp.mean(motion[2]) + jnp.mean(motion[5])) / 2)}
+        )
+    trace.stop_reason = f"GAP-TV, then {MOTION_ROUNDS} motion-compensated GAP-TV runs"
+    report = {
+        "flow_rounds": rounds,
+        "motion_reason": "GAP-TV, then flow between neighbouring "
+        "frames (forward/backward consistent) and GAP whose denoiser also averages each "
+        "frame with its neighbours along the trusted flow",
+    }
+    return x, trace, report
 
 
 def _pdhg(spec: JobSpec, op, y, sigma: float | None, progress) -> tuple[jnp.ndarray, Trace, dict]:

@@ -14,30 +14,17 @@ projection applies. Recovery:
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from engine.flow import flow, warp
+from engine.flow import CONSISTENCY_PX, consistent_flow
 from engine.operators.p2c2 import P2C2
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap import gap_denoise
 from engine.systems.common import SystemOutcome, data_scale
 
-CONSISTENCY_PX = 0.5  # forward + backward flow must cancel to within this to be trusted
 TV_WEIGHT, TV_INNER, GAP_ITERATIONS = 0.3, 5, 40
-
-
-def consistent_flow(frames: jnp.ndarray):
-    """(u, v, ok_fw, ub, vb, ok_bw) between consecutive frames, with the consistency masks."""
-    u, v = jax.vmap(flow)(frames[:-1], frames[1:])
-    ub, vb = jax.vmap(flow)(frames[1:], frames[:-1])
-    fw_miss = jnp.hypot(u + jax.vmap(warp)(ub, u, v), v + jax.vmap(warp)(vb, u, v))
-    bw_miss = jnp.hypot(ub + jax.vmap(warp)(u, ub, vb), vb + jax.vmap(warp)(v, ub, vb))
-    ok_fw = (fw_miss < CONSISTENCY_PX).astype(frames.dtype)
-    ok_bw = (bw_miss < CONSISTENCY_PX).astype(frames.dtype)
-    return u, v, ok_fw, ub, vb, ok_bw
 
 
 def _merge(total: Trace, trace: Trace) -> None:

@@ -217,3 +217,14 @@ def test_one_snapshot_has_no_static_pixels(capture) -> None:
     result = engine.reconstruct(SPEC, single)
     assert result.report.model["static_fraction"] == 0.0
     assert "cannot tell" in result.report.model["static_reason"]
+
+
+def test_motion_compensated_rounds_beat_plain_gap_tv() -> None:
+    capture = simulate_coded_exposure(
+        snapshots=1, frames_per_snapshot=8, height=64, width=64, seed=0
+    )
+    plain = engine.reconstruct(_spec(data_scale=255.0, prior="tv"), capture)
+    motion = engine.reconstruct(_spec(data_scale=255.0, prior="tv_motion"), capture)
+    assert len(motion.report.model["flow_rounds"]) == 2
+    assert motion.report.solver.iterations == 3 * plain.report.solver.iterations
+    assert motion.report.metrics.psnr > plain.report.metrics.psnr  # measured 26.82 vs 26.59 dB
