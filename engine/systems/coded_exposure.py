@@ -11,6 +11,9 @@ Two recipes:
 
 from __future__ import annotations
 
+import time
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -145,7 +148,9 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon):
     consistent flow between neighbouring frames (brightness constancy), MOTION_ROUNDS times."""
     rounds = []
     for _ in range(MOTION_ROUNDS):
-        motion = consistent_flow(x)
+        t0 = time.perf_counter()
+        motion = jax.block_until_ready(consistent_flow(x))
+        trace.solve_s += time.perf_counter() - t0  # the flow is part of the solve (its compile too)
         x, more = gap_denoise(
             op.mask,
             y,

@@ -14,6 +14,9 @@ projection applies. Recovery:
 
 from __future__ import annotations
 
+import time
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -66,7 +69,9 @@ def solve(
     for round_index in range(model_spec.flow_iterations):
         if progress is not None:
             progress((round_index + 1) / (model_spec.flow_iterations + 1))
-        motion = consistent_flow(x.reshape(k * t, h, w))
+        t0 = time.perf_counter()
+        motion = jax.block_until_ready(consistent_flow(x.reshape(k * t, h, w)))
+        total.solve_s += time.perf_counter() - t0  # the flow is part of the solve
         x, trace = gap_denoise(
             op.mask,
             y,
