@@ -25,3 +25,21 @@ def relative_residual(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Arr
     y_norm = jnp.linalg.norm(y)
     r = jnp.linalg.norm(op.forward(x) - y)
     return jnp.where(y_norm > 0, r / jnp.where(y_norm > 0, y_norm, 1.0), r)
+
+
+def cg_step(apply, state, tiny):
+    """One conjugate-gradient step for apply(x) = b, state (x, r, p, r.r)."""
+    x, r, p, rr = state
+    ap = apply(p)
+    alpha = rr / jnp.maximum(jnp.vdot(p, ap).real, tiny)
+    x, r = x + alpha * p, r - alpha * ap
+    rr_new = jnp.vdot(r, r).real
+    return x, r, r + (rr_new / jnp.maximum(rr, tiny)) * p, rr_new
+
+
+def cg_fixed(apply, rhs, x0, steps: int):
+    """A fixed number of warm-started CG steps (an inexact inner solve), jit-friendly."""
+    tiny = jnp.finfo(x0.dtype).tiny
+    r = rhs - apply(x0)
+    start = (x0, r, r, jnp.vdot(r, r).real)
+    return jax.lax.fori_loop(0, steps, lambda _, c: cg_step(apply, c, tiny), start)[0]

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from engine.operators.base import LinearOperator
-from engine.solvers.common import relative_residual
+from engine.solvers.common import cg_step, relative_residual
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
 
@@ -36,14 +36,8 @@ def cg_normal(
     tiny = jnp.finfo(op.dtype).tiny
 
     def step(state, data):
-        x, r, p, rr = state
-        ap = normal(p)
-        alpha = rr / jnp.maximum(jnp.vdot(p, ap).real, tiny)
-        x = x + alpha * p
-        r = r - alpha * ap
-        rr_new = jnp.vdot(r, r).real
-        p = r + (rr_new / jnp.maximum(rr, tiny)) * p
-        return (x, r, p, rr_new), relative_residual(op, x, data), jnp.sqrt(rr_new)
+        state = cg_step(normal, state, tiny)
+        return state, relative_residual(op, state[0], data), jnp.sqrt(state[3])
 
     rr0 = jnp.vdot(r, r).real
     (x, *_), trace = run_iterations(

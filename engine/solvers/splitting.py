@@ -15,7 +15,7 @@ import numpy as np
 from engine.operators.base import LinearOperator, stack
 from engine.operators.transforms import FiniteDifference
 from engine.priors.base import Prior
-from engine.solvers.common import NORM_SAFETY, data_misfit, relative_residual
+from engine.solvers.common import NORM_SAFETY, cg_fixed, data_misfit, relative_residual
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
 
@@ -38,23 +38,9 @@ def admm(
     y = jnp.asarray(y, op.dtype)
     rho0 = max(op.norm_squared(), float(jnp.finfo(op.dtype).tiny))
     aty = op.adjoint(y)
-    tiny = jnp.finfo(op.dtype).tiny
 
     def x_update(x, rhs, rho):
-        def normal(v):
-            return op.adjoint(op.forward(v)) + rho * v
-
-        r = rhs - normal(x)
-
-        def body(_, c):
-            x, r, p, rr = c
-            ap = normal(p)
-            alpha = rr / jnp.maximum(jnp.vdot(p, ap).real, tiny)
-            x, r = x + alpha * p, r - alpha * ap
-            rr_new = jnp.vdot(r, r).real
-            return x, r, r + (rr_new / jnp.maximum(rr, tiny)) * p, rr_new
-
-        return jax.lax.fori_loop(0, cg_steps, body, (x, r, r, jnp.vdot(r, r).real))[0]
+        return cg_fixed(lambda v: op.adjoint(op.forward(v)) + rho * v, rhs, x, cg_steps)
 
     def step(state, data):
         x, z, u, rho = state
