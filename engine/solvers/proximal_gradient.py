@@ -7,7 +7,6 @@ import jax.numpy as jnp
 
 from engine.operators.base import LinearOperator
 from engine.priors.base import Prior
-from engine.solvers._jaxopt import ProximalGradient
 from engine.solvers.common import data_misfit, lipschitz, relative_residual
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
@@ -23,6 +22,8 @@ def fista(
     x0=None,
     accelerate: bool = True,
 ) -> tuple[jnp.ndarray, Trace]:
+    from engine.solvers._jaxopt import ProximalGradient  # jaxopt (+ scipy.optimize) costs 0.5 s
+
     y = jnp.asarray(y, op.dtype)
     step_size = 1.0 / lipschitz(op)
 
