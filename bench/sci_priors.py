@@ -27,6 +27,18 @@ PUBLISHED = {  # ../shared/data/sci/README.md: PSNR per scene, seconds per snaps
 }
 
 
+def _row(recipe: str, psnrs, seconds: float) -> dict:
+    drop, runner, traffic = psnrs
+    return {
+        "recipe": recipe,
+        "drop": drop,
+        "runner": runner,
+        "traffic": traffic,
+        "mean_psnr": float(np.mean(psnrs)),
+        "s_per_snapshot": seconds,
+    }
+
+
 def main(quick: bool = False) -> int:
     import engine
 
@@ -48,28 +60,10 @@ def main(quick: bool = False) -> int:
                 out.append(result.array)
                 seconds.append(result.report.timings_s["solve"])
             psnrs.append(protocol_metrics(np.concatenate(out), scene["orig"][: 8 * len(out)])[0])
-        rows.append(
-            {
-                "recipe": recipe,
-                "drop": psnrs[0],
-                "runner": psnrs[1],
-                "traffic": psnrs[2],
-                "mean_psnr": float(np.mean(psnrs)),
-                "s_per_snapshot": float(np.mean(seconds)),
-            }
-        )
+        rows.append(_row(recipe, psnrs, float(np.mean(seconds))))
         print(rows[-1], flush=True)
     for recipe, (psnrs, secs) in PUBLISHED.items():
-        rows.append(
-            {
-                "recipe": recipe,
-                "drop": psnrs[0],
-                "runner": psnrs[1],
-                "traffic": psnrs[2],
-                "mean_psnr": float(np.mean(psnrs)),
-                "s_per_snapshot": secs,
-            }
-        )
+        rows.append(_row(recipe, psnrs, secs))
     notes = [
         "Ours: float32 on this 2-core CPU, seconds per snapshot after compile; PSNR by the "
         "benchmark protocol (../shared/data/sci/README.md). Published GAP-TV: "
