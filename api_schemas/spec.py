@@ -175,7 +175,14 @@ SYSTEMS: dict[str, type[_Strict]] = {
 
 
 class ReconOptions(_Strict):
-    prior: Literal["auto", "tv", "tv_motion", "tv_3d", "dct_3d", "wavelet_3d"] = "auto"
+    prior: Literal[
+        "auto", "tv", "tv_motion", "tv_3d", "dct_3d", "wavelet_3d", "nonlocal_lowrank"
+    ] = Field(
+        default="auto",
+        description="coded_exposure: 'auto' is the quality mode (GAP-TV, then the non-local "
+        "low-rank patch prior) unless time_budget_s is too short for it, then GAP-TV alone; "
+        "'tv' is the published GAP-TV (fast mode).",
+    )
     solver: Literal["auto", "gap", "pdhg"] = "auto"
     max_iter: Annotated[int, Field(ge=1, le=100_000)] | None = None
     tol: Annotated[float, Field(gt=0)] | None = None

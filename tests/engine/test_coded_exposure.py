@@ -20,8 +20,8 @@ def capture() -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_recovers_a_simulated_capture(capture, precision: str) -> None:
-    result = engine.reconstruct(_spec(precision=precision, data_scale=255.0), capture)
+def test_gap_tv_recovers_a_simulated_capture(capture, precision: str) -> None:
+    result = engine.reconstruct(_spec(precision=precision, data_scale=255.0, prior="tv"), capture)
     assert result.array.shape == (16, 48, 48)
     assert result.array.dtype == np.dtype(precision)
     report = result.report
@@ -33,6 +33,39 @@ def test_recovers_a_simulated_capture(capture, precision: str) -> None:
     assert report.solver.iterations == 40
     assert report.solver.stop_reason == "max_iter=40 reached"
     assert report.model["data_scale"] == 255.0
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_quality_mode_beats_gap_tv(capture, precision: str) -> None:
+    tv = engine.reconstruct(_spec(precision=precision, data_scale=255.0, prior="tv"), capture)
+    auto = engine.reconstruct(_spec(precision=precision, data_scale=255.0), capture)
+    assert auto.array.dtype == np.dtype(precision)
+    model = auto.report.model
+    assert model["quality_mode"] is True and model["prior"] == "gap_tv+nonlocal_lowrank"
+    assert "quality mode" in model["prior_reason"] and "no time budget" in model["prior_reason"]
+    assert (
+        model["nonlocal"]["rounds"] == 5 and not model["nonlocal"]["schedule_shortened_for_budget"]
+    )
+    assert auto.report.solver.iterations == 40 + 25
+    assert auto.report.residual < 0.01
+    # measured on this 48x48 scene: 27.50 against GAP-TV's 25.54 dB (both precisions)
+    assert auto.report.metrics.psnr > tv.report.metrics.psnr + 1.5
+    assert auto.report.metrics.ssim > tv.report.metrics.ssim
+
+
+def test_auto_takes_the_fast_mode_when_the_budget_is_short(capture) -> None:
+    result = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e-3), capture)
+    model = result.report.model
+    assert model["quality_mode"] is False and model["prior"] == "tv_per_frame_static"
+    assert "fast mode" in model["prior_reason"] and "1e-03" not in model["prior_reason"]
+    assert "nonlocal" not in model
+
+
+def test_a_long_budget_keeps_the_whole_quality_schedule(capture) -> None:
+    result = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e4), capture)
+    model = result.report.model
+    assert model["quality_mode"] is True and "within the 10000 s budget" in model["prior_reason"]
+    assert model["nonlocal"]["rounds"] == 5
 
 
 def test_float32_and_float64_agree(capture) -> None:
@@ -156,7 +189,7 @@ def test_noise_level_given_picks_pdhg_with_the_discrepancy_weight() -> None:
     target = sigma * np.sqrt(32 * 32)
     fit = result.report.residual * np.linalg.norm(capture["measurements"])
     assert 0.8 * target <= fit <= 1.0001 * target
-    gap = engine.reconstruct(_spec(data_scale=255.0), capture)
+    gap = engine.reconstruct(_spec(data_scale=255.0, prior="tv"), capture)  # GAP-TV
     assert np.all(result.array >= 0)
     assert result.report.metrics.psnr > gap.report.metrics.psnr - 1.0
 

@@ -1,0 +1,140 @@
+"""Non-local low-rank denoising of video blocks (the patch prior of DeSCI, Liu et al. 2019).
+
+Similar space-time patches are grouped by block matching; each group (K patches of p x p) is
+a K x p^2 matrix of low rank up to noise, so its singular values are shrunk by the weighted
+nuclear norm's closed form (WNNM, Gu et al. 2014): weights c sqrt(K) sigma^2 / (s_i + eps),
+s_i the noise-free singular value estimated as sqrt(max(lambda_i - p^2 sigma^2, 0)); the
+group's mean patch is kept out of the shrinkage. Denoised patches are put back and every pixel
+averaged over the patches that cover it.
+
+The singular vectors come from the K x K Gram matrix (K is smaller than p^2), so a group costs
+one small symmetric eigendecomposition. Block matching finds, for reference patches on a grid
+of stride `stride` in every frame, the K nearest patches (squared distance) within +-`radius`
+pixels in frames up to `frames_apart` away; its distances are computed one offset at a time
+over the whole block, so memory stays at a few images per offset.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+class NonlocalConfig(NamedTuple):
+    patch: int = 8
+    stride: int = 6
+    radius: int = 6
+    frames_apart: int = 1
+    group: int = 16
+    shrink: float = 1.0  # WNNM's c
+
+
+def patch_grid(n: int, patch: int, stride: int) -> np.ndarray:
+    """Patch origins every `stride` pixels, the last flush with the edge (so all are covered)."""
+    if n < patch:
+        raise ValueError(f"a frame side of {n} is smaller than the {patch}-pixel patch")
+    origins = list(range(0, n - patch + 1, stride))
+    if origins[-1] != n - patch:
+        origins.append(n - patch)
+    return np.asarray(origins, np.int32)
+
+
+def _offsets(config: NonlocalConfig, frames: int) -> np.ndarray:
+    r, d = config.radius, min(config.frames_apart, frames - 1)
+    return np.asarray(
+        [
+            (dt, dy, dx)
+            for dt in range(-d, d + 1)
+            for dy in range(-r, r + 1)
+            for dx in range(-r, r + 1)
+        ],
+        np.int32,
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def block_match(video: jax.Array, config: NonlocalConfig) -> jax.Array:
+    """Groups for one (T, H, W) block: (N, K, 3) integer (t, y, x) origins, the reference patch
+    first (its distance is zero), N = T * rows * columns of the reference grid."""
+    frames, height, width = video.shape
+    p, r = config.patch, config.radius
+    offsets = _offsets(config, frames)
+    if config.group > len(offsets):
+        raise ValueError(f"group of {config.group} is larger than the {len(offsets)} candidates")
+    d = int(np.max(np.abs(offsets[:, 0])))
+    gy, gx = patch_grid(height, p, config.stride), patch_grid(width, p, config.stride)
+    rows, cols = jnp.asarray(gy[:, None] + np.arange(p)), jnp.asarray(gx[:, None] + np.arange(p))
+    padded = jnp.pad(video, ((d, d), (r, r), (r, r)))
+    t0 = jnp.arange(frames)[:, None, None]
+
+    def distances(offset):
+        dt, dy, dx = offset[0], offset[1], offset[2]
+        shifted = jax.lax.dynamic_slice(padded, (d + dt, r + dy, r + dx), video.shape)
+        squared = (video - shifted) ** 2
+        across = squared[:, :, cols].sum(-1)  # (T, H, columns): sums over patch width
+        box = across[:, rows, :].sum(2)  # (T, rows, columns)
+        inside = (
+            (t0 + dt >= 0)
+            & (t0 + dt < frames)
+            & (gy[None, :, None] + dy >= 0)
+            & (gy[None, :, None] + dy <= height - p)
+            & (gx[None, None, :] + dx >= 0)
+            & (gx[None, None, :] + dx <= width - p)
+        )
+        # the reference itself ranks first even against exact copies (ties)
+        itself = (dt == 0) & (dy == 0) & (dx == 0)
+        return jnp.where(itself, -1.0, jnp.where(inside, box, jnp.inf))
+
+    dist = jax.lax.map(distances, jnp.asarray(offsets), batch_size=8)
+    _, nearest = jax.lax.top_k(-jnp.moveaxis(dist, 0, -1), config.group)  # (T, rows, cols, K)
+    chosen = jnp.asarray(offsets)[nearest]
+    origin = jnp.stack(
+        jnp.broadcast_arrays(
+            t0[..., None],
+            jnp.asarray(gy)[None, :, None, None],
+            jnp.asarray(gx)[None, None, :, None],
+        ),
+        -1,
+    )
+    return (origin + chosen).reshape(-1, config.group, 3)
+
+
+def _pixel_index(groups: jax.Array, patch: int):
+    span = jnp.arange(patch)
+    t = groups[..., 0][..., None, None]
+    y = groups[..., 1][..., None, None] + span[:, None]
+    x = groups[..., 2][..., None, None] + span[None, :]
+    return t, y, x
+
+
+@functools.partial(jax.jit, static_argnames=("patch",))
+def coverage(video: jax.Array, groups: jax.Array, patch: int) -> jax.Array:
+    """How many grouped patches cover each pixel (the aggregation's denominator)."""
+    return jnp.zeros_like(video).at[_pixel_index(groups, patch)].add(1.0)
+
+
+def lowrank_denoise(
+    video: jax.Array, groups: jax.Array, count: jax.Array, sigma: jax.Array, config: NonlocalConfig
+) -> jax.Array:
+    """One pass of group-wise weighted singular-value shrinkage over a (T, H, W) block."""
+    p = config.patch
+    index = _pixel_index(groups, p)
+    patches = video[index]  # (N, K, p, p)
+    n, k = patches.shape[:2]
+    m = patches.reshape(n, k, p * p)
+    mean = m.mean(axis=1, keepdims=True)
+    m = m - mean
+    eigenvalues, u = jnp.linalg.eigh(m @ jnp.swapaxes(m, 1, 2))
+    eigenvalues = jnp.maximum(eigenvalues, 0.0)
+    s = jnp.sqrt(eigenvalues)
+    clean = jnp.sqrt(jnp.maximum(eigenvalues - p * p * sigma**2, 0.0))
+    tiny = jnp.finfo(video.dtype).tiny
+    weights = float(config.shrink * np.sqrt(k)) * sigma**2 / (clean + jnp.finfo(video.dtype).eps)
+    gain = jnp.where(s > tiny, jnp.maximum(s - weights, 0.0) / jnp.maximum(s, tiny), 0.0)
+    shrunk = ((u * gain[:, None, :]) @ jnp.swapaxes(u, 1, 2)) @ m + mean
+    total = jnp.zeros_like(video).at[index].add(shrunk.reshape(n, k, p, p))
+    return jnp.where(count > 0, total / jnp.maximum(count, 1.0), video)

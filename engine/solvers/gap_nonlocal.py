@@ -1,0 +1,160 @@
+"""GAP with the non-local low-rank denoiser (DeSCI's prior), in rounds.
+
+Each round matches blocks on the current iterate, then runs accelerated GAP iterations whose
+denoiser shrinks those groups at a noise level falling geometrically from round to round. The
+rounds are planned from the time the first one took, so a time budget shortens the schedule
+(a faster descent of the noise level) instead of cutting it off halfway.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+from engine.solvers.gap import _operator, gram_diagonal
+
+DEFAULT_CONFIG = NonlocalConfig()
+
+
+def _blocks(x: jax.Array, frames: int) -> jax.Array:
+    return x.reshape(-1, frames, *x.shape[-2:])
+
+
+@functools.partial(jax.jit, static_argnames=("frames", "config"))
+def match_groups(x: jax.Array, frames: int, config: NonlocalConfig):
+    """Groups and coverage counts for every snapshot's (T, H, W) block, one block at a time."""
+
+    def one(block):
+        groups = block_match(block, config)
+        return groups, coverage(block, groups, config.patch)
+
+    return jax.lax.map(one, _blocks(x, frames))
+
+
+@functools.cache
+def _step(config: NonlocalConfig, kind: tuple, pinned: bool):
+    def step(state, data):
+        x, y1, k = state
+        mask, y, gram, sigmas, y_norm, groups, counts, static, value = data
+        op = _operator(kind, mask, y.shape[0])
+        yb = op.forward(x)
+        residual = y - yb
+        y1 = y1 + residual
+        x = x + op.adjoint((y1 - yb) / gram)
+        if pinned:  # static pixels: see gap._denoise, tv_per_frame_static
+            x = jnp.where(static, value, x)
+        sigma = sigmas[jnp.minimum(k, sigmas.shape[0] - 1)]
+        blocks = jax.lax.map(
+            lambda a: lowrank_denoise(a[0], a[1], a[2], sigma, config),
+            (_blocks(x, mask.shape[0]), groups, counts),
+        )
+        x = blocks.reshape(x.shape)
+        if pinned:
+            x = jnp.where(static, value, x)
+        return (x, y1, k + 1), jnp.linalg.norm(residual) / y_norm, jnp.nan
+
+    return step
+
+
+def _iterate(state):
+    return state[0]
+
+
+def gap_nonlocal_lowrank(
+    mask: jax.Array,
+    y: jax.Array,
+    x0: jax.Array,
+    sigma_start: float,
+    sigma_end: float,
+    rounds: int,
+    iterations_per_round: int,
+    config: NonlocalConfig = DEFAULT_CONFIG,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+    kind: tuple = ("coded_exposure",),
+    static: tuple | None = None,
+) -> tuple[jax.Array, Trace]:
+    """Accelerated GAP from x0 (a GAP-TV result) with group low-rank shrinkage; the noise
+    level runs geometrically from sigma_start to sigma_end over all iterations (internal
+    [0, 1] scale). static = (mask (H, W), value (H, W)) pins pixels known to be constant."""
+    op = _operator(kind, mask, y.shape[0])
+    gram = gram_diagonal(op)
+    gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
+    y_norm = jnp.linalg.norm(y)
+    y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
+    frames = mask.shape[0]
+    pinned = static is not None
+    if static is None:
+        static = (jnp.zeros(y.shape[-2:], bool), jnp.zeros(y.shape[-2:], y.dtype))
+    step = _step(config, kind, pinned)
+
+    trace = Trace(solver="gap_accelerated_nonlocal_lowrank")
+    x, y1 = jnp.asarray(x0, y.dtype), jnp.zeros_like(y)
+    planned, done, level = rounds, 0, float(sigma_start)
+    t_start = time.perf_counter()
+    while done < planned:
+        left = planned - done
+        # this round's levels: the geometric schedule from the current level to sigma_end
+        ratio = (sigma_end / level) ** (1.0 / max(left * iterations_per_round - 1, 1))
+        sigmas = level * ratio ** np.arange(iterations_per_round)
+        t0 = time.perf_counter()
+        groups, counts = jax.block_until_ready(match_groups(x, frames, config))
+        match_s = time.perf_counter() - t0
+        data = (op.mask, y, gram, jnp.asarray(sigmas, y.dtype), y_norm, groups, counts, *static)
+        (x, y1, _), part = run_iterations(
+            trace.solver,
+            step,
+            _iterate,
+            (x, y1, jnp.asarray(0)),
+            data,
+            max_iter=iterations_per_round,
+            chunk=iterations_per_round,
+            reuse=True,
+        )
+        done += 1
+        level = float(sigmas[-1] * ratio) if left > 1 else float(sigmas[-1])
+        trace.iterations += part.iterations
+        trace.residual_history += part.residual_history
+        trace.change_history += part.change_history
+        trace.compile_s += part.compile_s
+        # the first matching compiles; count it as compile, later ones as solve time
+        if done == 1:
+            trace.compile_s += match_s
+        else:
+            trace.solve_s += match_s
+        trace.solve_s += part.solve_s
+        if progress is not None:
+            progress(done / planned)
+        if time_budget_s is not None:
+            # plan from the last round's time (the first includes compiling the matching)
+            spent = time.perf_counter() - t_start
+            per_round = max(match_s + part.solve_s, 1e-9)
+            fit = done + math.floor(max(time_budget_s - spent, 0.0) / per_round)
+            if fit < rounds:
+                trace.notes["rounds_cut_for_budget"] = True
+            planned = min(rounds, fit)
+    trace.stop_reason = (
+        f"{done} rounds of {iterations_per_round} GAP iterations, noise level "
+        f"{sigma_start:.4g} -> {level:.4g}"
+        + (
+            f" (schedule shortened to fit the {time_budget_s:g} s budget)"
+            if trace.notes.get("rounds_cut_for_budget")
+            else ""
+        )
+    )
+    trace.step_size = 1.0
+    trace.notes.update(
+        denoiser="nonlocal_lowrank",
+        rounds=done,
+        sigma_start=float(sigma_start),
+        sigma_end=level,
+        **config._asdict(),
+    )
+    return x, trace
