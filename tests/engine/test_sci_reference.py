@@ -1,5 +1,5 @@
 """The published GAP-TV number on the Drop scene, through engine.reconstruct (the bar of the
-skeleton issue: the same PSNR within 0.1 dB with the same recipe)."""
+skeleton issue: the same PSNR within 0.1 dB with the same recipe), and the quality mode."""
 
 import pytest
 
@@ -18,10 +18,23 @@ def test_drop_first_snapshot_matches_published_gaptv(precision: str) -> None:
     scene = load_scene("drop40")
     spec = {
         "model": {"system": "coded_exposure"},
-        "recon": {"data_scale": 255.0, "precision": precision},
+        "recon": {"data_scale": 255.0, "precision": precision, "prior": "tv"},
     }
     result = engine.reconstruct(spec, {"measurements": scene["meas"][0], "mask": scene["mask"]})
     psnr, ssim = protocol_metrics(result.array, scene["orig"][:8])
     published_psnr, published_ssim = PUBLISHED_GAPTV["drop40"]
     assert abs(psnr - published_psnr) < 0.1
     assert abs(ssim - published_ssim) < 0.002
+
+
+def test_drop_first_snapshot_quality_mode() -> None:
+    import engine
+
+    scene = load_scene("drop40")
+    spec = {"model": {"system": "coded_exposure"}, "recon": {"data_scale": 255.0}}
+    result = engine.reconstruct(spec, {"measurements": scene["meas"][0], "mask": scene["mask"]})
+    psnr, ssim = protocol_metrics(result.array, scene["orig"][:8])
+    assert result.report.model["quality_mode"] is True
+    # measured 41.33 dB / 0.991 (GAP-TV: 34.95 / 0.966; DeSCI, published: 43.10 / 0.992)
+    assert psnr > 40.5
+    assert ssim > 0.985
