@@ -38,6 +38,20 @@ def match_groups(x: jax.Array, frames: int, config: NonlocalConfig):
     return jax.lax.map(one, _blocks(x, frames))
 
 
+_MATCHERS: dict[tuple, object] = {}
+
+
+def _compiled_matcher(x: jax.Array, frames: int, config: NonlocalConfig):
+    """match_groups compiled for this shape, and the seconds spent compiling it now (so the
+    solve time counts the matching itself, not its compilation)."""
+    key = (x.shape, x.dtype, frames, config)
+    if key in _MATCHERS:
+        return _MATCHERS[key], 0.0
+    t0 = time.perf_counter()
+    _MATCHERS[key] = match_groups.lower(x, frames, config).compile()
+    return _MATCHERS[key], time.perf_counter() - t0
+
+
 @functools.cache
 def _step(config: NonlocalConfig, kind: tuple, pinned: bool):
     def step(state, data):
@@ -104,8 +118,9 @@ def gap_nonlocal_lowrank(
         # this round's levels: the geometric schedule from the current level to sigma_end
         ratio = (sigma_end / level) ** (1.0 / max(left * iterations_per_round - 1, 1))
         sigmas = level * ratio ** np.arange(iterations_per_round)
+        matcher, compile_s = _compiled_matcher(x, frames, config)
         t0 = time.perf_counter()
-        groups, counts = jax.block_until_ready(match_groups(x, frames, config))
+        groups, counts = jax.block_until_ready(matcher(x))
         match_s = time.perf_counter() - t0
         data = (op.mask, y, gram, jnp.asarray(sigmas, y.dtype), y_norm, groups, counts, *static)
         (x, y1, _), part = run_iterations(
@@ -123,17 +138,12 @@ def gap_nonlocal_lowrank(
         trace.iterations += part.iterations
         trace.residual_history += part.residual_history
         trace.change_history += part.change_history
-        trace.compile_s += part.compile_s
-        # the first matching compiles; count it as compile, later ones as solve time
-        if done == 1:
-            trace.compile_s += match_s
-        else:
-            trace.solve_s += match_s
-        trace.solve_s += part.solve_s
+        trace.compile_s += part.compile_s + compile_s
+        trace.solve_s += part.solve_s + match_s
         if progress is not None:
             progress(done / planned)
         if time_budget_s is not None:
-            # plan from the last round's time (the first includes compiling the matching)
+            # plan from the last round's time (compilation excluded)
             spent = time.perf_counter() - t_start
             per_round = max(match_s + part.solve_s, 1e-9)
             fit = done + math.floor(max(time_budget_s - spent, 0.0) / per_round)
