@@ -98,10 +98,11 @@ def flow(
 CONSISTENCY_PX = 0.5  # forward + backward flow must cancel to within this to be trusted
 
 
-def consistent_flow(frames: jnp.ndarray):
-    """(u, v, ok_fw, ub, vb, ok_bw) between consecutive frames, with the consistency masks."""
-    u, v = jax.vmap(flow)(frames[:-1], frames[1:])
-    ub, vb = jax.vmap(flow)(frames[1:], frames[:-1])
+def consistent_flow(frames: jnp.ndarray, alpha: float = 0.05):
+    """(u, v, ok_fw, ub, vb, ok_bw) between consecutive frames, with the consistency masks;
+    alpha is `flow`'s smoothness weight."""
+    u, v = jax.vmap(lambda a, b: flow(a, b, alpha))(frames[:-1], frames[1:])
+    ub, vb = jax.vmap(lambda a, b: flow(a, b, alpha))(frames[1:], frames[:-1])
     fw_miss = jnp.hypot(u + jax.vmap(warp)(ub, u, v), v + jax.vmap(warp)(vb, u, v))
     bw_miss = jnp.hypot(ub + jax.vmap(warp)(u, ub, vb), vb + jax.vmap(warp)(v, ub, vb))
     ok_fw = (fw_miss < CONSISTENCY_PX).astype(frames.dtype)

@@ -15,11 +15,12 @@ import numpy as np
 
 from engine.flow import warp
 from engine.operators.coded_exposure import CodedExposure
-from engine.operators.p2c2 import P2C2
+from engine.operators.p2c2 import P2C2, BrightnessConstancy
 from engine.operators.transforms import DCT, Wavelet
 from engine.priors.base import L1
 from engine.priors.total_variation import TotalVariation
 from engine.priors.tv import tv_denoise_per_frame
+from engine.solvers.common import cg_fixed
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
 
@@ -31,6 +32,7 @@ DENOISERS = (
     "tv_per_frame",
     "tv_per_frame_static",
     "tv_per_frame_motion",
+    "tv_per_frame_constancy",
     "tv_3d",
     "dct_3d",
     "wavelet_3d",
@@ -46,6 +48,25 @@ def motion_average(frames: jax.Array, motion) -> jax.Array:
     total = frames.at[:-1].add(nxt).at[1:].add(prv)
     count = jnp.ones_like(frames).at[:-1].add(ok_fw).at[1:].add(ok_bw)
     return total / count
+
+
+CONSTANCY_CG_STEPS = 8
+
+
+def brightness_constancy_prox(x: jax.Array, u, v, ok, strength) -> jax.Array:
+    """argmin_z ||z - x||^2 + strength ||B z||^2, B the brightness-constancy residual along
+    the trusted forward flow (u, v, ok) between consecutive frames, by warm-started CG.
+
+    Unlike averaging with the neighbours once, this couples the whole sequence: a pixel's
+    value is carried along the flow through every frame in which it stays trusted."""
+    shape = x.shape  # (K, T, H, W) or (N, H, W): one sequence of frames either way
+    op = BrightnessConstancy(shape if x.ndim == 4 else (1, *shape), u, v, ok)
+
+    def apply(z):
+        return z + strength * op.adjoint(op.forward(z))
+
+    z = x.reshape(op.in_shape)
+    return cg_fixed(apply, z, z, CONSTANCY_CG_STEPS).reshape(shape)
 
 
 def _denoise(
@@ -64,6 +85,8 @@ def _denoise(
     if name == "tv_per_frame_motion":
         flat = tv_denoise_per_frame(x, weight, inner).reshape(-1, *x.shape[-2:])
         return motion_average(flat, extra).reshape(x.shape)
+    if name == "tv_per_frame_constancy":
+        return brightness_constancy_prox(tv_denoise_per_frame(x, weight, inner), *extra)
     block = x.reshape(-1, frames, *x.shape[-2:])
     if name == "tv_3d":
         out = TotalVariation(weight, ndim=3, iterations=inner).prox(block, 1.0)

@@ -44,8 +44,9 @@ def test_recovers_the_full_resolution_video(run) -> None:
 def test_the_flow_round_does_not_lose_to_the_first_pass(run, capture) -> None:
     _, with_flow = run
     first_pass = engine.reconstruct(_spec(0), capture)
-    # measured +0.1 to +0.2 dB per round on this scene (the issue's +1 dB is not reached)
-    assert with_flow.report.metrics.psnr > first_pass.report.metrics.psnr
+    # measured +0.37 dB for one round on this scene (22.35 -> 22.72; +0.44 to +0.56 dB after
+    # 2-3 rounds over three seeds): the issue's +1 dB is not reached
+    assert with_flow.report.metrics.psnr > first_pass.report.metrics.psnr + 0.25
 
 
 def test_the_flow_rounds_are_reported(run) -> None:
