@@ -27,7 +27,10 @@ RESULTS = REPO / "bench" / "results"
 def _ours(scene: dict[str, np.ndarray], k: int, data_scale: float | None) -> tuple:
     import engine
 
-    spec = {"model": {"system": "coded_exposure"}, "recon": {"data_scale": data_scale}}
+    spec = {
+        "model": {"system": "coded_exposure"},
+        "recon": {"data_scale": data_scale, "prior": "tv"},
+    }
     result = engine.reconstruct(spec, {"measurements": scene["meas"][k], "mask": scene["mask"]})
     return result.array, result.report
 
@@ -40,7 +43,9 @@ def _whole_recon_run(scene_name: str) -> float:
         np.save(tmp / "meas.npy", scene["meas"][:1])
         np.save(tmp / "mask.npy", scene["mask"])
         (tmp / "spec.json").write_text(
-            json.dumps({"model": {"system": "coded_exposure"}, "recon": {"data_scale": 255}})
+            json.dumps(
+                {"model": {"system": "coded_exposure"}, "recon": {"data_scale": 255, "prior": "tv"}}
+            )
         )
         t0 = time.perf_counter()
         subprocess.run(
