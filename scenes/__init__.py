@@ -3,10 +3,12 @@
 from scenes.coded_exposure import moving_scene, simulate_coded_exposure
 from scenes.flexible_voxels import simulate_flexible_voxels
 from scenes.p2c2 import simulate_p2c2
+from scenes.textured import textured_moving_scene
 
 __all__ = [
     "moving_scene",
     "simulate_coded_exposure",
     "simulate_flexible_voxels",
     "simulate_p2c2",
+    "textured_moving_scene",
 ]

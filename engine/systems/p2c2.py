@@ -11,10 +11,11 @@ projection applies. Recovery:
    argmin_z ||z - x||^2 + CONSTANCY_STRENGTH ||B z||^2 by CG, B the residual of each frame
    against the next one carried back along the trusted flow. Steps 2-3 repeat
    `flow_iterations` times.
-Measured on the simulated 64x64 scene (T = 8, s = 2): GAP-TV 22.27 dB, then 22.62 / 22.69 /
-22.75 after 1 / 2 / 3 rounds. With the true flow the same re-solve reaches 25.6 dB: the flow
-estimated from GAP-TV's frames (0.9 px mean error against 0.2 px on the true frames) is what
-holds it back.
+Measured at T = 8, s = 2 on 64x64 scenes: a textured disc over a textured background gains
++1.5 to +1.9 dB after 2 rounds (3 seeds), +1.7 to +2.3 after 3; the flat disc over a smooth
+background only +0.4 to +0.6, since flow finds little to lock onto there (0.9 px mean error on
+GAP-TV's frames against 0.2 px on the true ones; with the true flow the same re-solve gains
++3.3 dB).
 """
 
 from __future__ import annotations

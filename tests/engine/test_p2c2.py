@@ -49,6 +49,23 @@ def test_the_flow_round_does_not_lose_to_the_first_pass(run, capture) -> None:
     assert with_flow.report.metrics.psnr > first_pass.report.metrics.psnr + 0.25
 
 
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_flow_constraint_beats_sparsity_alone_by_a_decibel_on_a_textured_scene(precision) -> None:
+    """The issue's target, T = 8, s = 2, on a scene flow can lock onto (a textured disc over a
+    textured background); the flat-disc scene above gains only ~0.5 dB, its flow being mostly
+    guessed (0.9 px mean error against 0.2 px on the true frames)."""
+    capture = simulate_p2c2(height=64, width=64, factor=2, seed=0, textured=True)
+    specs = [_spec(n) for n in (0, 2)]
+    for spec in specs:
+        spec["recon"]["precision"] = precision
+    sparsity, constrained = (engine.reconstruct(spec, capture) for spec in specs)
+    assert constrained.array.dtype == np.dtype(precision)
+    assert len(constrained.report.model["flow_rounds"]) == 2
+    # measured 22.01 -> 23.54 dB (seeds 1, 2: +1.90, +1.80; 3 rounds: +1.74 to +2.28)
+    assert constrained.report.metrics.psnr > sparsity.report.metrics.psnr + 1.0
+    assert constrained.report.residual < 0.01
+
+
 def test_the_flow_rounds_are_reported(run) -> None:
     _, result = run
     rounds = result.report.model["flow_rounds"]
