@@ -65,4 +65,8 @@ def check_inputs(spec: JobSpec, inputs: dict[str, np.ndarray]) -> tuple[int, ...
     check_role_names(spec, list(inputs))
     for role, array in inputs.items():
         check_array(role, array)
-    return spec.model.result_shape({r: tuple(a.shape) for r, a in inputs.items()})
+    shape = spec.model.result_shape({r: tuple(a.shape) for r, a in inputs.items()})
+    check_values = getattr(spec.model, "check_values", None)
+    if check_values is not None:  # checks on the values themselves (a binary code, ...)
+        check_values(inputs)
+    return shape

@@ -6,33 +6,19 @@ import json
 from enum import StrEnum
 from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
+from api_schemas.coded_strobing import CodedStrobingModel
 from api_schemas.errors import InputProblem
-
-Shape = tuple[int, ...]
+from api_schemas.model_base import Shape
+from api_schemas.model_base import Strict as _Strict
+from api_schemas.model_base import check_truth as _check_truth
 
 
 class OutputKind(StrEnum):
     npy = "npy"
     tiff = "tiff"
     preview = "preview"
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-def _check_truth(shapes: dict[str, Shape], result: Shape, layout: str) -> Shape:
-    """ground_truth, when given, must have the result's shape."""
-    truth = shapes.get("ground_truth")
-    if truth is not None and tuple(truth) != result:
-        raise InputProblem(
-            f"ground_truth has shape {list(truth)} but the result will be {list(result)} "
-            f"{layout}; give the video the measurements were made from.",
-            role="ground_truth",
-        )
-    return result
 
 
 class CodedExposureModel(_Strict):
@@ -165,12 +151,14 @@ class P2C2Model(_Strict):
 
 
 SensingModel = Annotated[
-    CodedExposureModel | FlexibleVoxelsModel | P2C2Model, Field(discriminator="system")
+    CodedExposureModel | FlexibleVoxelsModel | P2C2Model | CodedStrobingModel,
+    Field(discriminator="system"),
 ]
 SYSTEMS: dict[str, type[_Strict]] = {
     "coded_exposure": CodedExposureModel,
     "flexible_voxels": FlexibleVoxelsModel,
     "p2c2": P2C2Model,
+    "coded_strobing": CodedStrobingModel,
 }
 
 

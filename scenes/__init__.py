@@ -1,6 +1,7 @@
 """Simulated captures with known ground truth, for tests, the demo and benchmarks (numpy only)."""
 
 from scenes.coded_exposure import moving_scene, simulate_coded_exposure
+from scenes.coded_strobing import simulate_coded_strobing
 from scenes.flexible_voxels import simulate_flexible_voxels
 from scenes.p2c2 import simulate_p2c2
 from scenes.textured import textured_moving_scene
@@ -8,6 +9,7 @@ from scenes.textured import textured_moving_scene
 __all__ = [
     "moving_scene",
     "simulate_coded_exposure",
+    "simulate_coded_strobing",
     "simulate_flexible_voxels",
     "simulate_p2c2",
     "textured_moving_scene",

@@ -1,12 +1,13 @@
 """One module per sensing system: descriptor + arrays -> plan -> solve."""
 
-from engine.systems import coded_exposure, flexible_voxels, p2c2
+from engine.systems import coded_exposure, coded_strobing, flexible_voxels, p2c2
 from engine.systems.common import SystemOutcome
 
 SOLVE = {
     "coded_exposure": coded_exposure.solve,
     "flexible_voxels": flexible_voxels.solve,
     "p2c2": p2c2.solve,
+    "coded_strobing": coded_strobing.solve,
 }
 
 __all__ = ["SOLVE", "SystemOutcome"]
