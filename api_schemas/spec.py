@@ -13,6 +13,7 @@ from api_schemas.errors import InputProblem
 from api_schemas.model_base import Shape
 from api_schemas.model_base import Strict as _Strict
 from api_schemas.model_base import check_truth as _check_truth
+from api_schemas.multi_exposure import MultiExposureModel
 
 
 class OutputKind(StrEnum):
@@ -151,7 +152,7 @@ class P2C2Model(_Strict):
 
 
 SensingModel = Annotated[
-    CodedExposureModel | FlexibleVoxelsModel | P2C2Model | CodedStrobingModel,
+    CodedExposureModel | FlexibleVoxelsModel | P2C2Model | CodedStrobingModel | MultiExposureModel,
     Field(discriminator="system"),
 ]
 SYSTEMS: dict[str, type[_Strict]] = {
@@ -159,6 +160,7 @@ SYSTEMS: dict[str, type[_Strict]] = {
     "flexible_voxels": FlexibleVoxelsModel,
     "p2c2": P2C2Model,
     "coded_strobing": CodedStrobingModel,
+    "multi_exposure": MultiExposureModel,
 }
 
 

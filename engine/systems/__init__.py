@@ -1,6 +1,12 @@
 """One module per sensing system: descriptor + arrays -> plan -> solve."""
 
-from engine.systems import coded_exposure, coded_strobing, flexible_voxels, p2c2
+from engine.systems import (
+    coded_exposure,
+    coded_strobing,
+    flexible_voxels,
+    multi_exposure,
+    p2c2,
+)
 from engine.systems.common import SystemOutcome
 
 SOLVE = {
@@ -8,6 +14,7 @@ SOLVE = {
     "flexible_voxels": flexible_voxels.solve,
     "p2c2": p2c2.solve,
     "coded_strobing": coded_strobing.solve,
+    "multi_exposure": multi_exposure.solve,
 }
 
 __all__ = ["SOLVE", "SystemOutcome"]

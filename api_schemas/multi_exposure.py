@@ -1,0 +1,77 @@
+"""multi_exposure descriptor (Agrawal, Xu, Raskar: invertible motion blur in video)."""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar, Literal
+
+from pydantic import Field, model_validator
+
+from api_schemas.errors import InputProblem
+from api_schemas.model_base import Shape, Strict, check_truth
+
+
+class MultiExposureModel(Strict):
+    """K registered frames of one scene moving at constant velocity, each blurred by a box of
+    length blur_lengths_px[k] along direction_deg (its exposure times the speed), brightness
+    normalised per frame; circular boundaries."""
+
+    system: Literal["multi_exposure"] = "multi_exposure"
+    blur_lengths_px: list[Annotated[float, Field(ge=0, le=1000)]] | Literal["estimate"]
+    direction_deg: float | None = Field(
+        default=0.0,
+        description="Motion direction, degrees counter-clockwise from +x (columns); null with "
+        "blur_lengths_px 'estimate': searched too.",
+    )
+    exposures: list[Annotated[float, Field(gt=0)]] | None = Field(
+        default=None,
+        description="Relative exposure times (K), needed by 'estimate': the lengths are "
+        "speed x exposure, and the speed is found by the residual of the joint model.",
+    )
+    max_blur_px: Annotated[float, Field(gt=0, le=1000)] = Field(
+        default=40.0, description="'estimate' searches lengths up to this for the longest frame."
+    )
+    regularizer: Literal["tv", "l2"] = "tv"
+    frame_weights: Literal["exposure", "equal"] = Field(
+        default="exposure",
+        description="'exposure': frames are brightness-normalised and read-noise limited, so "
+        "frame k's noise grows as 1/exposure (1/blur length) and its data term is weighted "
+        "by (L_k / L_max)^2; 'equal': every frame counts the same.",
+    )
+
+    required_roles: ClassVar[tuple[str, ...]] = ("measurements",)
+    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+
+    @model_validator(mode="after")
+    def _check(self) -> MultiExposureModel:
+        if self.blur_lengths_px == "estimate":
+            if self.exposures is None:
+                raise ValueError(
+                    "blur_lengths_px 'estimate' needs exposures (the K relative exposure "
+                    "times): the lengths are one speed times them"
+                )
+        elif self.direction_deg is None:
+            raise ValueError("direction_deg may be null only with blur_lengths_px 'estimate'")
+        return self
+
+    def frame_count(self) -> int | None:
+        if self.blur_lengths_px == "estimate":
+            return len(self.exposures)
+        return len(self.blur_lengths_px)
+
+    def result_shape(self, shapes: dict[str, Shape]) -> Shape:
+        meas = tuple(shapes["measurements"])
+        if len(meas) == 2:
+            meas = (1, *meas)
+        if len(meas) != 3:
+            raise InputProblem(
+                f"measurements must be (K, H, W); got shape {list(shapes['measurements'])}.",
+                role="measurements",
+            )
+        what = "blur_lengths_px" if self.blur_lengths_px != "estimate" else "exposures"
+        if meas[0] != self.frame_count():
+            raise InputProblem(
+                f"measurements hold {meas[0]} frames but {what} has {self.frame_count()} "
+                "entries; give one per frame.",
+                role="measurements",
+            )
+        return check_truth(shapes, meas[1:], "(H, W)")

@@ -1,0 +1,147 @@
+"""Joint deconvolution of K frames blurred by boxes along one motion direction.
+
+A box of length L along direction theta (continuous motion, band-limited) has the transfer
+function sinc(L f), f the frequency along the motion in cycles per pixel; it is real and even,
+so the frames' joint normal equations are diagonal in the Fourier domain. Nulls sit at f = m/L:
+a set of lengths without a common m/L leaves no frequency unseen.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+
+
+def frequencies(shape: tuple[int, int], dtype) -> tuple[jax.Array, jax.Array]:
+    fy = jnp.fft.fftfreq(shape[0]).astype(dtype)[:, None]
+    fx = jnp.fft.fftfreq(shape[1]).astype(dtype)[None, :]
+    return fy, fx
+
+
+def box_otf(shape, lengths: jax.Array, direction_deg, dtype) -> jax.Array:
+    """(K, H, W) transfer functions of boxes of the given lengths (px) along the direction
+    (degrees counter-clockwise from +x; rows grow downwards)."""
+    fy, fx = frequencies(shape, dtype)
+    theta = jnp.deg2rad(jnp.asarray(direction_deg, dtype))
+    along = fx * jnp.cos(theta) - fy * jnp.sin(theta)
+    return jnp.sinc(jnp.asarray(lengths, dtype)[:, None, None] * along[None])
+
+
+def gradient_symbol(shape, dtype) -> jax.Array:
+    """|F(forward differences)|^2 summed over the two axes (periodic)."""
+    fy, fx = frequencies(shape, dtype)
+    return 4 * jnp.sin(jnp.pi * fy) ** 2 + 4 * jnp.sin(jnp.pi * fx) ** 2
+
+
+def blur(image: jax.Array, otf: jax.Array) -> jax.Array:
+    """The K blurred frames of one image."""
+    return jnp.real(jnp.fft.ifft2(jnp.fft.fft2(image)[None] * otf))
+
+
+def tikhonov(frames: jax.Array, otf: jax.Array, weight) -> jax.Array:
+    """argmin_x sum_k ||h_k * x - y_k||^2 + weight ||grad x||^2, exactly."""
+    y_hat = jnp.fft.fft2(frames)
+    numerator = jnp.sum(otf * y_hat, axis=0)
+    denominator = jnp.sum(otf**2, axis=0) + weight * gradient_symbol(frames.shape[1:], otf.dtype)
+    denominator = jnp.maximum(denominator, jnp.finfo(otf.dtype).tiny)
+    return jnp.real(jnp.fft.ifft2(numerator / denominator))
+
+
+@jax.jit
+def joint_residual(frames: jax.Array, otf: jax.Array, weight) -> jax.Array:
+    """||h_k * x - y_k||^2 summed over frames, x the joint Tikhonov solution."""
+    x = tikhonov(frames, otf, weight)
+    return jnp.sum((blur(x, otf) - frames) ** 2)
+
+
+def _gradient(x):
+    return jnp.roll(x, -1, axis=0) - x, jnp.roll(x, -1, axis=1) - x
+
+
+def _divergence_adjoint(p0, p1):
+    """The adjoint of _gradient: -div."""
+    return (jnp.roll(p0, 1, axis=0) - p0) + (jnp.roll(p1, 1, axis=1) - p1)
+
+
+@functools.cache
+def _admm_step():
+    def step(state, data):
+        _, d0, d1, u0, u1 = state
+        rhs_hat, data_gram, grad_symbol, weight, rho = data
+        # x: the quadratic in x is diagonal in Fourier
+        v_hat = jnp.fft.fft2(_divergence_adjoint(d0 - u0, d1 - u1))
+        x_new = jnp.real(jnp.fft.ifft2((rhs_hat + rho * v_hat) / (data_gram + rho * grad_symbol)))
+        g0, g1 = _gradient(x_new)
+        a0, a1 = g0 + u0, g1 + u1
+        magnitude = jnp.sqrt(a0 * a0 + a1 * a1)
+        shrink = jnp.maximum(1 - (weight / rho) / jnp.maximum(magnitude, 1e-30), 0)
+        d0, d1 = shrink * a0, shrink * a1
+        u0, u1 = a0 - d0, a1 - d1
+        primal = jnp.sqrt(jnp.sum((g0 - d0) ** 2 + (g1 - d1) ** 2))
+        scale = jnp.maximum(jnp.sqrt(jnp.sum(g0**2 + g1**2)), 1e-30)
+        return (x_new, d0, d1, u0, u1), primal / scale, jnp.nan
+
+    return step
+
+
+def tv_deconvolve(
+    frames: jax.Array,
+    otf: jax.Array,
+    weight: float,
+    max_iter: int,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, Trace]:
+    """argmin_x 0.5 sum_k ||h_k * x - y_k||^2 + weight TV(x) (isotropic), by ADMM on d = grad x
+    with every x-step solved exactly in Fourier. The penalty balances the two quadratics' norms
+    (max of sum_k |H_k|^2 over max |grad|^2 = 8); no step is hand-set."""
+    dtype = frames.dtype
+    shape = frames.shape[1:]
+    data_gram = jnp.sum(otf**2, axis=0)
+    grad_symbol = gradient_symbol(shape, dtype)
+    rho = jnp.asarray(float(jnp.max(data_gram)) / 8.0, dtype)
+    rhs_hat = jnp.sum(otf * jnp.fft.fft2(frames), axis=0)
+    x0 = tikhonov(frames, otf, jnp.asarray(1e-2, dtype))
+    zeros = jnp.zeros(shape, dtype)
+    g0, g1 = _gradient(x0)
+    state = (x0, g0, g1, zeros, zeros)
+    data = (rhs_hat, data_gram, grad_symbol, jnp.asarray(weight, dtype), rho)
+    (x, *_), trace = run_iterations(
+        "admm_tv_fourier",
+        _admm_step(),
+        lambda s: s[0],
+        state,
+        data,
+        max_iter=max_iter,
+        tol=tol,
+        time_budget_s=time_budget_s,
+        progress=progress,
+        reuse=True,
+    )
+    trace.step_size = float(rho)
+    return x, trace
+
+
+def shared_null(
+    otf: np.ndarray, lengths, direction_deg: float
+) -> tuple[float, tuple[float, float]]:
+    """The lowest max_k |H_k| / max_k envelope_k over the frequency grid (DC excluded) and
+    where it is. envelope_k = min(1, 1 / (pi L_k |f|)) is what a box's gain decays to anyway,
+    so a small ratio means every frame sits in a null there, not merely in its tail."""
+    h, w = otf.shape[1:]
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.fftfreq(w)[None, :]
+    theta = np.deg2rad(direction_deg)
+    along = np.abs(fx * np.cos(theta) - fy * np.sin(theta))
+    lengths = np.maximum(np.asarray(lengths, float), 1e-12)[:, None, None]
+    envelope = np.minimum(1.0, 1.0 / (np.pi * lengths * np.maximum(along[None], 1e-12)))
+    ratio = np.max(np.abs(otf), axis=0) / np.max(envelope, axis=0)
+    ratio[0, 0] = np.inf
+    i = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
+    return float(ratio[i]), (float(fy[i[0], 0]), float(fx[0, i[1]]))

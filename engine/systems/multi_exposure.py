@@ -1,0 +1,160 @@
+"""multi_exposure: K frames blurred by different box lengths -> one sharp frame.
+
+All K frames are deconvolved jointly (engine.deblur): where one box has a null, another does
+not, unless the exposure set shares one, which is checked and warned about. With
+blur_lengths_px "estimate", the speed (and, if not given, the direction) is the one whose
+joint model leaves the smallest residual over all frames.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from api_schemas import JobSpec
+from engine import deblur
+from engine.solvers.driver import ProgressCallback, Trace
+from engine.systems.common import SystemOutcome, data_scale
+
+# On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure).
+TV_WEIGHT = 1e-3
+L2_WEIGHT = 2e-2
+ADMM_ITERATIONS = 200
+ESTIMATE_WEIGHT = 1e-3  # Tikhonov weight of the model whose residual scores a motion
+NULL_LEVEL = 0.05  # every frame below 5% of its box envelope at one frequency: a shared null
+SPEED_STEPS, DIRECTION_STEP_DEG, REFINE_PASSES = 41, 6.0, 3
+
+
+def _estimate(frames, model, dtype) -> dict:
+    exposures = np.asarray(model.exposures, float)
+    speeds = np.linspace(0.0, model.max_blur_px / exposures.max(), SPEED_STEPS)
+    directions = (
+        np.arange(0.0, 180.0, DIRECTION_STEP_DEG)
+        if model.direction_deg is None
+        else np.asarray([model.direction_deg])
+    )
+    weight = jnp.asarray(ESTIMATE_WEIGHT, dtype)
+    shape = frames.shape[1:]
+
+    def score(speed, direction):
+        otf = deblur.box_otf(shape, speed * exposures, direction, dtype)
+        return float(deblur.joint_residual(frames, otf, weight))
+
+    tried = [(score(s, d), s, d) for d in directions for s in speeds]
+    best, speed, direction = min(tried)
+    ds, dd = speeds[1] - speeds[0], DIRECTION_STEP_DEG
+    for _ in range(REFINE_PASSES):  # a finer grid around the best, three times
+        local_s = np.clip(speed + np.linspace(-ds, ds, 5), 0, None)
+        local_d = (
+            [direction] if model.direction_deg is not None else direction + np.linspace(-dd, dd, 5)
+        )
+        tried_local = [(score(s, d), s, d) for d in local_d for s in local_s]
+        best, speed, direction = min([*tried_local, (best, speed, direction)])
+        ds, dd = ds / 2, dd / 2
+    return {
+        "speed_px_per_exposure": float(speed),
+        "direction_deg": float(direction % 180.0),
+        "blur_lengths_px": [float(v) for v in speed * exposures],
+        "residual": best,
+        "candidates": len(tried) + REFINE_PASSES * 25,
+    }
+
+
+def _frame_weights(model, lengths) -> np.ndarray:
+    if model.frame_weights == "equal":
+        return np.ones(len(lengths))
+    exposure = np.asarray(model.exposures if model.exposures else lengths, float)
+    exposure = np.maximum(exposure, 1e-12)
+    return (exposure / exposure.max()) ** 2
+
+
+def solve(
+    spec: JobSpec,
+    arrays: dict[str, np.ndarray],
+    dtype: np.dtype,
+    progress: ProgressCallback | None = None,
+) -> SystemOutcome:
+    model, recon = spec.model, spec.recon
+    meas = arrays["measurements"].astype(dtype)
+    if meas.ndim == 2:
+        meas = meas[None]
+    scale, scale_reason = data_scale(recon.data_scale, meas, np.ones(meas.shape, bool))
+    frames = jnp.asarray(meas / np.asarray(scale, dtype))
+    shape = frames.shape[1:]
+
+    trace = Trace(solver="")
+    estimate = {}
+    if model.blur_lengths_px == "estimate":
+        t0 = time.perf_counter()
+        estimate = _estimate(frames, model, dtype)
+        trace.solve_s += time.perf_counter() - t0
+        lengths, direction = estimate["blur_lengths_px"], estimate["direction_deg"]
+    else:
+        lengths, direction = list(model.blur_lengths_px), float(model.direction_deg)
+    otf = deblur.box_otf(shape, jnp.asarray(lengths, dtype), direction, dtype)
+    # weighted least squares by scaling frame k and its transfer function by sqrt(w_k)
+    weights = _frame_weights(model, lengths)
+    root = jnp.asarray(np.sqrt(weights), dtype)[:, None, None]
+    weighted_frames, weighted_otf = frames * root, otf * root
+
+    if model.regularizer == "tv":
+        weight = TV_WEIGHT if recon.weight is None else recon.weight
+        x, solved = deblur.tv_deconvolve(
+            weighted_frames,
+            weighted_otf,
+            weight,
+            recon.max_iter or ADMM_ITERATIONS,
+            tol=recon.tol,
+            time_budget_s=recon.time_budget_s,
+            progress=progress,
+        )
+        solved.solve_s += trace.solve_s
+        trace = solved
+    else:
+        weight = L2_WEIGHT if recon.weight is None else recon.weight
+        t0 = time.perf_counter()
+        x = deblur.tikhonov(weighted_frames, weighted_otf, jnp.asarray(weight, dtype))
+        x.block_until_ready()
+        trace.solver, trace.iterations = "tikhonov_fourier", 1
+        trace.stop_reason = "closed form (diagonal in Fourier)"
+        trace.solve_s += time.perf_counter() - t0
+
+    worst, where = deblur.shared_null(np.asarray(otf), lengths, direction)
+    warnings = []
+    if worst < NULL_LEVEL:
+        warnings.append(
+            f"the exposure set shares a spectral null: at frequency (fy, fx) = ({where[0]:.3g}, "
+            f"{where[1]:.3g}) cycles/px every frame keeps under {100 * NULL_LEVEL:g}% of what its "
+            "box passes elsewhere at that frequency, so detail there is lost; choose blur "
+            "lengths whose nulls m/L do not coincide (e.g. co-prime exposures)."
+        )
+    y_norm = float(jnp.linalg.norm(frames))
+    residual = float(jnp.linalg.norm(deblur.blur(x, otf) - frames)) / max(y_norm, 1e-30)
+    report_model = {
+        "system": "multi_exposure",
+        "frames": int(frames.shape[0]),
+        "blur_lengths_px": [float(v) for v in lengths],
+        "direction_deg": float(direction),
+        "lengths_source": "estimated" if estimate else "given",
+        "regularizer": model.regularizer,
+        "frame_weights": [float(v) for v in weights],
+        "frame_weights_reason": "equal, as asked"
+        if model.frame_weights == "equal"
+        else "(exposure_k / exposure_max)^2: brightness-normalised, read-noise-limited frames",
+        "weight": float(weight),
+        "weight_reason": "given by recon.weight"
+        if recon.weight is not None
+        else "default on the internal [0, 1] scale, from a sweep on a simulated scene",
+        "shared_null_ratio": worst,
+        "shared_null_ratio_at": list(where),
+        "data_scale": scale,
+        "data_scale_reason": scale_reason,
+    }
+    if estimate:
+        report_model["estimate"] = estimate
+    x_out = np.asarray(x) * np.asarray(scale, dtype)
+    return SystemOutcome(
+        x=x_out.astype(dtype), trace=trace, residual=residual, model=report_model, warnings=warnings
+    )

@@ -1,0 +1,92 @@
+"""multi_exposure: joint deconvolution beats the best single frame; motion estimation; nulls."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import InputProblem
+from scenes import simulate_multi_exposure
+
+LENGTHS = [9.0, 11.0, 14.0, 17.0]
+
+
+def _spec(lengths, precision="float32", weight=None, **model) -> dict:
+    recon = {"data_scale": 255.0, "precision": precision}
+    if weight is not None:
+        recon["weight"] = weight
+    return {
+        "model": {"system": "multi_exposure", "blur_lengths_px": lengths, **model},
+        "recon": recon,
+    }
+
+
+@pytest.fixture(scope="module")
+def capture() -> dict[str, np.ndarray]:
+    return simulate_multi_exposure(blur_lengths_px=LENGTHS, direction_deg=30.0, seed=0)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_joint_deconvolution_beats_the_best_single_frame(capture, precision) -> None:
+    joint = engine.reconstruct(_spec(LENGTHS, precision, direction_deg=30.0), capture)
+    assert joint.array.shape == (64, 64) and joint.array.dtype == np.dtype(precision)
+    best_single = max(
+        engine.reconstruct(
+            _spec([length], precision, weight=weight, direction_deg=30.0),
+            {
+                "measurements": capture["measurements"][k : k + 1],
+                "ground_truth": capture["ground_truth"],
+            },
+        ).report.metrics.psnr
+        for k, length in enumerate(LENGTHS)
+        for weight in (5e-4, 1e-3, 2e-3)  # each single frame at its best weight
+    )
+    # measured 30.30 dB against 26.92 for the best single frame at its best weight
+    assert joint.report.metrics.psnr > best_single + 3.0
+    assert joint.report.warnings == []
+    assert joint.report.model["frame_weights"][-1] == 1.0
+
+
+def test_l2_prior_also_beats_the_blurred_frames(capture) -> None:
+    result = engine.reconstruct(_spec(LENGTHS, direction_deg=30.0, regularizer="l2"), capture)
+    truth = capture["ground_truth"]
+    blurred = 10 * np.log10(255.0**2 / np.mean((capture["measurements"][0] - truth) ** 2))
+    assert result.report.solver.name == "tikhonov_fourier"
+    assert result.report.metrics.psnr > blurred + 3.0
+
+
+def test_motion_is_estimated_from_the_joint_residual(capture) -> None:
+    spec = _spec("estimate", exposures=LENGTHS, direction_deg=None, max_blur_px=25.0)
+    result = engine.reconstruct(spec, capture)
+    estimate = result.report.model["estimate"]
+    np.testing.assert_allclose(estimate["blur_lengths_px"], LENGTHS, atol=0.5)
+    assert abs(estimate["direction_deg"] - 30.0) < 2.0
+    assert result.report.model["lengths_source"] == "estimated"
+    assert result.report.metrics.psnr > 29.0
+
+
+def test_a_shared_spectral_null_is_warned_about() -> None:
+    lengths = [8.0, 12.0, 16.0]  # every one has a null at f = 1/4 cycles/px
+    capture = simulate_multi_exposure(blur_lengths_px=lengths, direction_deg=0.0, seed=1)
+    result = engine.reconstruct(_spec(lengths, direction_deg=0.0), capture)
+    assert any("shares a spectral null" in w for w in result.report.warnings)
+    assert result.report.model["shared_null_ratio"] < 0.05
+
+
+@pytest.mark.parametrize(
+    ("model", "frames", "phrase"),
+    [
+        (
+            {"blur_lengths_px": [3.0, 5.0]},
+            3,
+            "measurements hold 3 frames but blur_lengths_px has 2",
+        ),
+        ({"blur_lengths_px": "estimate"}, 2, "needs exposures"),
+        ({"blur_lengths_px": [3.0], "direction_deg": None}, 1, "direction_deg may be null only"),
+    ],
+)
+def test_bad_input_is_refused_with_a_sentence(model, frames, phrase) -> None:
+    spec = {"model": {"system": "multi_exposure", **model}}
+    with pytest.raises(InputProblem, match=phrase):
+        engine.reconstruct(spec, {"measurements": np.ones((frames, 8, 8))})
