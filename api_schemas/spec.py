@@ -9,6 +9,7 @@ from typing import Annotated, Any, ClassVar, Literal
 from pydantic import Field, ValidationError, model_validator
 
 from api_schemas.coded_strobing import CodedStrobingModel
+from api_schemas.cs_lds import CsLdsModel
 from api_schemas.errors import InputProblem
 from api_schemas.model_base import Shape
 from api_schemas.model_base import Strict as _Strict
@@ -152,7 +153,12 @@ class P2C2Model(_Strict):
 
 
 SensingModel = Annotated[
-    CodedExposureModel | FlexibleVoxelsModel | P2C2Model | CodedStrobingModel | MultiExposureModel,
+    CodedExposureModel
+    | FlexibleVoxelsModel
+    | P2C2Model
+    | CodedStrobingModel
+    | MultiExposureModel
+    | CsLdsModel,
     Field(discriminator="system"),
 ]
 SYSTEMS: dict[str, type[_Strict]] = {
@@ -161,6 +167,7 @@ SYSTEMS: dict[str, type[_Strict]] = {
     "p2c2": P2C2Model,
     "coded_strobing": CodedStrobingModel,
     "multi_exposure": MultiExposureModel,
+    "cs_lds": CsLdsModel,
 }
 
 

@@ -2,6 +2,7 @@
 
 from scenes.coded_exposure import moving_scene, simulate_coded_exposure
 from scenes.coded_strobing import simulate_coded_strobing
+from scenes.cs_lds import simulate_cs_lds
 from scenes.flexible_voxels import simulate_flexible_voxels
 from scenes.multi_exposure import simulate_multi_exposure
 from scenes.p2c2 import simulate_p2c2
@@ -11,6 +12,7 @@ __all__ = [
     "moving_scene",
     "simulate_coded_exposure",
     "simulate_coded_strobing",
+    "simulate_cs_lds",
     "simulate_flexible_voxels",
     "simulate_multi_exposure",
     "simulate_p2c2",

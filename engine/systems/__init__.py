@@ -3,6 +3,7 @@
 from engine.systems import (
     coded_exposure,
     coded_strobing,
+    cs_lds,
     flexible_voxels,
     multi_exposure,
     p2c2,
@@ -15,6 +16,7 @@ SOLVE = {
     "p2c2": p2c2.solve,
     "coded_strobing": coded_strobing.solve,
     "multi_exposure": multi_exposure.solve,
+    "cs_lds": cs_lds.solve,
 }
 
 __all__ = ["SOLVE", "SystemOutcome"]

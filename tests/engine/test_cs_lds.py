@@ -1,0 +1,95 @@
+"""cs_lds: states by SVD, C by model-based CoSaMP; the issue's targets and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import InputProblem
+from api_schemas.cs_lds import generate_matrices
+from scenes import simulate_cs_lds
+
+
+def _snr(x: np.ndarray, truth: np.ndarray) -> float:
+    return float(20 * np.log10(np.linalg.norm(truth) / np.linalg.norm(x - truth)))
+
+
+def _spec(shape, generator=None, precision="float32", **model) -> dict:
+    m = {"system": "cs_lds", "frame_shape": list(shape), **model}
+    if generator is not None:
+        m["matrices_generator"] = generator.model_dump()
+    return {"model": m, "recon": {"data_scale": 255.0, "precision": precision}}
+
+
+def test_fifty_times_compression_on_64x64_frames() -> None:
+    capture = simulate_cs_lds(frames=60, height=64, width=64, compression=50.0, support=150)
+    gen = capture.pop("generator")
+    result = engine.reconstruct(_spec((64, 64), gen), capture)
+    assert result.array.shape == (60, 64, 64)
+    # measured 25.2 dB (bar: 20 dB at 50x; 20x gives 27.5, see the benchmark)
+    assert _snr(result.array, capture["ground_truth"]) > 23.0
+    model = result.report.model
+    assert model["state_dim"] == 11  # 10 dynamic modes + the mean frame
+    assert "largest drop" in model["state_dim_reason"]
+    assert model["compression"] == pytest.approx(4096 / 82)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_uploaded_matrices_give_the_generated_result(precision: str) -> None:
+    capture = simulate_cs_lds(frames=40, height=32, width=32, compression=10.0, support=60)
+    gen = capture.pop("generator")
+    from_generator = engine.reconstruct(_spec((32, 32), gen, precision), capture)
+    phi_c, phi_i = generate_matrices(gen, 40, capture["measurements"].shape[1], (32, 32))
+    uploaded = engine.reconstruct(
+        _spec((32, 32), None, precision),
+        {**capture, "phi_common": phi_c.astype(np.float32), "phi_innovation": phi_i},
+    )
+    assert uploaded.array.dtype == np.dtype(precision)
+    np.testing.assert_allclose(uploaded.array, from_generator.array, atol=1e-3 * 255)
+    assert _snr(uploaded.array, capture["ground_truth"]) > 20.0  # measured 22.8 dB (T = 40, 10x)
+
+
+def test_a_given_state_dim_is_used() -> None:
+    capture = simulate_cs_lds(frames=40, height=32, width=32, compression=10.0, support=60)
+    gen = capture.pop("generator")
+    result = engine.reconstruct(_spec((32, 32), gen, state_dim=11), capture)
+    assert result.report.model["state_dim"] == 11
+    assert result.report.model["state_dim_reason"] == "given"
+
+
+@pytest.mark.parametrize(
+    ("model", "extra", "phrase"),
+    [
+        ({"state_dim": 40}, {}, "state_dim 40 is larger than the 30 common measurements"),
+        ({}, {"phi_common": np.ones((30, 64))}, "give one or the other"),
+        (
+            {"matrices_generator": None},
+            {"phi_common": np.ones((30, 64))},
+            "phi_innovation is missing",
+        ),
+        (
+            {"matrices_generator": None},
+            {"phi_common": np.ones((30, 63)), "phi_innovation": np.ones((5, 10, 64))},
+            r"phi_common must be \(Mc, N\) with N = 64",
+        ),
+        (
+            {"matrices_generator": None},
+            {"phi_common": np.ones((30, 64)), "phi_innovation": np.ones((5, 11, 64))},
+            "together 41, but each frame has M = 40",
+        ),
+        ({"matrices_generator": {"seed": 1, "common": 40}}, {}, "innovation part needs at least"),
+    ],
+)
+def test_bad_input_is_refused_with_a_sentence(model, extra, phrase) -> None:
+    spec_model = {
+        "system": "cs_lds",
+        "frame_shape": [8, 8],
+        "matrices_generator": {"seed": 1, "common": 30},
+        **model,
+    }
+    if spec_model["matrices_generator"] is None:
+        del spec_model["matrices_generator"]
+    arrays = {"measurements": np.ones((5, 40)), **extra}
+    with pytest.raises(InputProblem, match=phrase):
+        engine.reconstruct({"model": spec_model}, arrays)
