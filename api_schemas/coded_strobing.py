@@ -90,7 +90,7 @@ class CodedStrobingModel(Strict):
         if not np.all((code == 0) | (code == 1)):
             bad = int(np.flatnonzero((code != 0) & (code != 1))[0])
             raise InputProblem(
-                f"code must be binary (0 or 1 per slot); entry {bad} is {code[bad]!r}.",
+                f"code must be binary (0 or 1 per slot); entry {bad} is {float(code[bad]):g}.",
                 role="code",
             )
         if not np.any(code):

@@ -14,6 +14,16 @@ from scenes import simulate_coded_exposure
 from tests.conftest import RunningService
 
 SPEC = json.dumps({"model": {"system": "coded_exposure"}})
+STROBING_SPEC = json.dumps(
+    {
+        "model": {
+            "system": "coded_strobing",
+            "slots_per_frame": 4,
+            "slot_seconds": 0.001,
+            "period_seconds": 0.005,
+        }
+    }
+)
 CAPTURE = simulate_coded_exposure(snapshots=1, frames_per_snapshot=4, height=8, width=8)
 
 
@@ -65,7 +75,7 @@ CASES = {
     "unknown system": (
         {"spec": json.dumps({"model": {"system": "holography"}})},
         [GOOD_MEAS, GOOD_MASK],
-        "unknown system 'holography'; known systems: coded_exposure, flexible_voxels, p2c2.",
+        "unknown system 'holography'; known systems: coded_exposure, coded_strobing, cs_lds, flexible_voxels, multi_exposure, p2c2.",
         None,
     ),
     "unreadable part": (
@@ -110,6 +120,61 @@ CASES = {
         "spec field 'model.flexible_voxels': firing_order must be a permutation of 0..3: every "
         "sub-interval exactly once per block.",
         None,
+    ),
+    "strobing code not M*L long": (
+        {"spec": STROBING_SPEC},
+        [_part("measurements", _npy(np.ones((5, 8, 8)))), _part("code", _npy(np.ones(19)))],
+        "code must be (N,) with N = M*L = 5*4 = 20 slots (M frames of slots_per_frame 4); "
+        "got shape [19].",
+        "code",
+    ),
+    "strobing code not binary": (
+        {"spec": STROBING_SPEC},
+        [_part("measurements", _npy(np.ones((5, 8, 8)))), _part("code", _npy(np.full(20, 0.5)))],
+        "code must be binary (0 or 1 per slot); entry 0 is 0.5.",
+        "code",
+    ),
+    "strobing period range empty": (
+        {
+            "spec": json.dumps(
+                {
+                    "model": {
+                        "system": "coded_strobing",
+                        "slots_per_frame": 4,
+                        "slot_seconds": 0.001,
+                        "period_range_seconds": [0.01, 0.005],
+                    }
+                }
+            )
+        },
+        [_part("measurements", _npy(np.ones((5, 8, 8)))), _part("code", _npy(np.ones(20)))],
+        "spec field 'model.coded_strobing': period_range_seconds [0.01, 0.005] is empty: it "
+        "needs 0 < min < max.",
+        None,
+    ),
+    "cs_lds state_dim above the common measurements": (
+        {
+            "spec": json.dumps(
+                {
+                    "model": {
+                        "system": "cs_lds",
+                        "frame_shape": [8, 8],
+                        "state_dim": 12,
+                        "matrices_generator": {"seed": 0, "common": 10},
+                    }
+                }
+            )
+        },
+        [_part("measurements", _npy(np.ones((6, 20))))],
+        "state_dim 12 is larger than the 10 common measurements per frame, from which the "
+        "states are estimated; use at most 10, or 'auto'.",
+        None,
+    ),
+    "multi_exposure frames and lengths disagree": (
+        {"spec": json.dumps({"model": {"system": "multi_exposure", "blur_lengths_px": [3, 5]}})},
+        [_part("measurements", _npy(np.ones((3, 8, 8))))],
+        "measurements hold 3 frames but blur_lengths_px has 2 entries; give one per frame.",
+        "measurements",
     ),
     "wrong dtype": (
         {"spec": SPEC},
