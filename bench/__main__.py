@@ -10,6 +10,7 @@ BENCHMARKS = {
     "cs_sparse": "bench.cs_sparse",
     "sci_gaptv": "bench.sci_gaptv",
     "sci_priors": "bench.sci_priors",
+    "model_based": "bench.model_based",
 }
 
 

@@ -1,4 +1,5 @@
-"""Simulated captures with known ground truth, for tests, the demo and benchmarks (numpy only)."""
+"""Simulated captures with known ground truth, for tests, the demo and benchmarks (numpy; the
+CS-LDS texture builds its wavelet basis with the engine's transform)."""
 
 from scenes.coded_exposure import moving_scene, simulate_coded_exposure
 from scenes.coded_strobing import simulate_coded_strobing

@@ -36,7 +36,9 @@ def _harmonics(model, f0: float, frames: int) -> tuple[int, list[str]]:
     notes = []
     if model.max_harmonic is not None:
         q = min(q, model.max_harmonic)
-    cap = max(1, (frames - 2) // 2)  # fewer unknowns per pixel than frames, with one to spare
+    # at most half as many unknowns per pixel as frames, so the residual still measures the
+    # noise that the harmonic selection compares against
+    cap = max(1, (frames // 2 - 1) // 2)
     if q > cap:
         notes.append(
             f"{q} harmonics fit under the slots' Nyquist rate but only {frames} frames were "

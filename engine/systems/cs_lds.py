@@ -28,15 +28,16 @@ COSAMP_ITERATIONS, CG_STEPS = 15, 30
 
 
 def choose_state_dim(singular_values: np.ndarray, limit: int) -> tuple[int, str]:
-    s = np.asarray(singular_values, float)[: limit + 1]
-    s = s[s > s[0] * 1e-12]
-    if len(s) < 2:
-        return 1, "only one singular value above round-off"
-    drops = np.log(s[:-1] / s[1:])
-    d = int(np.argmax(drops[:limit])) + 1
+    """The singular values above the noise floor: three times the median of the lower half
+    (noise spreads evenly there), and above round-off."""
+    s = np.asarray(singular_values, float)
+    floor = float(np.median(s[len(s) // 2 :])) if len(s) > 1 else 0.0
+    threshold = max(3.0 * floor, 1e-7 * float(s[0]))
+    d = int(np.clip(np.count_nonzero(s > threshold), 1, limit))
     return d, (
-        f"largest drop of the common measurements' singular values: s_{d}/s_{d + 1} = "
-        f"{s[d - 1] / s[d]:.3g}"
+        f"{d} singular values of the common measurements stand above the noise floor "
+        f"(3 x the median of the lower half = {threshold:.3g}; s_{d} = {s[d - 1]:.3g}"
+        + (f", s_{d + 1} = {s[d]:.3g})" if d < len(s) else ")")
     )
 
 
@@ -129,7 +130,9 @@ def solve(
         d, d_reason = int(model.state_dim), "given"
     states = jnp.asarray(s[:d, None] * vt[:d], dtype)  # (d, T), up to an invertible d x d map
     n = h * w
-    k = model.sparsity or max(1, min(n, (m * frames) // (3 * d)))
+    # merged support (3k rows) must fit in the frame and in the measurements
+    k = model.sparsity or max(1, min(n // 3, (m * frames) // (3 * d)))
+    k = min(k, n // 3)
     psi = Wavelet((d, h, w), 2, model.wavelet, dtype=dtype)  # every level: DC is one row
     forward, adjoint = _operators(phi_c, phi_i, states, psi, (h, w))
     theta, history = cosamp_rows(forward, adjoint, z, (d, h, w), k, COSAMP_ITERATIONS, CG_STEPS)

@@ -31,7 +31,7 @@ def test_fifty_times_compression_on_64x64_frames() -> None:
     assert _snr(result.array, capture["ground_truth"]) > 23.0
     model = result.report.model
     assert model["state_dim"] == 11  # 10 dynamic modes + the mean frame
-    assert "largest drop" in model["state_dim_reason"]
+    assert "above the noise floor" in model["state_dim_reason"]
     assert model["compression"] == pytest.approx(4096 / 82)
 
 

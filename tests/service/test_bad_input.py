@@ -75,7 +75,8 @@ CASES = {
     "unknown system": (
         {"spec": json.dumps({"model": {"system": "holography"}})},
         [GOOD_MEAS, GOOD_MASK],
-        "unknown system 'holography'; known systems: coded_exposure, coded_strobing, cs_lds, flexible_voxels, multi_exposure, p2c2.",
+        "unknown system 'holography'; known systems: coded_exposure, coded_strobing, cs_lds, "
+        "flexible_voxels, multi_exposure, p2c2.",
         None,
     ),
     "unreadable part": (
