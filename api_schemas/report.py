@@ -24,7 +24,9 @@ class SolverReport(BaseModel):
 
 class Metrics(BaseModel):
     psnr: float = Field(description="dB, per frame then averaged; peak = max |ground_truth|")
-    ssim: float = Field(description="scikit-image SSIM per frame, averaged")
+    ssim: float | None = Field(
+        description="scikit-image SSIM per frame, averaged; null for frames under 7 x 7"
+    )
     nrmse: float = Field(description="||x - gt|| / ||gt||")
     psnr_peak: float
 

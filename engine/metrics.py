@@ -26,13 +26,17 @@ def ssim_per_frame(x: np.ndarray, truth: np.ndarray, data_range: float) -> np.nd
 
 
 def compare(x: np.ndarray, truth: np.ndarray) -> Metrics:
+    """PSNR per frame (the last two axes; a 1-D series is one 1 x N frame) and SSIM where the
+    frames are at least 7 x 7 (scikit-image's window), else null."""
+    if truth.ndim < 2:
+        x, truth = x.reshape(1, -1), truth.reshape(1, -1)
     peak = float(np.max(np.abs(truth)))
     peak = peak if peak > 0 else 1.0
     diff = np.linalg.norm((x - truth).ravel().astype(np.float64))
     ref = np.linalg.norm(truth.ravel().astype(np.float64))
     return Metrics(
         psnr=float(np.mean(psnr_per_frame(x, truth, peak))),
-        ssim=float(np.mean(ssim_per_frame(x, truth, peak))),
+        ssim=float(np.mean(ssim_per_frame(x, truth, peak))) if min(truth.shape[-2:]) >= 7 else None,
         nrmse=float(diff / ref) if ref > 0 else float(diff),
         psnr_peak=peak,
     )

@@ -26,7 +26,7 @@ SEARCH_DTYPE = jnp.float64  # phases over thousands of slots need it; the search
 GRID_DENSITY = 4  # coarse points per residual dip of the highest harmonic
 REFINE_DIPS, REFINE_POINTS, REFINE_PASSES = 8, 21, 3
 MAX_CANDIDATES = 200_000
-KEEP_FACTOR = 10.0  # a harmonic is kept when its energy is this many times the noise's
+KEEP_SIGMAS = 5.0  # a harmonic is kept when its energy is this far above the noise's
 SIGMAS_OF_TOLERANCE = 3.0
 
 
@@ -113,16 +113,19 @@ def _select_harmonics(f0, code, y, q, model, frames):
     sigma2 = residual / dof
     variance = sigma2 * np.diag(np.linalg.pinv(np.asarray(a.T @ a, np.float64)))
     power = np.sum(np.asarray(coef, np.float64) ** 2, axis=1)
+    # Under noise alone a harmonic's energy over P pixels is a chi-square with 2P degrees of
+    # freedom: mean `null`, relative spread 1/sqrt(P); keep it when KEEP_SIGMAS spreads above.
+    factor = 1.0 + KEEP_SIGMAS / np.sqrt(pixels)
     keep = [0]
     for h in range(1, q + 1):
         idx = [h, q + h]
         null = pixels * float(np.sum(variance[idx]))
-        if float(np.sum(power[idx])) > KEEP_FACTOR * null + 1e-12 * float(np.sum(power)):
+        if float(np.sum(power[idx])) > factor * null + 1e-12 * float(np.sum(power)):
             keep.append(h)
     coef, cols, a = periodic.fit(
         f0, code, y, q, model.slots_per_frame, model.slot_seconds, keep=np.asarray(keep)
     )
-    return coef, cols, keep, sigma2
+    return coef, cols, keep, sigma2, factor
 
 
 def solve(
@@ -161,7 +164,7 @@ def solve(
 
     q, notes = _harmonics(model, f0, frames)
     t0 = time.perf_counter()
-    coef, cols, keep, sigma2 = _select_harmonics(f0, code64, y64, q, model, frames)
+    coef, cols, keep, sigma2, factor = _select_harmonics(f0, code64, y64, q, model, frames)
     d = periodic.dictionary(
         jnp.asarray(f0, SEARCH_DTYPE), q, slots, model.slot_seconds, SEARCH_DTYPE
     )
@@ -193,7 +196,10 @@ def solve(
         "harmonics_modelled": q,
         "harmonics_kept": keep,
         "harmonic_count": len(keep) - 1,
-        "keep_rule": f"harmonic energy over all pixels > {KEEP_FACTOR:g} x the noise's",
+        "keep_rule": (
+            f"harmonic energy over all pixels > {factor:.3g} x the noise's (a {KEEP_SIGMAS:g}-"
+            "sigma excess for a chi-square over the pixels)"
+        ),
         "noise_sigma_estimate": float(np.sqrt(sigma2) * scale),
         "slots": slots,
         "capture_seconds": total,

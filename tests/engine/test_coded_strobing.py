@@ -110,3 +110,19 @@ def test_bad_input_is_refused_with_a_sentence(model, inputs, phrase) -> None:
     arrays = {"measurements": np.ones((50, 4, 4)), "code": np.ones(4000), **inputs}
     with pytest.raises(InputProblem, match=phrase):
         engine.reconstruct(_spec(**model), arrays)
+
+
+def test_a_single_photodiode_series() -> None:
+    capture = simulate_coded_strobing(frames=50, height=1, width=1, harmonics=3, seed=3)
+    capture.pop("noise_sigma")
+    single = {
+        "measurements": capture["measurements"][:, 0, 0],
+        "code": capture["code"],
+        "ground_truth": capture["ground_truth"][:, 0, 0],
+    }
+    result = engine.reconstruct(_spec(period_seconds=PERIOD), single)
+    assert result.array.shape == (4000,)
+    assert result.extras["one_period"].shape == (21,)
+    # one pixel: the keep rule's threshold is 6x the noise energy, so no noise harmonic passes
+    assert set(result.report.model["harmonics_kept"]) <= {0, 1, 2, 3}
+    assert _snr(result.array, single["ground_truth"]) > 20.0
