@@ -15,6 +15,7 @@ from api_schemas.model_base import Shape
 from api_schemas.model_base import Strict as _Strict
 from api_schemas.model_base import check_truth as _check_truth
 from api_schemas.multi_exposure import MultiExposureModel
+from api_schemas.single_pixel import SinglePixelModel
 
 
 class OutputKind(StrEnum):
@@ -158,7 +159,8 @@ SensingModel = Annotated[
     | P2C2Model
     | CodedStrobingModel
     | MultiExposureModel
-    | CsLdsModel,
+    | CsLdsModel
+    | SinglePixelModel,
     Field(discriminator="system"),
 ]
 SYSTEMS: dict[str, type[_Strict]] = {
@@ -168,6 +170,7 @@ SYSTEMS: dict[str, type[_Strict]] = {
     "coded_strobing": CodedStrobingModel,
     "multi_exposure": MultiExposureModel,
     "cs_lds": CsLdsModel,
+    "single_pixel": SinglePixelModel,
 }
 
 

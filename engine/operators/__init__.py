@@ -1,4 +1,4 @@
-from engine.operators import flexible_voxels, p2c2, transforms
+from engine.operators import flexible_voxels, p2c2, single_pixel, transforms
 from engine.operators.base import (
     OPERATOR_REGISTRY,
     Composed,
@@ -35,6 +35,7 @@ __all__ = [
     "p2c2",
     "power_iteration",
     "register_operator",
+    "single_pixel",
     "stack",
     "transforms",
 ]

@@ -7,6 +7,7 @@ from engine.systems import (
     flexible_voxels,
     multi_exposure,
     p2c2,
+    single_pixel,
 )
 from engine.systems.common import SystemOutcome
 
@@ -17,6 +18,7 @@ SOLVE = {
     "coded_strobing": coded_strobing.solve,
     "multi_exposure": multi_exposure.solve,
     "cs_lds": cs_lds.solve,
+    "single_pixel": single_pixel.solve,
 }
 
 __all__ = ["SOLVE", "SystemOutcome"]

@@ -1,0 +1,44 @@
+"""A still image (or moving frames) measured by a single-pixel camera's patterns."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenes.multi_exposure import sharp_scene
+
+
+def simulate_single_pixel(
+    height: int = 64,
+    width: int = 64,
+    ratio: float = 0.1,
+    generator: str = "hadamard_scrambled",
+    seed: int = 0,
+    noise_rms: float = 0.0,
+    peak: float = 255.0,
+) -> dict:
+    """measurements (M,), ground_truth (H, W) in units of peak, and the model's
+    patterns_generator (a dict); M = round(ratio * H * W)."""
+    import jax.numpy as jnp
+
+    from api_schemas.single_pixel import PatternsGenerator
+    from engine import runtime
+    from engine.systems.single_pixel import operator_for
+
+    runtime.configure()
+    rng = np.random.default_rng(seed)
+    image = sharp_scene(height, width, rng) * peak
+    m = max(1, round(ratio * height * width))
+    gen = PatternsGenerator(type=generator, seed=seed + 1)
+
+    class _Model:
+        image_shape, frames, patterns_generator = (height, width), 1, gen
+
+    op, _ = operator_for(_Model, {}, m, np.float64)
+    y = np.asarray(op.forward(jnp.asarray(image))) / op.scale  # the raw sums <pattern, x>
+    if noise_rms > 0:
+        y = y + rng.normal(0.0, noise_rms * np.sqrt(np.mean(y**2)), y.shape)
+    return {
+        "measurements": y.astype(np.float32),
+        "ground_truth": image.astype(np.float32),
+        "patterns_generator": gen.model_dump(),
+    }

@@ -1,0 +1,124 @@
+"""single_pixel: the pattern generators exactly as documented, the fast operator, recovery."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import InputProblem
+from api_schemas.single_pixel import PatternsGenerator, hadamard_indices
+from engine import runtime
+from engine.operators.single_pixel import HadamardPatterns, fwht
+from scenes import simulate_single_pixel
+
+runtime.configure()
+
+
+def _sylvester(n: int) -> np.ndarray:
+    i = np.arange(n)
+    bits = np.vectorize(lambda v: bin(v).count("1"))(i[:, None] & i[None, :])
+    return (-1.0) ** bits
+
+
+def test_fwht_is_the_sylvester_hadamard_matrix() -> None:
+    v = np.random.default_rng(0).standard_normal((3, 64))
+    np.testing.assert_allclose(np.asarray(fwht(jnp.asarray(v))), v @ _sylvester(64).T, atol=1e-10)
+
+
+def test_hadamard_patterns_are_the_documented_ones() -> None:
+    h, w, m = 4, 8, 12
+    gen = PatternsGenerator(type="hadamard_scrambled", seed=7)
+    rng = np.random.default_rng(7)  # the definition, spelled out again
+    rows = np.concatenate([[0], 1 + rng.permutation(h * w - 1)[: m - 1]])
+    cols = rng.permutation(h * w)
+    expected = _sylvester(h * w)[rows][:, cols].reshape(m, h, w)
+    got_rows, got_cols = hadamard_indices(gen, m, h * w)
+    op = HadamardPatterns(got_rows, got_cols, 1, (h, w), np.float64)
+    # the operator's rows, read back through its adjoint, are the patterns / sqrt(N)
+    patterns = np.stack([np.asarray(op.adjoint(jnp.eye(m)[k])) for k in range(m)])
+    np.testing.assert_allclose(patterns * np.sqrt(h * w), expected, atol=1e-12)
+    assert np.all(expected[0] == 1)  # row 0, all ones, carries the mean
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize(
+    ("generator", "ratio", "bound"),
+    [("hadamard_scrambled", 0.1, 23.0), ("rademacher", 0.25, 24.0)],  # measured 24.1, 26.2
+)
+def test_tv_recovers_the_image(generator, ratio, bound, precision) -> None:
+    capture = simulate_single_pixel(ratio=ratio, generator=generator)
+    gen = capture.pop("patterns_generator")
+    spec = {
+        "model": {"system": "single_pixel", "image_shape": [64, 64], "patterns_generator": gen},
+        "recon": {"data_scale": 255.0, "precision": precision},
+    }
+    result = engine.reconstruct(spec, capture)
+    assert result.array.shape == (64, 64) and result.array.dtype == np.dtype(precision)
+    assert result.report.metrics.psnr > bound
+    assert result.report.model["measurement_ratio"] == pytest.approx(ratio, abs=1e-3)
+
+
+def test_uploaded_patterns_match_the_generator() -> None:
+    capture = simulate_single_pixel(ratio=0.25, generator="rademacher")
+    gen = capture.pop("patterns_generator")
+    m = capture["measurements"].shape[0]
+    rng = np.random.default_rng(gen["seed"])
+    patterns = (rng.integers(0, 2, size=(m, 64, 64)) * 2 - 1).astype(np.float32)
+    base = {"system": "single_pixel", "image_shape": [64, 64]}
+    a = engine.reconstruct({"model": {**base, "patterns_generator": gen}}, capture)
+    b = engine.reconstruct({"model": base}, {**capture, "patterns": patterns})
+    np.testing.assert_allclose(a.array, b.array, atol=1e-3 * 255)
+
+
+@pytest.mark.parametrize(
+    ("model", "inputs", "phrase"),
+    [
+        ({}, {"patterns": np.ones((9, 8, 8))}, r"patterns must be \(M, H, W\) = \(10, 8, 8\)"),
+        ({}, {"patterns": np.full((10, 8, 8), 0.5)}, "patterns must be"),
+        ({"frames": 3}, {"patterns": np.ones((10, 8, 8))}, "frames F = 3 does not divide the 10"),
+        (
+            {
+                "image_shape": [6, 8],
+                "patterns_generator": {"type": "hadamard_scrambled", "seed": 0},
+            },
+            {},
+            "need N = H\\*W a power of two; 6x8 = 48",
+        ),
+        (
+            {"patterns_generator": {"type": "rademacher", "seed": 0}},
+            {"patterns": np.ones((10, 8, 8))},
+            "give one or the other",
+        ),
+        ({}, {}, "patterns is missing"),
+    ],
+)
+def test_bad_input_is_refused_with_a_sentence(model, inputs, phrase) -> None:
+    spec = {"model": {"system": "single_pixel", "image_shape": [8, 8], **model}}
+    with pytest.raises(InputProblem, match=phrase):
+        engine.reconstruct(spec, {"measurements": np.ones(10), **inputs})
+
+
+def test_wavelet_prior_and_windows_of_frames() -> None:
+    capture = simulate_single_pixel(ratio=0.25, generator="hadamard_scrambled")
+    gen = capture.pop("patterns_generator")
+    base = {"system": "single_pixel", "image_shape": [64, 64], "patterns_generator": gen}
+    spec = {"model": {**base, "prior": "wavelet"}, "recon": {"data_scale": 255.0}}
+    wavelet = engine.reconstruct(spec, capture)
+    assert wavelet.report.metrics.psnr > 21.0  # measured 23.3 (TV: 27.2)
+    # two windows of the same still scene: two frames, each from half the measurements
+    # (Rademacher: every pattern sees the mean; in a Hadamard sequence only window 0 has row 0)
+    capture = simulate_single_pixel(ratio=0.5, generator="rademacher")
+    gen = capture.pop("patterns_generator")
+    truth = np.stack([capture["ground_truth"]] * 2)
+    two = engine.reconstruct(
+        {
+            "model": {**base, "patterns_generator": gen, "frames": 2},
+            "recon": {"data_scale": 255.0},
+        },
+        {"measurements": capture["measurements"], "ground_truth": truth},
+    )
+    assert two.array.shape == (2, 64, 64)
+    assert two.report.model["measurements_per_frame"] == 1024
+    assert two.report.metrics.psnr > 24.0  # measured 26.8 dB
