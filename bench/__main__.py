@@ -11,6 +11,7 @@ BENCHMARKS = {
     "sci_gaptv": "bench.sci_gaptv",
     "sci_priors": "bench.sci_priors",
     "model_based": "bench.model_based",
+    "single_pixel": "bench.single_pixel",
 }
 
 

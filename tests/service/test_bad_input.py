@@ -76,7 +76,7 @@ CASES = {
         {"spec": json.dumps({"model": {"system": "holography"}})},
         [GOOD_MEAS, GOOD_MASK],
         "unknown system 'holography'; known systems: coded_exposure, coded_strobing, cs_lds, "
-        "flexible_voxels, multi_exposure, p2c2.",
+        "flexible_voxels, multi_exposure, p2c2, single_pixel.",
         None,
     ),
     "unreadable part": (
@@ -176,6 +176,22 @@ CASES = {
         [_part("measurements", _npy(np.ones((3, 8, 8))))],
         "measurements hold 3 frames but blur_lengths_px has 2 entries; give one per frame.",
         "measurements",
+    ),
+    "single pixel Hadamard on a non-power-of-two frame": (
+        {
+            "spec": json.dumps(
+                {
+                    "model": {
+                        "system": "single_pixel",
+                        "image_shape": [6, 8],
+                        "patterns_generator": {"type": "hadamard_scrambled", "seed": 0},
+                    }
+                }
+            )
+        },
+        [_part("measurements", _npy(np.ones(10)))],
+        "hadamard_scrambled patterns need N = H*W a power of two; 6x8 = 48 is not.",
+        None,
     ),
     "wrong dtype": (
         {"spec": SPEC},
