@@ -100,7 +100,7 @@ def multi_exposure(quick: bool) -> None:
             joint = engine.reconstruct(spec, cap)
             singles = []
             for i, length in enumerate(lengths):
-                for weight in (5e-4, 1e-3, 2e-3):
+                for weight in (5e-4, 1e-3, 2e-3, 4e-3):
                     one = {
                         "model": {
                             "system": "multi_exposure",
@@ -150,7 +150,7 @@ def multi_exposure(quick: bool) -> None:
         rows,
         "Multi-exposure deblurring: 64x64, direction 30 deg",
         [
-            "Best single: each frame deconvolved alone with the same TV prior at its best of three "
+            "Best single: each frame deconvolved alone with the same TV prior at its best of four "
             "weights; joint: the engine's default. Read noise grows as L_max / L_k "
             "(scenes.multi_exposure)."
         ],

@@ -15,11 +15,15 @@ import numpy as np
 
 from api_schemas import JobSpec
 from engine import deblur
+from engine.auto import estimate_noise_mad
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
-# On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure).
-TV_WEIGHT = 1e-3
+# On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure) at
+# 1% noise, where the longest frame's MAD noise estimate was NOISE_REFERENCE. Other noise
+# levels scale it by (estimate / reference)^1.5: the best weights of the same sweep at 0.5%,
+# 1% and 2% noise (<= 5e-4, 1e-3, 2e-3..4e-3) follow that power.
+TV_WEIGHT, NOISE_REFERENCE, NOISE_POWER = 1e-3, 0.011, 1.5
 L2_WEIGHT = 2e-2
 ADMM_ITERATIONS = 200
 ESTIMATE_WEIGHT = 1e-3  # Tikhonov weight of the model whose residual scores a motion
@@ -99,8 +103,13 @@ def solve(
     root = jnp.asarray(np.sqrt(weights), dtype)[:, None, None]
     weighted_frames, weighted_otf = frames * root, otf * root
 
+    noise = float(estimate_noise_mad(np.asarray(frames[int(np.argmax(lengths))])))
     if model.regularizer == "tv":
-        weight = TV_WEIGHT if recon.weight is None else recon.weight
+        weight = (
+            TV_WEIGHT * (max(noise, 1e-6) / NOISE_REFERENCE) ** NOISE_POWER
+            if recon.weight is None
+            else recon.weight
+        )
         x, solved = deblur.tv_deconvolve(
             weighted_frames,
             weighted_otf,
@@ -146,7 +155,13 @@ def solve(
         "weight": float(weight),
         "weight_reason": "given by recon.weight"
         if recon.weight is not None
-        else "default on the internal [0, 1] scale, from a sweep on a simulated scene",
+        else (
+            f"{TV_WEIGHT:g} x (noise {noise:.3g} / {NOISE_REFERENCE:g})^{NOISE_POWER:g}, the "
+            "noise by MAD on the longest frame; swept on a simulated scene"
+            if model.regularizer == "tv"
+            else "default on the internal [0, 1] scale, from a sweep on a simulated scene"
+        ),
+        "noise_estimate": noise,
         "shared_null_ratio": worst,
         "shared_null_ratio_at": list(where),
         "data_scale": scale,
