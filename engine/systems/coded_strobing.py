@@ -125,7 +125,7 @@ def _select_harmonics(f0, code, y, q, model, frames):
     coef, cols, a = periodic.fit(
         f0, code, y, q, model.slots_per_frame, model.slot_seconds, keep=np.asarray(keep)
     )
-    return coef, cols, keep, sigma2, factor
+    return coef, cols, a, keep, sigma2, factor
 
 
 def solve(
@@ -164,7 +164,7 @@ def solve(
 
     q, notes = _harmonics(model, f0, frames)
     t0 = time.perf_counter()
-    coef, cols, keep, sigma2, factor = _select_harmonics(f0, code64, y64, q, model, frames)
+    coef, cols, a, keep, sigma2, factor = _select_harmonics(f0, code64, y64, q, model, frames)
     d = periodic.dictionary(
         jnp.asarray(f0, SEARCH_DTYPE), q, slots, model.slot_seconds, SEARCH_DTYPE
     )
@@ -183,7 +183,6 @@ def solve(
         if search
         else "least squares at the given period"
     )
-    a = periodic.frame_sums(code64, d[:, cols], L)
     residual = float(jnp.linalg.norm(a @ coef - y64) / max(float(jnp.linalg.norm(y64)), 1e-300))
     if progress is not None:
         progress(1.0)
