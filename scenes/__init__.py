@@ -7,7 +7,7 @@ from scenes.cs_lds import simulate_cs_lds
 from scenes.flexible_voxels import simulate_flexible_voxels
 from scenes.multi_exposure import simulate_multi_exposure
 from scenes.p2c2 import simulate_p2c2
-from scenes.single_pixel import simulate_single_pixel
+from scenes.single_pixel import simulate_single_pixel, simulate_single_pixel_video
 from scenes.textured import textured_moving_scene
 
 __all__ = [
@@ -19,5 +19,6 @@ __all__ = [
     "simulate_multi_exposure",
     "simulate_p2c2",
     "simulate_single_pixel",
+    "simulate_single_pixel_video",
     "textured_moving_scene",
 ]

@@ -42,3 +42,46 @@ def simulate_single_pixel(
         "ground_truth": image.astype(np.float32),
         "patterns_generator": gen.model_dump(),
     }
+
+
+def simulate_single_pixel_video(
+    height: int = 64,
+    width: int = 64,
+    frames: int = 16,
+    per_frame: int = 256,
+    block: int = 4,
+    seed: int = 0,
+    noise_rms: float = 0.0,
+    peak: float = 255.0,
+    blur: float = 2.0,
+    contrast: float = 0.5,
+) -> dict:
+    """A textured disc crossing a textured background (scenes.textured_moving_scene, 1.5 px
+    per frame; the disc brighter by `contrast`) seen through dual-scale patterns: M = frames *
+    per_frame measurements, each of its window's frame. measurements (M,), ground_truth
+    (F, H, W), patterns_generator (dict)."""
+    import jax.numpy as jnp
+
+    from api_schemas.single_pixel import DualScaleGenerator
+    from engine import runtime
+    from engine.systems.single_pixel import operator_for
+    from scenes.textured import textured_moving_scene
+
+    runtime.configure()
+    rng = np.random.default_rng(seed)
+    video = textured_moving_scene(frames, height, width, rng, blur, contrast) * peak
+    gen = DualScaleGenerator(type="dual_scale", seed=seed + 1, block=block)
+
+    class _Model:
+        image_shape, patterns_generator = (height, width), gen
+
+    _Model.frames = frames
+    op, _ = operator_for(_Model, {}, frames * per_frame, np.float64)
+    y = np.asarray(op.forward(jnp.asarray(video))) / op.scale
+    if noise_rms > 0:
+        y = y + rng.normal(0.0, noise_rms * np.sqrt(np.mean(y**2)), y.shape)
+    return {
+        "measurements": y.astype(np.float32),
+        "ground_truth": video.astype(np.float32),
+        "patterns_generator": gen.model_dump(),
+    }

@@ -17,10 +17,17 @@ def _texture(shape: tuple[int, int], rng: np.random.Generator, blur: float, low:
 
 
 def textured_moving_scene(
-    frames: int, height: int, width: int, rng: np.random.Generator, blur: float = 1.5
+    frames: int,
+    height: int,
+    width: int,
+    rng: np.random.Generator,
+    blur: float = 1.5,
+    contrast: float = 0.0,
 ) -> np.ndarray:
     """(frames, H, W) in [0, 1]: the disc and its texture move (1.5, 0.5) px per frame
-    (x, y) over a still background; `blur` (px) sets the texture's grain."""
+    (x, y) over a still background; `blur` (px) sets the texture's grain; `contrast` (0 to
+    1) brightens the disc and darkens the background by that share of their texture's range,
+    so the disc also stands out at low resolution."""
     from scipy.ndimage import shift
 
     pad = 20
@@ -34,5 +41,6 @@ def textured_moving_scene(
         disc = (yy - cy) ** 2 + (xx - cx) ** 2 <= radius**2
         moved = shift(pattern, (0.5 * t, 1.5 * t), order=3, mode="nearest")
         inner = (slice(pad, pad + height), slice(pad, pad + width))
-        video[t] = np.where(disc, moved[inner], background[inner])
+        lift = 0.3 * contrast
+        video[t] = np.where(disc, moved[inner] + lift, background[inner] - lift)
     return np.clip(video, 0.0, 1.0)

@@ -37,13 +37,13 @@ class P2C2(LinearOperator):
 
 
 class BrightnessConstancy(LinearOperator):
-    """x (K, T, H, W) as one sequence of N = K*T frames -> (N-1, H, W):
+    """x (..., H, W) as one sequence of N frames (all leading axes) -> (N-1, H, W):
     r_n = valid_n * (x_{n+1} sampled at p + flow_n(p) - x_n(p)). Adjoint by JAX's transpose."""
 
     def __init__(self, shape, u, v, valid) -> None:
         self.in_shape = tuple(shape)
-        n = shape[0] * shape[1]
-        h, w = shape[2], shape[3]
+        n = int(np.prod(shape[:-2]))
+        h, w = shape[-2], shape[-1]
         self.out_shape = (n - 1, h, w)
         self.u, self.v, self.valid = jnp.asarray(u), jnp.asarray(v), jnp.asarray(valid)
         self.dtype = np.dtype(self.u.dtype)
@@ -52,7 +52,7 @@ class BrightnessConstancy(LinearOperator):
         self._transpose = jax.linear_transpose(self.forward, jnp.zeros(self.in_shape, self.dtype))
 
     def forward(self, x):
-        frames = x.reshape(-1, *x.shape[2:])
+        frames = x.reshape(-1, *self.in_shape[-2:])
 
         def sample(frame, r, c):
             return map_coordinates(frame, [r, c], order=1, mode="nearest")

@@ -74,10 +74,61 @@ class DensePatterns(_Windows):
         return (back * self.scale).reshape(self.in_shape)
 
 
+class DualScalePatterns(_Windows):
+    """CS-MUVI's dual-scale patterns (api_schemas.single_pixel.DualScaleGenerator) without the
+    (M, N) matrix: pattern m is low[m, k] * codes[choice[m, k]] on block k, so
+    y_m = sum_k low[m, k] (X_k . codes[choice[m, k]]) with X_k the block's b*b pixels: one small
+    product with the 2b^2 codes, then a gather of M * N_L numbers (the adjoint scatters)."""
+
+    def __init__(self, low, codes, choice, block: int, frames: int, shape, dtype=np.float32):
+        self._setup(low.shape[0], frames, shape, dtype)
+        self.block = block
+        self.low = jnp.asarray(low)
+        self.codes = jnp.asarray(codes)
+        n_low, n_codes = low.shape[1], codes.shape[0]
+        window = np.arange(low.shape[0]) // self.per_window
+        flat = (window[:, None] * n_low + np.arange(n_low)[None, :]) * n_codes + choice
+        self.flat_index = jnp.asarray(flat.astype(np.int32))
+        self.grid_shape = (frames, n_low, n_codes)
+
+    def _blocks(self, x):
+        b, (h, w) = self.block, self.image_shape
+        x = x.reshape(self.frames, h // b, b, w // b, b).transpose(0, 1, 3, 2, 4)
+        return x.reshape(self.frames, -1, b * b)
+
+    def _unblocks(self, blocks):
+        b, (h, w) = self.block, self.image_shape
+        x = blocks.reshape(self.frames, h // b, w // b, b, b).transpose(0, 1, 3, 2, 4)
+        return x.reshape(self.in_shape)
+
+    def forward(self, x):
+        codes = self.codes.astype(self.dtype)
+        per_code = jnp.einsum("fkj,lj->fkl", self._blocks(x), codes).reshape(-1)
+        picked = per_code[self.flat_index]
+        return jnp.sum(self.low.astype(self.dtype) * picked, axis=1) * self.scale
+
+    def adjoint(self, y):
+        weights = (y[:, None] * self.low.astype(self.dtype)).reshape(-1)
+        size = int(np.prod(self.grid_shape))
+        per_code = jax.ops.segment_sum(weights, self.flat_index.reshape(-1), num_segments=size)
+        blocks = jnp.einsum("fkl,lj->fkj", per_code.reshape(self.grid_shape), self.codes)
+        return self._unblocks(blocks.astype(self.dtype) * self.scale)
+
+
 @register_operator("single_pixel_hadamard")
 def _sample_hadamard(rng, dtype):
     rows = np.concatenate([[0], 1 + rng.permutation(31)[:11]])
     return HadamardPatterns(rows, rng.permutation(32), frames=2, shape=(4, 8), dtype=dtype)
+
+
+@register_operator("single_pixel_dual_scale")
+def _sample_dual_scale(rng, dtype):
+    from api_schemas.single_pixel import DualScaleGenerator, dual_scale_parts, low_resolution_signs
+
+    gen = DualScaleGenerator(type="dual_scale", seed=int(rng.integers(1000)), block=2)
+    parts = dual_scale_parts(gen, 12, (4, 8))
+    low = low_resolution_signs(parts, 12)
+    return DualScalePatterns(low, parts["codes"], parts["choice"], 2, 3, (4, 8), dtype)
 
 
 @register_operator("single_pixel_dense")

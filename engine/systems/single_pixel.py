@@ -3,8 +3,8 @@
 Hadamard patterns go through the fast Walsh-Hadamard operator (no matrix held); uploaded and
 Rademacher patterns are one dense (M, N) int8/float matrix. Recovery: PDHG on
 0.5 ||A x - y||^2 + w TV(x) (per frame) or + w ||db2 wavelets of x||_1, x >= 0.
-With F > 1 each window is recovered as its own frame (CS-MUVI's flow-coupled video is not
-built yet).
+With F > 1 and dual-scale patterns the video is CS-MUVI's (engine.systems.single_pixel_video);
+otherwise, or with `video: independent`, each window is recovered as its own frame.
 """
 
 from __future__ import annotations
@@ -13,16 +13,28 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from api_schemas.single_pixel import hadamard_indices, rademacher_patterns
-from engine.operators.single_pixel import DensePatterns, HadamardPatterns
+from api_schemas.single_pixel import (
+    dual_scale_parts,
+    hadamard_indices,
+    low_resolution_signs,
+    rademacher_patterns,
+)
+from engine.operators.single_pixel import DensePatterns, DualScalePatterns, HadamardPatterns
 from engine.operators.transforms import Wavelet
+from engine.priors.base import L1
+from engine.priors.total_variation import TotalVariation
 from engine.solvers import pdhg
 from engine.solvers.driver import ProgressCallback
 from engine.systems.common import SystemOutcome, data_scale
+from engine.systems.single_pixel_video import flow_recovery, previews, upsample
 
 # On the internal [0, 1] scale with A scaled by 1/sqrt(N); from a sweep on the simulated
 # 64x64 scene (scenes.single_pixel) at 10% measurements.
 TV_WEIGHT, WAVELET_WEIGHT, ITERATIONS = 8e-3, 8e-3, 1000
+# CS-MUVI, same scale; from a sweep on scenes.simulate_single_pixel_video. The TV weight is
+# per frame and far below the still image's: the flow pools many frames' data into each one.
+VIDEO_TV_WEIGHT, FLOW_WEIGHT, FLOW_ALPHA, FLOW_ROUNDS = 3e-4, 9.0, 0.2, 1
+VIDEO_ITERATIONS, VIDEO_CG_STEPS, VIDEO_TV_PROX_STEPS = 200, 30, 20
 
 
 def operator_for(model, arrays: dict, m: int, dtype):
@@ -32,6 +44,13 @@ def operator_for(model, arrays: dict, m: int, dtype):
         patterns = arrays["patterns"]
         stored = patterns.astype(np.int8) if np.all(np.abs(patterns) <= 1) else patterns
         return DensePatterns(stored, model.frames, dtype), "uploaded, dense"
+    if gen.type == "dual_scale":
+        parts = dual_scale_parts(gen, m, (h, w))
+        low = low_resolution_signs(parts, m)
+        op = DualScalePatterns(
+            low, parts["codes"], parts["choice"], gen.block, model.frames, (h, w), dtype
+        )
+        return op, f"dual_scale seed {gen.seed} block {gen.block}, per-block codes (no matrix)"
     if gen.type == "hadamard_scrambled":
         rows, cols = hadamard_indices(gen, m, h * w)
         return HadamardPatterns(rows, cols, model.frames, (h, w), dtype), (
@@ -68,16 +87,46 @@ def solve(
             "l1_weight": weight,
             "l1_transform": Wavelet(op.in_shape, 2, "db2", levels=3, dtype=dtype),
         }
-    x, trace = pdhg(
-        op,
-        y,
-        nonnegative=True,
-        max_iter=recon.max_iter or ITERATIONS,
-        tol=recon.tol,
-        time_budget_s=recon.time_budget_s,
-        progress=progress,
-        **kwargs,
+    gen = model.patterns_generator
+    flow_video = (
+        model.frames > 1
+        and gen is not None
+        and gen.type == "dual_scale"
+        and model.video != "independent"
     )
+    video_report = None
+    if flow_video:
+        if model.prior == "tv":
+            weight = VIDEO_TV_WEIGHT if recon.weight is None else recon.weight
+            prior = TotalVariation(weight, 2, iterations=VIDEO_TV_PROX_STEPS)
+        else:
+            prior = L1(weight, kwargs["l1_transform"])
+        low = previews(op, meas / op.scale) / scale
+        x, trace, video_report = flow_recovery(
+            op,
+            y,
+            upsample(low, model.image_shape),
+            prior,
+            FLOW_WEIGHT,
+            FLOW_ALPHA,
+            FLOW_ROUNDS,
+            recon.max_iter or VIDEO_ITERATIONS,
+            VIDEO_CG_STEPS,
+            tol=recon.tol,
+            time_budget_s=recon.time_budget_s,
+            progress=progress,
+        )
+    else:
+        x, trace = pdhg(
+            op,
+            y,
+            nonnegative=True,
+            max_iter=recon.max_iter or ITERATIONS,
+            tol=recon.tol,
+            time_budget_s=recon.time_budget_s,
+            progress=progress,
+            **kwargs,
+        )
     residual = float(jnp.linalg.norm(op.forward(x) - y) / max(float(jnp.linalg.norm(y)), 1e-30))
     report_model = {
         "system": "single_pixel",
@@ -91,12 +140,13 @@ def solve(
         "weight_reason": "given by recon.weight"
         if recon.weight is not None
         else "default on the internal [0, 1] scale, from a sweep on a simulated scene",
-        "video": "each window recovered on its own" if model.frames > 1 else None,
+        "video": video_report
+        if flow_video
+        else ("each window recovered on its own" if model.frames > 1 else None),
         "data_scale": scale,
         "data_scale_reason": scale_reason,
     }
     warnings = []
-    gen = model.patterns_generator
     if model.frames > 1 and gen is not None and gen.type == "hadamard_scrambled":
         warnings.append(
             "hadamard_scrambled with frames > 1: only the first window holds row 0 (the "

@@ -8,9 +8,17 @@ import pytest
 
 import engine
 from api_schemas import InputProblem
-from api_schemas.single_pixel import PatternsGenerator, hadamard_indices
+from api_schemas.single_pixel import (
+    DualScaleGenerator,
+    PatternsGenerator,
+    dual_scale_parts,
+    dual_scale_patterns,
+    hadamard_indices,
+    low_resolution_signs,
+)
 from engine import runtime
-from engine.operators.single_pixel import HadamardPatterns, fwht
+from engine.operators.single_pixel import DualScalePatterns, HadamardPatterns, fwht
+from engine.systems.single_pixel_video import preview_windows, previews
 from scenes import simulate_single_pixel
 
 runtime.configure()
@@ -92,6 +100,21 @@ def test_uploaded_patterns_match_the_generator() -> None:
             "give one or the other",
         ),
         ({}, {}, "patterns is missing"),
+        (
+            {"patterns_generator": {"type": "dual_scale", "seed": 0, "block": 3}},
+            {},
+            "dual_scale block b = 3 must be even and divide the image 8x8",
+        ),
+        (
+            {"frames": 2, "patterns_generator": {"type": "dual_scale", "seed": 0, "block": 2}},
+            {},
+            "10 measurements but dual_scale block 2 has N_L = 16",
+        ),
+        (
+            {"frames": 2, "video": "flow", "patterns_generator": {"type": "rademacher", "seed": 0}},
+            {},
+            "video: flow \\(CS-MUVI\\) needs patterns_generator dual_scale",
+        ),
     ],
 )
 def test_bad_input_is_refused_with_a_sentence(model, inputs, phrase) -> None:
@@ -122,3 +145,55 @@ def test_wavelet_prior_and_windows_of_frames() -> None:
     assert two.array.shape == (2, 64, 64)
     assert two.report.model["measurements_per_frame"] == 1024
     assert two.report.metrics.psnr > 24.0  # measured 26.8 dB
+
+
+def test_dual_scale_patterns_are_the_documented_ones() -> None:
+    h, w, m, b = 8, 16, 40, 4
+    gen = DualScaleGenerator(type="dual_scale", seed=5, block=b)
+    rng = np.random.default_rng(5)  # the definition, spelled out again
+    n_low = (h // b) * (w // b)
+    rows, cols = rng.permutation(n_low), rng.permutation(n_low)
+    codes = np.ones((2 * b * b, b * b), int)
+    for code in codes:
+        code[rng.permutation(b * b)[: b * b // 4]] = -1
+    choice = rng.integers(0, 2 * b * b, size=(m, n_low))
+    had = _sylvester(n_low)
+    expected = np.empty((m, h, w))
+    for k in range(m):
+        for i in range(h // b):
+            for j in range(w // b):
+                low = had[rows[k % n_low], cols[i * (w // b) + j]]
+                fine = codes[choice[k, i * (w // b) + j]].reshape(b, b)
+                expected[k, i * b : (i + 1) * b, j * b : (j + 1) * b] = low * fine
+    np.testing.assert_array_equal(dual_scale_patterns(gen, m, (h, w)), expected)
+    # every block of every pattern sums to +-b*b/2: the low-resolution part survives binning
+    sums = expected.reshape(m, h // b, b, w // b, b).sum(axis=(2, 4))
+    assert np.all(np.abs(sums) == b * b / 2)
+    # and the operator that never forms the patterns applies exactly these, per window
+    parts = dual_scale_parts(gen, m, (h, w))
+    op = DualScalePatterns(
+        low_resolution_signs(parts, m), parts["codes"], parts["choice"], b, 2, (h, w), np.float64
+    )
+    video = np.random.default_rng(1).random((2, h, w))
+    window = np.arange(m) // (m // 2)
+    direct = np.einsum("mhw,mhw->m", expected, video[window]) / np.sqrt(h * w)
+    np.testing.assert_allclose(np.asarray(op.forward(jnp.asarray(video))), direct, atol=1e-12)
+
+
+def test_previews_are_the_block_means_exactly() -> None:
+    # a video constant on each b x b block: the fine codes add nothing, so each frame's
+    # N_L-measurement least squares returns its block means to rounding
+    h, w, b, frames, per = 16, 32, 4, 3, 40
+    gen = DualScaleGenerator(type="dual_scale", seed=2, block=b)
+    means = np.random.default_rng(3).random((frames, h // b, w // b))
+    video = np.repeat(np.repeat(means, b, axis=1), b, axis=2)
+    parts = dual_scale_parts(gen, frames * per, (h, w))
+    low = low_resolution_signs(parts, frames * per)
+    op = DualScalePatterns(low, parts["codes"], parts["choice"], b, frames, (h, w), np.float64)
+    # previews need each window's N_L = 32 measurements inside that window's frame
+    assert all(
+        start >= t * per and stop <= (t + 1) * per
+        for t, (start, stop) in enumerate(preview_windows(op))
+    )
+    raw = np.asarray(op.forward(jnp.asarray(video))) / op.scale
+    np.testing.assert_allclose(previews(op, raw), means, atol=1e-12)

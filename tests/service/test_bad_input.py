@@ -193,6 +193,23 @@ CASES = {
         "hadamard_scrambled patterns need N = H*W a power of two; 6x8 = 48 is not.",
         None,
     ),
+    "single pixel dual-scale blocks that leave N_L not a power of two": (
+        {
+            "spec": json.dumps(
+                {
+                    "model": {
+                        "system": "single_pixel",
+                        "image_shape": [12, 16],
+                        "frames": 2,
+                        "patterns_generator": {"type": "dual_scale", "seed": 0, "block": 4},
+                    }
+                }
+            )
+        },
+        [_part("measurements", _npy(np.ones(32)))],
+        "dual_scale needs N_L = (H/b)(W/b) a power of two; (12/4)(16/4) = 12 is not.",
+        None,
+    ),
     "wrong dtype": (
         {"spec": SPEC},
         [GOOD_MEAS, _part("mask", _npy(CAPTURE["mask"].astype(np.complex64)))],
