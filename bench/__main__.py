@@ -12,6 +12,7 @@ BENCHMARKS = {
     "sci_priors": "bench.sci_priors",
     "model_based": "bench.model_based",
     "single_pixel": "bench.single_pixel",
+    "single_pixel_video": "bench.single_pixel_video",
 }
 
 

@@ -7,11 +7,12 @@ from engine.solvers.least_squares import cg_normal, debias, lsqr
 from engine.solvers.nnls import nnls, nnls_batched
 from engine.solvers.proximal_gradient import fista
 from engine.solvers.sparse import l1_continuation
-from engine.solvers.splitting import admm, pdhg
+from engine.solvers.splitting import admm, admm_tv_l1, pdhg
 
 __all__ = [
     "Trace",
     "admm",
+    "admm_tv_l1",
     "cg_normal",
     "cosamp",
     "debias",

@@ -14,7 +14,7 @@ import numpy as np
 
 from engine.operators.base import LinearOperator, stack
 from engine.operators.transforms import FiniteDifference
-from engine.priors.base import Prior
+from engine.priors.base import Prior, soft_threshold
 from engine.solvers.common import NORM_SAFETY, cg_fixed, data_misfit, relative_residual
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
@@ -163,4 +163,79 @@ def pdhg(
     )
     trace.step_size = tau
     trace.notes["operator_norm"] = norm_k
+    return x, trace
+
+
+def admm_tv_l1(
+    op: LinearOperator,
+    y,
+    l1_op: LinearOperator,
+    l1_weight: float,
+    tv_weight: float,
+    tv_ndim: int = 2,
+    max_iter: int = 100,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+    cg_steps: int = 20,
+    x0=None,
+) -> tuple[jax.Array, Trace]:
+    """min_x 0.5||Ax - y||^2 + tv_weight TV(x) + l1_weight ||L x||_1 for any linear L (a flow
+    residual, say: L1 lets a wrong flow vector be violated outright where a quadratic would
+    bend the frames to it). Split z1 = D x, z2 = L x; the x-step is warm-started CG on
+    A^T A + rho (D^T D + L^T L), which spreads data along L's couplings far faster than
+    gradient steps; rho starts at ||A||^2 and is then residual-balanced as in `admm`."""
+    y = jnp.asarray(y, op.dtype)
+    diff = FiniteDifference(op.in_shape, tv_ndim, op.dtype)
+    rho0 = max(op.norm_squared(), float(jnp.finfo(op.dtype).tiny))
+    aty = op.adjoint(y)
+
+    def normal(v, rho):
+        split = diff.adjoint(diff.forward(v)) + l1_op.adjoint(l1_op.forward(v))
+        return op.adjoint(op.forward(v)) + rho * split
+
+    def shrink_tv(p, t):
+        norm = jnp.sqrt(jnp.sum(p * p, axis=0))[None]
+        return p * jnp.maximum(1.0 - t / jnp.maximum(norm, jnp.finfo(p.dtype).tiny), 0.0)
+
+    def step(state, data):
+        x, z1, z2, u1, u2, rho = state
+        rhs = aty + rho * (diff.adjoint(z1 - u1) + l1_op.adjoint(z2 - u2))
+        x = cg_fixed(lambda v: normal(v, rho), rhs, x, cg_steps)
+        dx, lx = diff.forward(x), l1_op.forward(x)
+        z1_old, z2_old = z1, z2
+        z1 = shrink_tv(dx + u1, tv_weight / rho)
+        z2 = soft_threshold(lx + u2, l1_weight / rho)
+        u1, u2 = u1 + dx - z1, u2 + lx - z2
+        primal = jnp.sqrt(jnp.sum((dx - z1) ** 2) + jnp.sum((lx - z2) ** 2))
+        dual = rho * jnp.sqrt(
+            jnp.sum(diff.adjoint(z1 - z1_old) ** 2) + jnp.sum(l1_op.adjoint(z2 - z2_old) ** 2)
+        )
+        factor = jnp.where(primal > 10 * dual, 2.0, jnp.where(dual > 10 * primal, 0.5, 1.0))
+        objective = (
+            data_misfit(op, x, data)
+            + tv_weight * jnp.sum(jnp.sqrt(jnp.sum(dx * dx, axis=0)))
+            + l1_weight * jnp.sum(jnp.abs(lx))
+        )
+        state = (x, z1, z2, u1 / factor, u2 / factor, rho * factor)
+        return state, relative_residual(op, x, data), objective
+
+    start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
+    z1, z2 = diff.forward(start), l1_op.forward(start)
+    state = (start, z1, z2, jnp.zeros_like(z1), jnp.zeros_like(z2), jnp.asarray(rho0, op.dtype))
+    (x, *_, rho), trace = run_iterations(
+        "admm_tv_l1",
+        step,
+        lambda s: s[0],
+        state,
+        y,
+        max_iter=max_iter,
+        tol=tol,
+        time_budget_s=time_budget_s,
+        progress=progress,
+        has_objective=True,
+    )
+    trace.step_size = 1.0 / float(rho)
+    trace.notes["rho_initial"] = rho0
+    trace.notes["rho_final"] = float(rho)
     return x, trace

@@ -9,6 +9,8 @@ otherwise, or with `video: independent`, each window is recovered as its own fra
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -22,19 +24,29 @@ from api_schemas.single_pixel import (
 from engine.operators.single_pixel import DensePatterns, DualScalePatterns, HadamardPatterns
 from engine.operators.transforms import Wavelet
 from engine.priors.base import L1
-from engine.priors.total_variation import TotalVariation
 from engine.solvers import pdhg
 from engine.solvers.driver import ProgressCallback
 from engine.systems.common import SystemOutcome, data_scale
-from engine.systems.single_pixel_video import flow_recovery, previews, upsample
+from engine.systems.single_pixel_video import VideoSettings, flow_recovery, previews, upsample
 
 # On the internal [0, 1] scale with A scaled by 1/sqrt(N); from a sweep on the simulated
 # 64x64 scene (scenes.single_pixel) at 10% measurements.
 TV_WEIGHT, WAVELET_WEIGHT, ITERATIONS = 8e-3, 8e-3, 1000
-# CS-MUVI, same scale; from a sweep on scenes.simulate_single_pixel_video. The TV weight is
-# per frame and far below the still image's: the flow pools many frames' data into each one.
-VIDEO_TV_WEIGHT, FLOW_WEIGHT, FLOW_ALPHA, FLOW_ROUNDS = 3e-4, 9.0, 0.2, 1
-VIDEO_ITERATIONS, VIDEO_CG_STEPS, VIDEO_TV_PROX_STEPS = 200, 30, 20
+# CS-MUVI, same scale; from sweeps on scenes.simulate_single_pixel_video at 64x64x16, 256
+# measurements per frame (frame by frame: 27.1 dB). A strong quadratic coupling is best with
+# the true flow (35.9 dB) but turns the preview flow's errors into artefacts (25.6); the L1
+# coupling at 3e-3 gave 30.1 with it, and rounds with the flow of the last round's video
+# 30.6, 30.9, 31.0.
+VIDEO = VideoSettings(
+    tv_weight=3e-4,
+    flow_l1_weight=3e-3,
+    flow_quadratic_weight=0.1,
+    first_alpha=0.2,
+    later_alpha=0.05,
+    rounds=4,
+    iterations=100,
+    cg_steps=20,
+)
 
 
 def operator_for(model, arrays: dict, m: int, dtype):
@@ -95,23 +107,25 @@ def solve(
         and model.video != "independent"
     )
     video_report = None
+    start = None
+    if gen is not None and gen.type == "dual_scale":
+        start = upsample(previews(op, meas / op.scale) / scale, model.image_shape)
     if flow_video:
+        settings = VIDEO
+        prior = None
         if model.prior == "tv":
-            weight = VIDEO_TV_WEIGHT if recon.weight is None else recon.weight
-            prior = TotalVariation(weight, 2, iterations=VIDEO_TV_PROX_STEPS)
+            weight = VIDEO.tv_weight if recon.weight is None else recon.weight
+            settings = replace(VIDEO, tv_weight=weight)
         else:
             prior = L1(weight, kwargs["l1_transform"])
-        low = previews(op, meas / op.scale) / scale
+        if recon.max_iter:
+            settings = replace(settings, iterations=recon.max_iter)
         x, trace, video_report = flow_recovery(
             op,
             y,
-            upsample(low, model.image_shape),
+            start,
+            settings,
             prior,
-            FLOW_WEIGHT,
-            FLOW_ALPHA,
-            FLOW_ROUNDS,
-            recon.max_iter or VIDEO_ITERATIONS,
-            VIDEO_CG_STEPS,
             tol=recon.tol,
             time_budget_s=recon.time_budget_s,
             progress=progress,
@@ -125,6 +139,7 @@ def solve(
             tol=recon.tol,
             time_budget_s=recon.time_budget_s,
             progress=progress,
+            x0=start,
             **kwargs,
         )
     residual = float(jnp.linalg.norm(op.forward(x) - y) / max(float(jnp.linalg.norm(y)), 1e-30))

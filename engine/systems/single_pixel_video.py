@@ -4,15 +4,17 @@
    through a row-permuted Hadamard matrix, so each frame's preview is that matrix's inverse
    (its transpose / N_L) applied to the N_L measurements centred on the frame's window: exact
    least squares, no iterations.
-2. Optical flow (engine.flow) between consecutive previews, upsampled to H x W; only the
-   forward-backward consistent part is used.
-3. The video: min 0.5 ||A x - y||^2 + 0.5 mu ||B x||^2 + w sum_t TV(x_t) by ADMM, the flow
-   term stacked under A, B the brightness-constancy residual of each frame against the next
-   along the flow; x >= 0 by clipping the result. With more rounds the flow is estimated again
-   on the recovered video and the problem solved again.
+2. Optical flow (engine.flow) between consecutive previews, upsampled to H x W and averaged
+   over 3 frames; only the forward-backward consistent part is used.
+3. The video: min 0.5 ||A x - y||^2 + mu ||B x||_1 + w sum_t TV(x_t) by ADMM, B the
+   brightness-constancy residual of each frame against the next along the flow; x >= 0 by
+   clipping the result. Then the flow is estimated again on the recovered video and the
+   problem solved again, for a few rounds.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -23,7 +25,7 @@ from engine.operators.base import Scaled, stack
 from engine.operators.p2c2 import BrightnessConstancy
 from engine.operators.single_pixel import DualScalePatterns
 from engine.priors.base import Prior
-from engine.solvers import admm
+from engine.solvers import admm, admm_tv_l1
 from engine.solvers.driver import ProgressCallback, Trace
 
 
@@ -57,58 +59,93 @@ def upsample(low: np.ndarray, shape) -> np.ndarray:
     return np.asarray(jax.image.resize(jnp.asarray(low), (low.shape[0], *shape), "linear"))
 
 
+def running_mean(frames: jax.Array) -> jax.Array:
+    """Each frame averaged with its two neighbours (the end frames kept)."""
+    if frames.shape[0] < 3:
+        return frames
+    inner = (frames[:-2] + frames[1:-1] + frames[2:]) / 3.0
+    return frames.at[1:-1].set(inner)
+
+
+@dataclass(frozen=True)
+class VideoSettings:
+    """Weights on the internal [0, 1] scale with A scaled by 1/sqrt(N)."""
+
+    tv_weight: float  # per frame, far below a still image's: the flow pools frames' data
+    flow_l1_weight: float  # TV prior: weight of ||B x||_1
+    flow_quadratic_weight: float  # other priors: mu of 0.5 mu ||B x||^2
+    first_alpha: float  # flow smoothness on the previews
+    later_alpha: float  # and on a recovered video, which holds finer detail
+    rounds: int
+    iterations: int
+    cg_steps: int
+
+
 def flow_recovery(
     op: DualScalePatterns,
     y,
     start: np.ndarray,
-    prior: Prior,
-    flow_weight: float,
-    flow_alpha: float,
-    rounds: int,
-    iterations: int,
-    cg_steps: int,
+    settings: VideoSettings,
+    prior: Prior | None = None,
     tol: float | None = None,
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
 ) -> tuple[jax.Array, Trace, dict]:
     """Rounds of (flow on the current frames, flow-coupled solve); round 1's frames are the
-    upsampled previews. Returns the video (clipped at 0), the last solve's trace and a report
-    block. ADMM, not PDHG: the coupling is a chain over all F frames, and PDHG's gradient
-    steps spread a frame's data to the far frames far too slowly (on a still scene PDHG stalled
-    at 21 dB where ADMM's CG x-steps reached 35 dB), while CG solves the coupled quadratic."""
+    upsampled previews. prior None is TV per frame, with the flow term as an L1 (a wrong flow
+    vector is then violated outright instead of bending the frames to it); any other prior
+    gets the quadratic flow term under A. Returns the video (clipped at 0), the last solve's
+    trace and a report block. ADMM, not PDHG: the coupling is a chain over all F frames, and
+    PDHG's gradient steps spread a frame's data to the far frames far too slowly (on a still
+    scene PDHG stalled at 21 dB where ADMM's CG x-steps reached 35 dB)."""
     x = jnp.asarray(start, op.dtype)
     y = jnp.asarray(y, op.dtype)
-    zeros = jnp.zeros((op.frames - 1) * op.n, op.dtype)
     per_round = []
     trace = None
-    for _ in range(rounds):
-        u, v, ok, *_ = consistent_flow(x, flow_alpha)
+    budget_left = time_budget_s
+    for r in range(settings.rounds):
+        # each preview's leakage from the fine codes is independent from frame to frame and
+        # reads as motion, so round 1 takes its flow from a 3-frame running mean of them
+        alpha = settings.later_alpha if r else settings.first_alpha
+        u, v, ok, *_ = consistent_flow(x if r else running_mean(x), alpha)
         coupling = BrightnessConstancy(op.in_shape, u, v, ok)
-        coupled = stack([op, Scaled(coupling, float(np.sqrt(flow_weight)))])
-        x, trace = admm(
-            coupled,
-            jnp.concatenate([y, zeros]),
-            prior,
-            max_iter=iterations,
-            tol=tol,
-            time_budget_s=time_budget_s,
-            progress=progress,
-            cg_steps=cg_steps,
-            x0=x,
-        )
+        common = {
+            "max_iter": settings.iterations,
+            "tol": tol,
+            "time_budget_s": None if budget_left is None else budget_left / (settings.rounds - r),
+            "progress": progress,
+            "cg_steps": settings.cg_steps,
+            "x0": x,
+        }
+        if prior is None:
+            x, trace = admm_tv_l1(
+                op, y, coupling, settings.flow_l1_weight, settings.tv_weight, **common
+            )
+        else:
+            weight = float(np.sqrt(settings.flow_quadratic_weight))
+            coupled = stack([op, Scaled(coupling, weight)])
+            zeros = jnp.zeros((op.frames - 1) * op.n, op.dtype)
+            x, trace = admm(coupled, jnp.concatenate([y, zeros]), prior, **common)
         x = jnp.maximum(x, 0.0)
+        if budget_left is not None:
+            budget_left = max(budget_left - trace.solve_s - trace.compile_s, 0.0)
         per_round.append(
             {
+                "flow_alpha": alpha,
                 "trusted_flow_fraction": float(jnp.mean(ok)),
                 "mean_flow_px": float(jnp.mean(jnp.hypot(u, v))),
                 "iterations": trace.iterations,
+                "stop_reason": trace.stop_reason,
             }
         )
     report = {
         "method": "CS-MUVI: least-squares previews, optical flow, flow-coupled recovery (ADMM)",
-        "flow_weight": flow_weight,
-        "flow_alpha": flow_alpha,
-        "cg_steps": cg_steps,
+        "coupling": "L1 of the flow residual"
+        if prior is None
+        else "quadratic flow residual under the data term",
+        "tv_weight": settings.tv_weight if prior is None else None,
+        "flow_weight": settings.flow_l1_weight if prior is None else settings.flow_quadratic_weight,
+        "cg_steps": settings.cg_steps,
         "rounds": per_round,
     }
     return x, trace, report

@@ -19,7 +19,7 @@ from api_schemas.single_pixel import (
 from engine import runtime
 from engine.operators.single_pixel import DualScalePatterns, HadamardPatterns, fwht
 from engine.systems.single_pixel_video import preview_windows, previews
-from scenes import simulate_single_pixel
+from scenes import simulate_single_pixel, simulate_single_pixel_video
 
 runtime.configure()
 
@@ -197,3 +197,25 @@ def test_previews_are_the_block_means_exactly() -> None:
     )
     raw = np.asarray(op.forward(jnp.asarray(video))) / op.scale
     np.testing.assert_allclose(previews(op, raw), means, atol=1e-12)
+
+
+def test_cs_muvi_video_beats_frame_by_frame() -> None:
+    # 64x64x16, 256 dual-scale measurements per frame (6.25%), previews 16x16
+    capture = simulate_single_pixel_video(64, 64, frames=16, per_frame=256, block=4)
+    gen = capture.pop("patterns_generator")
+    model = {"system": "single_pixel", "image_shape": [64, 64], "frames": 16}
+    results = {}
+    # frame by frame at its better TV weight here (2e-3: 25.82 dB; the still-image 8e-3: 25.47)
+    for video, recon in (("flow", {}), ("independent", {"weight": 2e-3})):
+        spec = {
+            "model": {**model, "patterns_generator": gen, "video": video},
+            "recon": {"data_scale": 255.0, **recon},
+        }
+        results[video] = engine.reconstruct(spec, capture)
+    flow, alone = results["flow"].report, results["independent"].report
+    assert results["flow"].array.shape == (16, 64, 64)
+    assert np.all(np.isfinite(results["flow"].array))
+    assert flow.model["video"]["method"].startswith("CS-MUVI")
+    assert len(flow.model["video"]["rounds"]) == 4
+    assert alone.model["video"] == "each window recovered on its own"
+    assert flow.metrics.psnr > alone.metrics.psnr + 3.0  # measured 29.75 against 25.82

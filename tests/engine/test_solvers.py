@@ -11,6 +11,7 @@ from engine.operators import Matrix
 from engine.priors import L1, NonNegative, TotalVariation
 from engine.solvers import (
     admm,
+    admm_tv_l1,
     cg_normal,
     cosamp,
     debias,
@@ -167,3 +168,29 @@ def test_time_budget_stops_cleanly_with_the_best_iterate() -> None:
     assert "time budget" in trace.stop_reason
     assert np.all(np.isfinite(np.asarray(found)))
     assert trace.iterations < 10**6
+
+
+def test_admm_tv_l1_reaches_pdhgs_optimum_with_l1_under_any_operator() -> None:
+    # the same convex problem, TV plus L1 of a general matrix, by two different algorithms
+    rng = np.random.default_rng(7)
+    truth = np.zeros((8, 8))
+    truth[2:6, 3:7] = 1.0
+    a = rng.standard_normal((30, 64)) / np.sqrt(30)
+    op = Matrix(a, in_shape=(8, 8))
+    coupling = Matrix(rng.standard_normal((20, 64)) / 8.0, in_shape=(8, 8))
+    y = a @ truth.ravel() + 0.01 * rng.standard_normal(30)
+    engine_tv = TotalVariation(0.05, ndim=2)
+
+    def objective(x):
+        x = np.asarray(x)
+        misfit = 0.5 * np.sum((a @ x.ravel() - y) ** 2)
+        l1 = 0.02 * np.abs(np.asarray(coupling.forward(x))).sum()
+        return misfit + l1 + float(engine_tv.value(x))
+
+    ours, trace = admm_tv_l1(op, y, coupling, 0.02, 0.05, max_iter=400, cg_steps=20)
+    reference, _ = pdhg(
+        op, y, l1_weight=0.02, l1_transform=coupling, tv_weight=0.05, max_iter=20000
+    )
+    assert trace.iterations == 400
+    assert objective(ours) == pytest.approx(objective(reference), rel=1e-3)
+    assert objective(ours) < objective(truth)
