@@ -23,7 +23,7 @@ def _run(capture: dict, model: dict, video: str, weight: float | None = None):
     recon = {"data_scale": 255.0} | ({} if weight is None else {"weight": weight})
     spec = {"model": {**model, "video": video}, "recon": recon}
     result = engine.reconstruct(spec, capture)
-    return result.report.metrics.psnr, result.report.timings_s["solve"]
+    return result.report.metrics.psnr, result.report.timings_s["engine"]
 
 
 def main(quick: bool = False) -> int:
@@ -68,8 +68,8 @@ def main(quick: bool = False) -> int:
         [
             "CS-MUVI: least-squares previews, flow on their 3-frame mean, flow-coupled TV by "
             "ADMM, then flow again on that video and a second solve.",
-            "seconds: the engine's solve time on this 2-core CPU (compile included once per "
-            "shape).",
+            "seconds: the engine's whole time on this 2-core CPU (previews, flow, compile of "
+            "each round and solves).",
         ],
     )
     plot_time_vs_error(

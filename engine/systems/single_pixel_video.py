@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import jax
@@ -103,6 +104,8 @@ def flow_recovery(
     per_round = []
     trace = None
     budget_left = time_budget_s
+    started = time.perf_counter()
+    compile_s, iterations = 0.0, 0
     for r in range(settings.rounds):
         # each preview's leakage from the fine codes is independent from frame to frame and
         # reads as motion, so round 1 takes its flow from a 3-frame running mean of them
@@ -127,6 +130,7 @@ def flow_recovery(
             zeros = jnp.zeros((op.frames - 1) * op.n, op.dtype)
             x, trace = admm(coupled, jnp.concatenate([y, zeros]), prior, **common)
         x = jnp.maximum(x, 0.0)
+        compile_s, iterations = compile_s + trace.compile_s, iterations + trace.iterations
         if budget_left is not None:
             budget_left = max(budget_left - trace.solve_s - trace.compile_s, 0.0)
         per_round.append(
@@ -138,6 +142,9 @@ def flow_recovery(
                 "stop_reason": trace.stop_reason,
             }
         )
+    # the trace stands for all rounds: their iterations, and flow estimation counted as solve
+    trace.iterations, trace.compile_s = iterations, compile_s
+    trace.solve_s = time.perf_counter() - started - compile_s
     report = {
         "method": "CS-MUVI: least-squares previews, optical flow, flow-coupled recovery (ADMM)",
         "coupling": "L1 of the flow residual"

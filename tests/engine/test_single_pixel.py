@@ -219,3 +219,20 @@ def test_cs_muvi_video_beats_frame_by_frame() -> None:
     assert len(flow.model["video"]["rounds"]) == 4
     assert alone.model["video"] == "each window recovered on its own"
     assert flow.metrics.psnr > alone.metrics.psnr + 3.0  # measured 29.75 against 25.82
+
+
+def test_cs_muvi_with_the_wavelet_prior_couples_the_flow_quadratically() -> None:
+    capture = simulate_single_pixel_video(32, 32, frames=6, per_frame=128, block=4)
+    gen = capture.pop("patterns_generator")
+    model = {"system": "single_pixel", "image_shape": [32, 32], "frames": 6, "prior": "wavelet"}
+    psnr = {}
+    for video in ("flow", "independent"):
+        spec = {
+            "model": {**model, "patterns_generator": gen, "video": video},
+            "recon": {"data_scale": 255.0},
+        }
+        result = engine.reconstruct(spec, capture)
+        psnr[video] = result.report.metrics.psnr
+        if video == "flow":
+            assert result.report.model["video"]["coupling"].startswith("quadratic")
+    assert psnr["flow"] > psnr["independent"] + 1.0  # measured 23.91 against 22.22
