@@ -67,7 +67,7 @@ def main(quick: bool = False) -> int:
         "Single-pixel video, dual-scale patterns, noise-free: CS-MUVI against frame by frame",
         [
             "CS-MUVI: least-squares previews, flow on their 3-frame mean, flow-coupled TV by "
-            "ADMM, then flow again on that video and a second solve.",
+            "ADMM, then 3 more rounds of flow on the last video and a solve.",
             "seconds: the engine's whole time on this 2-core CPU (previews, flow, compile of "
             "each round and solves).",
         ],
