@@ -199,7 +199,8 @@ def test_previews_are_the_block_means_exactly() -> None:
     np.testing.assert_allclose(previews(op, raw), means, atol=1e-12)
 
 
-def test_cs_muvi_video_beats_frame_by_frame() -> None:
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_cs_muvi_video_beats_frame_by_frame(precision) -> None:
     # 64x64x16, 256 dual-scale measurements per frame (6.25%), previews 16x16
     capture = simulate_single_pixel_video(64, 64, frames=16, per_frame=256, block=4)
     gen = capture.pop("patterns_generator")
@@ -209,11 +210,12 @@ def test_cs_muvi_video_beats_frame_by_frame() -> None:
     for video, recon in (("flow", {}), ("independent", {"weight": 2e-3})):
         spec = {
             "model": {**model, "patterns_generator": gen, "video": video},
-            "recon": {"data_scale": 255.0, **recon},
+            "recon": {"data_scale": 255.0, "precision": precision, **recon},
         }
         results[video] = engine.reconstruct(spec, capture)
     flow, alone = results["flow"].report, results["independent"].report
     assert results["flow"].array.shape == (16, 64, 64)
+    assert results["flow"].array.dtype == np.dtype(precision)
     assert np.all(np.isfinite(results["flow"].array))
     assert flow.model["video"]["method"].startswith("CS-MUVI")
     assert len(flow.model["video"]["rounds"]) == 4
