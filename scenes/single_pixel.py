@@ -7,6 +7,16 @@ import numpy as np
 from scenes.multi_exposure import sharp_scene
 
 
+def _generated_operator(gen, shape, frames: int, m: int):
+    """The engine's own float64 operator for generated patterns (what a job would build)."""
+    from types import SimpleNamespace
+
+    from engine.systems.single_pixel import operator_for
+
+    model = SimpleNamespace(image_shape=shape, frames=frames, patterns_generator=gen)
+    return operator_for(model, {}, m, np.float64)[0]
+
+
 def simulate_single_pixel(
     height: int = 64,
     width: int = 64,
@@ -22,7 +32,6 @@ def simulate_single_pixel(
 
     from api_schemas.single_pixel import PatternsGenerator
     from engine import runtime
-    from engine.systems.single_pixel import operator_for
 
     runtime.configure()
     rng = np.random.default_rng(seed)
@@ -30,10 +39,7 @@ def simulate_single_pixel(
     m = max(1, round(ratio * height * width))
     gen = PatternsGenerator(type=generator, seed=seed + 1)
 
-    class _Model:
-        image_shape, frames, patterns_generator = (height, width), 1, gen
-
-    op, _ = operator_for(_Model, {}, m, np.float64)
+    op = _generated_operator(gen, (height, width), 1, m)
     y = np.asarray(op.forward(jnp.asarray(image))) / op.scale  # the raw sums <pattern, x>
     if noise_rms > 0:
         y = y + rng.normal(0.0, noise_rms * np.sqrt(np.mean(y**2)), y.shape)
@@ -64,7 +70,6 @@ def simulate_single_pixel_video(
 
     from api_schemas.single_pixel import DualScaleGenerator
     from engine import runtime
-    from engine.systems.single_pixel import operator_for
     from scenes.textured import textured_moving_scene
 
     runtime.configure()
@@ -72,11 +77,7 @@ def simulate_single_pixel_video(
     video = textured_moving_scene(frames, height, width, rng, blur, contrast) * peak
     gen = DualScaleGenerator(type="dual_scale", seed=seed + 1, block=block)
 
-    class _Model:
-        image_shape, patterns_generator = (height, width), gen
-
-    _Model.frames = frames
-    op, _ = operator_for(_Model, {}, frames * per_frame, np.float64)
+    op = _generated_operator(gen, (height, width), frames, frames * per_frame)
     y = np.asarray(op.forward(jnp.asarray(video))) / op.scale
     if noise_rms > 0:
         y = y + rng.normal(0.0, noise_rms * np.sqrt(np.mean(y**2)), y.shape)
