@@ -16,6 +16,7 @@ from api_schemas.model_base import Strict as _Strict
 from api_schemas.model_base import check_truth as _check_truth
 from api_schemas.multi_exposure import MultiExposureModel
 from api_schemas.single_pixel import SinglePixelModel
+from api_schemas.structured_light import StructuredLightModel
 
 
 class OutputKind(StrEnum):
@@ -160,7 +161,8 @@ SensingModel = Annotated[
     | CodedStrobingModel
     | MultiExposureModel
     | CsLdsModel
-    | SinglePixelModel,
+    | SinglePixelModel
+    | StructuredLightModel,
     Field(discriminator="system"),
 ]
 SYSTEMS: dict[str, type[_Strict]] = {
@@ -171,6 +173,7 @@ SYSTEMS: dict[str, type[_Strict]] = {
     "multi_exposure": MultiExposureModel,
     "cs_lds": CsLdsModel,
     "single_pixel": SinglePixelModel,
+    "structured_light": StructuredLightModel,
 }
 
 

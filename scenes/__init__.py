@@ -8,6 +8,7 @@ from scenes.flexible_voxels import simulate_flexible_voxels
 from scenes.multi_exposure import simulate_multi_exposure
 from scenes.p2c2 import simulate_p2c2
 from scenes.single_pixel import simulate_single_pixel, simulate_single_pixel_video
+from scenes.structured_light import simulate_smoke_rays, simulate_structured_light
 from scenes.textured import textured_moving_scene
 
 __all__ = [
@@ -20,5 +21,7 @@ __all__ = [
     "simulate_p2c2",
     "simulate_single_pixel",
     "simulate_single_pixel_video",
+    "simulate_smoke_rays",
+    "simulate_structured_light",
     "textured_moving_scene",
 ]

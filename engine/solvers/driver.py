@@ -39,6 +39,13 @@ class Trace:
     solve_s: float = 0.0
     notes: dict[str, Any] = field(default_factory=dict)
 
+    def absorb(self, other: Trace) -> None:
+        """Count another solve (a later round of the same reconstruction) in this trace."""
+        self.iterations += other.iterations
+        self.compile_s += other.compile_s
+        self.solve_s += other.solve_s
+        self.residual_history += other.residual_history
+
 
 def _chunk_loop(step, x_of, chunk: int):
     def advance(state, data, n_steps, tol):

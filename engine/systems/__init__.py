@@ -8,6 +8,7 @@ from engine.systems import (
     multi_exposure,
     p2c2,
     single_pixel,
+    structured_light,
 )
 from engine.systems.common import SystemOutcome
 
@@ -19,6 +20,7 @@ SOLVE = {
     "multi_exposure": multi_exposure.solve,
     "cs_lds": cs_lds.solve,
     "single_pixel": single_pixel.solve,
+    "structured_light": structured_light.solve,
 }
 
 __all__ = ["SOLVE", "SystemOutcome"]

@@ -40,13 +40,6 @@ TV_WEIGHT, TV_INNER, GAP_ITERATIONS = 0.3, 5, 40
 FLOW_ALPHA, CONSTANCY_STRENGTH = 0.2, 4.0
 
 
-def _merge(total: Trace, trace: Trace) -> None:
-    total.iterations += trace.iterations
-    total.compile_s += trace.compile_s
-    total.solve_s += trace.solve_s
-    total.residual_history += trace.residual_history
-
-
 def solve(
     spec: JobSpec,
     arrays: dict[str, np.ndarray],
@@ -74,7 +67,7 @@ def solve(
 
     total = Trace(solver="p2c2_gap_tv_then_flow")
     x, trace = gap_denoise(op.mask, y, "tv_per_frame", weight, TV_INNER, iterations, kind=kind)
-    _merge(total, trace)
+    total.absorb(trace)
     rounds = []
     for round_index in range(model_spec.flow_iterations):
         if progress is not None:
@@ -94,7 +87,7 @@ def solve(
             extra=motion,
             x0=x,
         )
-        _merge(total, trace)
+        total.absorb(trace)
         rounds.append({"trusted_flow_fraction": float(jnp.mean(ok))})
     total.stop_reason = (
         f"GAP-TV, then {model_spec.flow_iterations} brightness-constancy GAP runs "

@@ -25,6 +25,8 @@ STROBING_SPEC = json.dumps(
     }
 )
 CAPTURE = simulate_coded_exposure(snapshots=1, frames_per_snapshot=4, height=8, width=8)
+LIGHT_SPEC = json.dumps({"model": {"system": "structured_light", "method": "cs_both"}})
+LIGHT_MEAS = np.ones((4, 8, 8))
 
 
 def _npy(array: np.ndarray) -> bytes:
@@ -76,7 +78,7 @@ CASES = {
         {"spec": json.dumps({"model": {"system": "holography"}})},
         [GOOD_MEAS, GOOD_MASK],
         "unknown system 'holography'; known systems: coded_exposure, coded_strobing, cs_lds, "
-        "flexible_voxels, multi_exposure, p2c2, single_pixel.",
+        "flexible_voxels, multi_exposure, p2c2, single_pixel, structured_light.",
         None,
     ),
     "unreadable part": (
@@ -209,6 +211,40 @@ CASES = {
         [_part("measurements", _npy(np.ones(32)))],
         "dual_scale needs N_L = (H/b)(W/b) a power of two; (12/4)(16/4) = 12 is not.",
         None,
+    ),
+    "structured light patterns and images disagree on m": (
+        {"spec": LIGHT_SPEC},
+        [_part("measurements", _npy(LIGHT_MEAS)), _part("patterns", _npy(np.ones((5, 16))))],
+        "patterns has 5 patterns (rows) but measurements has 4 images per time step; give one "
+        "image per pattern.",
+        "patterns",
+    ),
+    "structured light negative pattern": (
+        {"spec": LIGHT_SPEC},
+        [
+            _part("measurements", _npy(LIGHT_MEAS)),
+            _part("patterns", _npy(np.where(np.eye(4, 16) > 0, -0.5, 1.0))),
+        ],
+        "patterns has -0.5 at index [0, 0]; a projector's light cannot be negative (send 0/1 "
+        "stripes or intensities >= 0).",
+        "patterns",
+    ),
+    "structured light NaN pattern": (
+        {"spec": LIGHT_SPEC},
+        [
+            _part("measurements", _npy(LIGHT_MEAS)),
+            _part("patterns", _npy(np.where(np.eye(4, 16) > 0, np.nan, 1.0))),
+        ],
+        "patterns contains nan at index [0, 0]; every value must be finite. Replace NaN/Inf "
+        "(saturated or dead pixels) before submitting.",
+        "patterns",
+    ),
+    "structured light one depth slice": (
+        {"spec": LIGHT_SPEC},
+        [_part("measurements", _npy(LIGHT_MEAS)), _part("patterns", _npy(np.ones((4, 1))))],
+        "patterns has D = 1 depth slice; a volume needs at least 2 (D is the number of columns "
+        "of patterns).",
+        "patterns",
     ),
     "wrong dtype": (
         {"spec": SPEC},

@@ -1,0 +1,107 @@
+"""structured_light descriptor (Gu et al. 2008: compressive structured light for participating
+media): m coded stripe patterns through a medium, one camera image per pattern."""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+
+from api_schemas.errors import InputProblem
+from api_schemas.model_base import Shape, Strict, check_truth
+
+
+class Attenuation(Strict):
+    """The medium absorbs and scatters light away: a = exp(-sigma_t * optical depth) on the
+    way from the projector (entering the volume at `projector_from`) and on to the camera
+    (through the slices in front), optical depth in density units summed over voxels."""
+
+    sigma_t: Annotated[float, Field(ge=0)] | None = Field(
+        description="Extinction per unit density per voxel; null: estimated from the data "
+        "(held-out patterns' prediction error over a range of values)."
+    )
+    iterations: Annotated[int, Field(ge=1, le=20)] = 3
+    projector_from: Literal["left", "right", "top", "bottom"] = Field(
+        default="left",
+        description="The image edge the projector's light enters from: left (column 0), right, "
+        "top (row 0) or bottom.",
+    )
+
+
+class StructuredLightModel(Strict):
+    """b_k(h, w) = sum_d patterns[k, d] * a(d, h, w) * rho(d, h, w): each camera ray crosses the
+    D depth slices, slice 0 nearest the camera; pattern k lights slice d with patterns[k, d];
+    a = 1 without attenuation. Result: rho (D, H, W), or (T, D, H, W) for (T, m, H, W)."""
+
+    system: Literal["structured_light"] = "structured_light"
+    method: Literal["auto", "ls", "nnls", "cs_value", "cs_gradient", "cs_both"] = Field(
+        default="auto",
+        description="ls: minimum-norm least squares; nnls: nonnegative least squares; cs_value "
+        "/ cs_gradient / cs_both: the smallest L1 norm of the density / of its differences along "
+        "the ray / of both, nonnegative and consistent with the data; auto: the method whose "
+        "reconstruction best predicts held-out patterns.",
+    )
+    attenuation: Attenuation | None = None
+    temporal: Literal["independent", "smooth"] = Field(
+        default="independent",
+        description="(T, m, H, W) only: smooth adds temporal_weight x the L1 norm of each "
+        "voxel's change between neighbouring time steps (cs_* methods); it helps a medium that "
+        "changes little between steps (see the README's measurements).",
+    )
+    temporal_weight: Annotated[float, Field(gt=0)] = 1.0
+
+    required_roles: ClassVar[tuple[str, ...]] = ("measurements", "patterns")
+    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+
+    def result_shape(self, shapes: dict[str, Shape]) -> Shape:
+        meas = tuple(shapes["measurements"])
+        pat = tuple(shapes["patterns"])
+        if len(meas) not in (3, 4):
+            raise InputProblem(
+                "measurements must be (m, H, W), one camera image per pattern, or (T, m, H, W) "
+                f"for a medium that changes; got shape {list(meas)}.",
+                role="measurements",
+            )
+        if len(pat) != 2:
+            raise InputProblem(
+                "patterns must be (m, D): the light each pattern puts on each of the D depth "
+                f"slices; got shape {list(pat)}.",
+                role="patterns",
+            )
+        m, depth = pat
+        if meas[-3] != m:
+            raise InputProblem(
+                f"patterns has {m} patterns (rows) but measurements has {meas[-3]} images per "
+                "time step; give one image per pattern.",
+                role="patterns",
+            )
+        if depth < 2:
+            raise InputProblem(
+                f"patterns has D = {depth} depth slice; a volume needs at least 2 (D is the "
+                "number of columns of patterns).",
+                role="patterns",
+            )
+        if self.attenuation is not None and self.attenuation.sigma_t is None and m < 8:
+            raise InputProblem(
+                f"attenuation.sigma_t is null (estimate it) but there are only {m} patterns; "
+                "estimating it holds a quarter of them out, which needs at least 8. Give sigma_t.",
+                role="patterns",
+            )
+        h, w = meas[-2:]
+        result = (depth, h, w) if len(meas) == 3 else (meas[0], depth, h, w)
+        return check_truth(shapes, result, "(D, H, W)" if len(meas) == 3 else "(T, D, H, W)")
+
+    def check_values(self, inputs: dict[str, np.ndarray]) -> None:
+        patterns = np.asarray(inputs["patterns"])
+        if patterns.min() < 0:
+            index = np.unravel_index(int(np.argmin(patterns)), patterns.shape)
+            raise InputProblem(
+                f"patterns has {patterns[index]:g} at index {[int(i) for i in index]}; a "
+                "projector's light cannot be negative (send 0/1 stripes or intensities >= 0).",
+                role="patterns",
+            )
+        if not patterns.any():
+            raise InputProblem(
+                "patterns are all zero: no light reaches the medium.", role="patterns"
+            )

@@ -1,0 +1,376 @@
+"""Many small problems that share one m x D matrix A: one per camera ray (structured light).
+
+The volume is held as x (T, R, D): T time steps, R rays, D depth samples along each ray; every
+product with A or with a D x D matrix is one matmul over all T*R rays together.
+
+`ConstraintSolve` is the one piece of linear algebra: for a right-hand side r it returns
+    x = argmin_x  1/2 ||x||_M^2 - r.x + 1/(2 eps) ||A_a x - b||^2       (eps > 0)
+or the same with A_a x = b as a constraint (eps = 0), where A_a = A diag(a) is A with each
+ray's attenuation factors a (R, D) in (0, 1] (None: 1). With S = A_a M^-1 A_a^T (m x m):
+    lambda = (S + eps I)^+ (A_a M^-1 r - b),   x = M^-1 (r - A_a^T lambda).
+Without attenuation S is one m x m matrix for every ray (its eigendecomposition is done once);
+with it S is per ray, built and decomposed once per attenuation update.
+
+`cs_admm` solves, per ray and jointly over time,
+    min  w_value sum(x) + w_gradient ||D x||_1 + w_time ||D_t x||_1,   x >= 0,
+    s.t. A_a x = b   (or + 1/(2 weight) ||A_a x - b||^2 in the penalised form),
+by ADMM with splits z1 = x (nonnegativity and the value term), z2 = D x (differences along the
+ray) and z3 = D_t x (differences in time). The temporal split is linearised (a proximal term
+tau ||x - x_k||^2 with tau >= ||D_t||^2), so the x-step stays per ray and time step and
+M = (1 + tau) I + D^T D. The penalty is per ray and balanced by the primal/dual residuals
+(Boyd et al. 2011, 3.4.1): no penalty to hand-tune, and empty rays do not slow dense ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+
+# ADMM converges for a fixed penalty; balancing it only early keeps that guarantee
+BALANCE_EVERY, BALANCE_RATIO, BALANCE_FACTOR, BALANCE_UNTIL = 10, 10.0, 2.0, 100
+
+
+def diff_depth(x: jax.Array) -> jax.Array:
+    return x[..., 1:] - x[..., :-1]
+
+
+def diff_depth_adjoint(g: jax.Array) -> jax.Array:
+    pad = jnp.pad(g, [(0, 0)] * (g.ndim - 1) + [(1, 1)])
+    return pad[..., :-1] - pad[..., 1:]
+
+
+def diff_time(x: jax.Array) -> jax.Array:
+    return x[1:] - x[:-1]
+
+
+def diff_time_adjoint(g: jax.Array) -> jax.Array:
+    pad = jnp.pad(g, [(1, 1)] + [(0, 0)] * (g.ndim - 1))
+    return pad[:-1] - pad[1:]
+
+
+def time_difference_norm_sq(frames: int) -> float:
+    """||D_t||^2 for forward differences over `frames` steps: the path graph's largest
+    Laplacian eigenvalue, 2 - 2 cos(pi (T - 1) / T) (< 4), exactly."""
+    return 0.0 if frames < 2 else float(2.0 - 2.0 * np.cos(np.pi * (frames - 1) / frames))
+
+
+def depth_gram(depth: int) -> np.ndarray:
+    d = np.diff(np.eye(depth), axis=0)
+    return d.T @ d
+
+
+def _pseudo_inverse_eig(s: np.ndarray) -> np.ndarray:
+    """Eigenvalues below round-off of the largest are dropped (a rank-deficient A)."""
+    cutoff = s.max(axis=-1, keepdims=True) * s.shape[-1] * 1e-12
+    return np.where(s > cutoff, s, 0.0)
+
+
+class XStep(NamedTuple):
+    """The arrays of one x-step (a pytree, so compiled loops take it as data). Fused: k, c set
+    and the rest unused; otherwise the general form with s, v shared (m,) or per ray."""
+
+    a: jax.Array  # (m, D)
+    m_inv: jax.Array  # (D, D)
+    attenuation: jax.Array | None  # (T, R, D) or None
+    s: jax.Array  # (m,) or (T, R, m): eigenvalues of S
+    v: jax.Array  # (m, m) or (T, R, m, m)
+    cutoff: jax.Array
+    k: jax.Array | None = None  # fused: x = r @ k + c
+    c: jax.Array | None = None
+
+
+def _per_ray_eig(a64, m_inv, attenuation, chunk: int = 2048):
+    chol = np.linalg.cholesky(m_inv)  # M^-1 = L L^T, so S = (A_a L)(A_a L)^T
+    m, depth = a64.shape
+    flat = attenuation.reshape(-1, depth)
+    s_all, v_all = [], []
+    for start in range(0, len(flat), chunk):
+        block = flat[start : start + chunk]
+        f = ((a64[None] * block[:, None, :]).reshape(-1, depth) @ chol).reshape(-1, m, depth)
+        s, v = np.linalg.eigh(f @ f.transpose(0, 2, 1))
+        s_all.append(s)
+        v_all.append(v)
+    shape = attenuation.shape[:-1]
+    return np.concatenate(s_all).reshape(*shape, m), np.concatenate(v_all).reshape(*shape, m, m)
+
+
+def make_x_step(patterns, m_matrix, attenuation, dtype, fused_b=None) -> XStep:
+    """The x-step for these patterns, metric M and attenuation (None: none). With fused_b (the
+    data) and no attenuation, the constrained x-step is folded into x = K r + c."""
+    a64 = np.asarray(patterns, np.float64)
+    m_inv = np.linalg.inv(m_matrix)
+    if attenuation is None:
+        s, v = np.linalg.eigh(a64 @ m_inv @ a64.T)
+    else:
+        s, v = _per_ray_eig(a64, m_inv, np.asarray(attenuation, np.float64))
+    s = _pseudo_inverse_eig(s)
+    xs = XStep(
+        a=jnp.asarray(a64, dtype),
+        m_inv=jnp.asarray(m_inv, dtype),
+        attenuation=None if attenuation is None else jnp.asarray(attenuation, dtype),
+        s=jnp.asarray(s, dtype),
+        v=jnp.asarray(v, dtype),
+        cutoff=jnp.asarray(float(np.max(s)) * len(a64) * 1e-12, dtype),
+    )
+    if fused_b is None or attenuation is not None:
+        return xs
+    depth = a64.shape[1]
+    k = x_step_apply(xs, jnp.eye(depth, dtype=dtype), jnp.zeros((depth, len(a64)), dtype), 0.0)
+    c = x_step_apply(xs, jnp.zeros((*fused_b.shape[:-1], depth), dtype), fused_b, 0.0)
+    return xs._replace(k=k, c=c)
+
+
+def forward(xs: XStep, x):
+    """A_a x for every ray: (..., D) -> (..., m)."""
+    if xs.attenuation is not None:
+        x = x * xs.attenuation
+    return x @ xs.a.T
+
+
+def _adjoint(xs: XStep, lam):
+    x = lam @ xs.a
+    return x if xs.attenuation is None else x * xs.attenuation
+
+
+def _inverse_s(xs: XStep, q, eps):
+    shifted = xs.s + eps
+    inv = jnp.where(shifted > xs.cutoff, 1.0 / jnp.where(shifted > 0, shifted, 1.0), 0.0)
+    if xs.s.ndim == 1:  # one S for every ray
+        return ((q @ xs.v) * inv) @ xs.v.T
+    qv = jnp.einsum("...m,...mk->...k", q, xs.v)
+    return jnp.einsum("...k,...mk->...m", qv * inv, xs.v)
+
+
+def x_step_apply(xs: XStep, r, b, eps):
+    if xs.k is not None:
+        return r @ xs.k + xs.c
+    p = r @ xs.m_inv
+    lam = _inverse_s(xs, forward(xs, p) - b, eps)
+    return p - _adjoint(xs, lam) @ xs.m_inv
+
+
+@dataclass(frozen=True)
+class CsWeights:
+    value: float
+    gradient: float
+    time: float = 0.0
+    data: float | None = None  # None: the data are a constraint; a number: the penalised form
+
+
+class AdmmState(NamedTuple):
+    x: jax.Array
+    z1: jax.Array
+    u1: jax.Array
+    z2: jax.Array
+    u2: jax.Array
+    z3: jax.Array
+    u3: jax.Array
+    rho: jax.Array  # (1, R, 1): one penalty per ray, shared over time
+    k: jax.Array
+
+
+def _ray_sum(v):
+    """Sum of squares per ray over time and depth: (T', R, D') -> (1, R, 1)."""
+    return jnp.sum(v * v, axis=(0, 2), keepdims=True)
+
+
+def _soft(v, t):
+    return jnp.sign(v) * jnp.maximum(jnp.abs(v) - t, 0.0)
+
+
+@cache
+def _admm_step(coupled: bool, penalised: bool):
+    """One step function per configuration, so its compiled loop is reused across calls."""
+
+    def step(state: AdmmState, data):
+        b, xs, w1, w2, w3, tau, b_norm = data
+        r = (state.z1 - state.u1) + diff_depth_adjoint(state.z2 - state.u2)
+        if coupled:
+            g = diff_time(state.x) - (state.z3 - state.u3)
+            r = r + tau * state.x - diff_time_adjoint(g)
+        x = x_step_apply(xs, r, b, state.rho if penalised else 0.0)
+        dx = diff_depth(x)
+        z1 = jnp.maximum(x + state.u1 - w1 / state.rho, 0.0)
+        z2 = _soft(dx + state.u2, w2 / state.rho)
+        primal = _ray_sum(x - z1) + _ray_sum(dx - z2)
+        dual_vec = (z1 - state.z1) + diff_depth_adjoint(z2 - state.z2)
+        u1, u2 = state.u1 + x - z1, state.u2 + dx - z2
+        z3, u3 = state.z3, state.u3
+        if coupled:
+            tx = diff_time(x)
+            z3 = _soft(tx + state.u3, w3 / state.rho)
+            primal = primal + _ray_sum(tx - z3)
+            dual_vec = dual_vec + diff_time_adjoint(z3 - state.z3)
+            u3 = state.u3 + tx - z3
+        dual = state.rho**2 * _ray_sum(dual_vec)
+        balance = ((state.k % BALANCE_EVERY) == BALANCE_EVERY - 1) & (state.k < BALANCE_UNTIL)
+        up = balance & (primal > BALANCE_RATIO**2 * dual)
+        down = balance & (dual > BALANCE_RATIO**2 * primal)
+        factor = jnp.where(up, BALANCE_FACTOR, jnp.where(down, 1.0 / BALANCE_FACTOR, 1.0))
+        u1, u2, u3 = u1 / factor, u2 / factor, u3 / factor
+        fit = forward(xs, z1) - b
+        residual = jnp.linalg.norm(fit) / b_norm
+        objective = w1 * jnp.sum(z1) + w2 * jnp.sum(jnp.abs(diff_depth(z1)))
+        if coupled:
+            objective = objective + w3 * jnp.sum(jnp.abs(diff_time(z1)))
+        if penalised:
+            objective = objective + 0.5 * jnp.sum(fit**2)
+        new = AdmmState(x, z1, u1, z2, u2, z3, u3, state.rho * factor, state.k + 1)
+        return new, residual, objective
+
+    return step
+
+
+def _x_of(state: AdmmState) -> jax.Array:
+    return state.x
+
+
+def cs_admm(
+    xs: XStep,
+    b: jax.Array,
+    weights: CsWeights,
+    max_iter: int,
+    tol: float | None,
+    x0: jax.Array | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, Trace]:
+    """b (T, R, m) -> x (T, R, D) >= 0; see the module docstring. With weights.time > 0 and
+    T > 1, xs must be built with M = (1 + tau) I + D^T D, tau = time_difference_norm_sq(T)."""
+    dtype = b.dtype
+    frames, rays = b.shape[:2]
+    depth = xs.a.shape[1]
+    coupled = weights.time > 0 and frames > 1
+    penalised = weights.data is not None
+    scale = 1.0 if weights.data is None else float(weights.data)
+    w1, w2, w3 = (
+        jnp.asarray(w * scale, dtype) for w in (weights.value, weights.gradient, weights.time)
+    )
+    tau = jnp.asarray(time_difference_norm_sq(frames) if coupled else 0.0, dtype)
+    b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
+    x_init = jnp.zeros((frames, rays, depth), dtype) if x0 is None else jnp.asarray(x0, dtype)
+    z3 = diff_time(x_init) if coupled else jnp.zeros((0, rays, depth), dtype)
+    top = max(weights.value, weights.gradient, weights.time) * scale
+    state = AdmmState(
+        x=x_init,
+        z1=jnp.maximum(x_init, 0.0),
+        u1=jnp.zeros_like(x_init),
+        z2=diff_depth(x_init),
+        u2=jnp.zeros((frames, rays, depth - 1), dtype),
+        z3=z3,
+        u3=jnp.zeros_like(z3),
+        rho=_initial_penalty(xs, b, top),
+        k=jnp.asarray(0, jnp.int32),
+    )
+    final, trace = run_iterations(
+        "per_ray_admm",
+        _admm_step(coupled, penalised),
+        _x_of,
+        state,
+        (b, xs, w1, w2, w3, tau, b_norm),
+        max_iter=max_iter,
+        tol=tol,
+        time_budget_s=time_budget_s,
+        progress=progress,
+        reuse=True,
+        has_objective=True,
+    )
+    rho = np.asarray(final.rho).ravel()
+    trace.notes["penalty_per_ray"] = {
+        "min": float(rho.min()),
+        "median": float(np.median(rho)),
+        "max": float(rho.max()),
+    }
+    return final.z1, trace
+
+
+def _initial_penalty(xs: XStep, b, weight: float):
+    """Per ray, so that the first thresholds (weight / rho) are a tenth of the RMS of the ray's
+    minimum-M-norm solution: the scale of the data, not a number to tune; the residual
+    balancing moves each ray from there."""
+    rays = b.shape[1]
+    x = x_step_apply(
+        xs._replace(k=None, c=None), jnp.zeros((*b.shape[:-1], xs.a.shape[1]), b.dtype), b, 0.0
+    )
+    rms = jnp.sqrt(jnp.mean(x * x, axis=(0, 2), keepdims=True))
+    level = jnp.where(rms > 0, rms, jnp.maximum(jnp.max(rms), jnp.finfo(b.dtype).tiny))
+    return jnp.broadcast_to(max(weight, 1e-12) / (0.1 * level), (1, rays, 1)).astype(b.dtype)
+
+
+def _nnls_step(state, data):
+    b, xs, step_size, b_norm = data
+    x, z, t = state
+    x_new = jnp.maximum(z - step_size * _adjoint(xs, forward(xs, z) - b), 0.0)
+    t_new = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
+    z_new = x_new + ((t - 1.0) / t_new) * (x_new - x)
+    res = jnp.linalg.norm(forward(xs, x_new) - b) / b_norm
+    return (x_new, z_new, t_new), res, 0.5 * res**2
+
+
+def _first(state):
+    return state[0]
+
+
+def nnls_rays(
+    xs: XStep,
+    b: jax.Array,
+    max_iter: int,
+    tol: float | None,
+    x0: jax.Array | None = None,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, Trace]:
+    """min ||A_a x - b||^2, x >= 0, per ray: FISTA with the nonnegativity projection, from 0
+    (or x0). Step 1 / ||A||^2 by power iteration: valid for every ray, as a <= 1."""
+    dtype = b.dtype
+    step_size = jnp.asarray(1.0 / power_iteration_norm_sq(xs.a), dtype)
+    b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
+    start = jnp.zeros((*b.shape[:-1], xs.a.shape[1]), dtype) if x0 is None else x0
+    final, trace = run_iterations(
+        "per_ray_nnls_fista",
+        _nnls_step,
+        _first,
+        (start, start, jnp.asarray(1.0, dtype)),
+        (b, xs._replace(k=None, c=None), step_size, b_norm),
+        max_iter=max_iter,
+        tol=tol,
+        progress=progress,
+        reuse=True,
+        has_objective=True,
+    )
+    trace.step_size = float(step_size)
+    return final[0], trace
+
+
+def power_iteration_norm_sq(a: jax.Array, iterations: int = 100) -> float:
+    """||A||^2 (the largest eigenvalue of A^T A) by power iteration, with a 1% margin."""
+    v = jnp.ones((a.shape[1],), a.dtype) / np.sqrt(a.shape[1])
+    for _ in range(iterations):
+        w = a.T @ (a @ v)
+        v = w / jnp.maximum(jnp.linalg.norm(w), jnp.finfo(a.dtype).tiny)
+    return float(jnp.linalg.norm(a @ v) ** 2) * 1.01
+
+
+def min_norm_least_squares(patterns, attenuation, b: jax.Array) -> jax.Array:
+    """argmin ||x|| among the least-squares solutions of A_a x = b: the x-step with M = I, r = 0."""
+    depth = np.shape(patterns)[1]
+    xs = make_x_step(patterns, np.eye(depth), attenuation, b.dtype)
+    return x_step_apply(xs, jnp.zeros((*b.shape[:-1], depth), b.dtype), b, 0.0)
+
+
+def patterns_only(patterns, attenuation, dtype) -> XStep:
+    """An XStep that carries A and the attenuation only (for the NNLS iteration)."""
+    return XStep(
+        a=jnp.asarray(patterns, dtype),
+        m_inv=None,
+        attenuation=None if attenuation is None else jnp.asarray(attenuation, dtype),
+        s=None,
+        v=None,
+        cutoff=None,
+    )

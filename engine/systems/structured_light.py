@@ -1,0 +1,327 @@
+"""structured_light: coded stripe images of a participating medium -> its density volume.
+
+Every camera ray is one small problem b = A_a rho (m equations, D unknowns) with the same A
+for all rays, so each method does its m x D and D x D algebra once and treats all T*H*W rays
+as one batch (engine.solvers.per_ray). Methods: ls (minimum-norm least squares), nnls, and the
+three L1 programs of Gu et al. (cs_value, cs_gradient, cs_both) by ADMM with the data as an
+exact constraint, or, given recon.weight or recon.noise_sigma, as a penalty. `auto` holds out a
+quarter of the patterns at a time and keeps the method that predicts them best.
+
+Attenuation (Gu et al., section 5): solve without it, compute from that density how much light
+each voxel receives and returns (engine.operators.structured_light), re-solve with those
+factors, and repeat; sigma_t null is chosen among a range by the same held-out prediction.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from api_schemas import JobSpec
+from engine.operators.structured_light import attenuation_factors
+from engine.solvers import per_ray
+from engine.solvers.driver import ProgressCallback, Trace
+from engine.systems.common import SystemOutcome, data_scale
+
+METHODS = ("ls", "nnls", "cs_value", "cs_gradient", "cs_both")
+CS_WEIGHTS = {"cs_value": (1.0, 0.0), "cs_gradient": (0.0, 1.0), "cs_both": (1.0, 1.0)}
+ADMM_ITERATIONS, ADMM_TOL = 300, 1e-5
+NNLS_ITERATIONS = 500
+FOLDS, CV_RAYS = 4, 1024
+# penalty weight per unit of noise sigma (internal scale): the best weights of a sweep on the
+# simulated medium (scenes.structured_light, 32x16x16, 16 patterns) were 0.1 at 1% noise
+# (sigma 0.17) and 0.3 at 3% (sigma 0.5)
+NOISE_WEIGHT = 0.6
+SIGMA_OPTICAL_DEPTHS = np.geomspace(
+    0.05, 5.0, 7
+)  # the largest optical depth each tried value gives
+SIGMA_LINES, SIGMA_PASSES = 4, 2
+SIGMA_FLAT = 1.05  # held-out errors within 5% of the best: sigma_t is not pinned down
+# passes stop once the density changes by less than 1%: past that a pass moves the error by
+# the per-pass solve's own inexactness (measured on the simulated medium: +-15% of an error
+# already 20x below the uncorrected one), not by the correction
+ATTENUATION_TOL = 1e-2
+
+
+@dataclass(frozen=True)
+class Settings:
+    method: str
+    weights: per_ray.CsWeights | None  # None for ls / nnls
+    max_iter: int
+    tol: float | None
+    dtype: np.dtype
+
+
+def to_rays(volume: np.ndarray) -> np.ndarray:
+    """(T, D, H, W) -> (T, H*W, D)."""
+    t, d, h, w = volume.shape
+    return volume.transpose(0, 2, 3, 1).reshape(t, h * w, d)
+
+
+def to_volume(rays, shape) -> np.ndarray:
+    """(T, H*W, D) -> (T, D, H, W)."""
+    t, d, h, w = shape
+    return np.asarray(rays).reshape(t, h, w, d).transpose(0, 3, 1, 2)
+
+
+def solve_rays(settings: Settings, patterns, b, attenuation=None, x0=None, progress=None):
+    """One reconstruction of every ray: b (T, R, m) -> x (T, R, D), and its trace."""
+    dtype = settings.dtype
+    depth = patterns.shape[1]
+    if settings.method == "ls":
+        t0 = time.perf_counter()
+        x = per_ray.min_norm_least_squares(patterns, attenuation, b)
+        trace = Trace(solver="min_norm_least_squares", iterations=1, stop_reason="closed form")
+        trace.solve_s = time.perf_counter() - t0
+        return x, trace
+    if settings.method == "nnls":
+        xs = per_ray.patterns_only(patterns, attenuation, dtype)
+        return per_ray.nnls_rays(xs, b, settings.max_iter, settings.tol, x0, progress)
+    weights = settings.weights
+    frames = b.shape[0]
+    tau = per_ray.time_difference_norm_sq(frames) if weights.time > 0 else 0.0
+    metric = (1.0 + tau) * np.eye(depth) + per_ray.depth_gram(depth)
+    fuse = attenuation is None and weights.data is None
+    xs = per_ray.make_x_step(patterns, metric, attenuation, dtype, fused_b=b if fuse else None)
+    return per_ray.cs_admm(
+        xs, b, weights, settings.max_iter, settings.tol, x0=x0, progress=progress
+    )
+
+
+def _folds(m: int, rng) -> list[np.ndarray]:
+    return np.array_split(rng.permutation(m), FOLDS)
+
+
+def held_out_error(settings, patterns, b, factors_of=None, passes: int = 0) -> float:
+    """Relative error predicting each quarter of the patterns from the other three quarters;
+    with factors_of(x) -> attenuation factors, through the attenuated model after `passes`
+    correction passes."""
+    m = patterns.shape[0]
+    errors, norms = 0.0, 0.0
+    for held in _folds(m, np.random.default_rng(0)):
+        keep = np.setdiff1d(np.arange(m), held)
+        x, _ = solve_rays(settings, patterns[keep], b[..., keep])
+        lit = x
+        if factors_of is not None:
+            for _ in range(passes):
+                x, _ = solve_rays(settings, patterns[keep], b[..., keep], factors_of(x), x0=x)
+            lit = x * factors_of(x)
+        predicted = np.asarray(lit @ jnp.asarray(patterns[held].T, settings.dtype))
+        truth = np.asarray(b[..., held])
+        errors += float(np.sum((predicted - truth) ** 2))
+        norms += float(np.sum(truth**2))
+    return float(np.sqrt(errors / max(norms, 1e-300)))
+
+
+def _brightest_rays(b: np.ndarray, count: int) -> np.ndarray:
+    energy = np.sum(b.astype(np.float64) ** 2, axis=(0, 2))
+    return np.sort(np.argsort(energy)[::-1][:count])
+
+
+def choose_method(settings_of, patterns, b) -> tuple[str, str, dict[str, float]]:
+    m = patterns.shape[0]
+    if m < FOLDS * 2:
+        return (
+            "cs_both",
+            f"only {m} patterns: too few to hold a quarter out, so the method that uses the most "
+            "prior knowledge (cs_both)",
+            {},
+        )
+    rays = _brightest_rays(np.asarray(b), CV_RAYS)
+    sample = b[:, rays]
+    scores = {name: held_out_error(settings_of(name), patterns, sample) for name in METHODS}
+    best = min(scores, key=scores.get)
+    return (
+        best,
+        f"predicts held-out patterns best: relative error {scores[best]:.3g} "
+        f"({FOLDS}-fold over patterns, the {len(rays)} brightest rays)",
+        scores,
+    )
+
+
+def _settings_factory(spec: JobSpec, dtype, penalty_weight: float | None):
+    recon = spec.recon
+    temporal = spec.model.temporal == "smooth"
+
+    def settings_of(method: str, frames: int = 1) -> Settings:
+        if method in CS_WEIGHTS:
+            value, gradient = CS_WEIGHTS[method]
+            time_weight = spec.model.temporal_weight if (temporal and frames > 1) else 0.0
+            weights = per_ray.CsWeights(value, gradient, time_weight, penalty_weight)
+            return Settings(
+                method, weights, recon.max_iter or ADMM_ITERATIONS, recon.tol or ADMM_TOL, dtype
+            )
+        return Settings(method, None, recon.max_iter or NNLS_ITERATIONS, recon.tol, dtype)
+
+    return settings_of
+
+
+def _penalty_weight(spec: JobSpec, patterns: np.ndarray, scale: float):
+    recon = spec.recon
+    if recon.weight is not None:
+        return recon.weight, "given by recon.weight: data as a penalty"
+    if recon.noise_sigma:
+        weight = NOISE_WEIGHT * recon.noise_sigma / scale
+        return weight, f"{NOISE_WEIGHT:g} x noise_sigma (internal scale): data as a penalty"
+    return None, "none: the data are an exact constraint (noise-free model)"
+
+
+def attenuation_of(sigma_int: float, projector_from: str, shape):
+    """x (T, R, D) -> the factors a (T, R, D) its density puts on every voxel."""
+
+    def factors_of(x_rays):
+        a = attenuation_factors(jnp.asarray(to_volume(x_rays, shape)), sigma_int, projector_from)
+        return jnp.asarray(to_rays(np.asarray(a)), x_rays.dtype)
+
+    return factors_of
+
+
+def estimate_sigma(settings, patterns, b, shape, attenuation_spec, x0):
+    """sigma_t (internal units) among values giving the reconstruction a largest optical depth
+    of 0.05 .. 5 (and 0): the one whose attenuated model best predicts held-out patterns, on
+    SIGMA_LINES whole lines along the projector's path (attenuation couples their rays)."""
+    _, depth, h, w = shape
+    grid = np.arange(h * w).reshape(h, w)
+    if attenuation_spec.projector_from in ("left", "right"):  # light runs along rows
+        lines = np.unique(np.linspace(0, h - 1, min(SIGMA_LINES, h)).round().astype(int))
+        rays, sub_shape = grid[lines].ravel(), (1, depth, len(lines), w)
+    else:
+        lines = np.unique(np.linspace(0, w - 1, min(SIGMA_LINES, w)).round().astype(int))
+        rays, sub_shape = grid[:, lines].ravel(), (1, depth, h, len(lines))
+    sub_b = b[:1, rays]
+    unit = attenuation_factors(
+        jnp.asarray(to_volume(x0[:1, rays], sub_shape)), 1.0, attenuation_spec.projector_from
+    )
+    depth_max = float(jnp.max(-jnp.log(jnp.maximum(unit, 1e-30))))
+    candidates = [0.0] + [float(od / depth_max) for od in SIGMA_OPTICAL_DEPTHS if depth_max > 0]
+    scores = {}
+    for sigma in candidates:
+        factors_of = None
+        if sigma > 0:
+            factors_of = attenuation_of(sigma, attenuation_spec.projector_from, sub_shape)
+        scores[sigma] = held_out_error(settings, patterns, sub_b, factors_of, SIGMA_PASSES)
+    best = min(scores, key=scores.get)
+    return best, scores
+
+
+def _nrmse(x, truth: np.ndarray) -> float:
+    return float(np.linalg.norm(np.asarray(x, np.float64) - truth) / np.linalg.norm(truth))
+
+
+def solve(
+    spec: JobSpec,
+    arrays: dict[str, np.ndarray],
+    dtype: np.dtype,
+    progress: ProgressCallback | None = None,
+) -> SystemOutcome:
+    model = spec.model
+    meas = np.asarray(arrays["measurements"], np.float64)
+    single = meas.ndim == 3
+    if single:
+        meas = meas[None]
+    frames, m, h, w = meas.shape
+    patterns = np.asarray(arrays["patterns"], np.float64)
+    depth = patterns.shape[1]
+    shape = (frames, depth, h, w)
+
+    # the density a ray would have if it were uniform: b_k / (light pattern k puts on the ray)
+    light = patterns.sum(axis=1)
+    level = np.abs(meas).transpose(0, 2, 3, 1) / np.where(light > 0, light, np.inf)
+    scale, scale_reason = data_scale(
+        spec.recon.data_scale, level.max(axis=-1), np.ones(level.shape[:-1], bool)
+    )
+    b = jnp.asarray(meas.transpose(0, 2, 3, 1).reshape(frames, h * w, m) / scale, dtype)
+    penalty, penalty_reason = _penalty_weight(spec, patterns, scale)
+    settings_of = _settings_factory(spec, dtype, penalty)
+
+    t0 = time.perf_counter()
+    report: dict = {"system": "structured_light", "patterns": m, "depth": depth}
+    if model.method == "auto":
+        method, method_reason, scores = choose_method(settings_of, patterns, b)
+        report["method_scores"] = scores
+    else:
+        method, method_reason = model.method, "given"
+    settings = settings_of(method, frames)
+    coupled = settings.weights is not None and settings.weights.time > 0
+    report.update(
+        method=method,
+        method_reason=method_reason,
+        compression=m / depth,
+        data_term=penalty_reason,
+        penalty_weight=penalty,
+        temporal=(
+            "smooth (L1 of each voxel's change between time steps, weight "
+            f"{model.temporal_weight:g})"
+            if coupled
+            else "independent"
+        ),
+    )
+    x, trace = solve_rays(settings, patterns, b, progress=None if model.attenuation else progress)
+    truth = None  # with a ground truth, the attenuation passes report their error as well
+    if "ground_truth" in arrays and model.attenuation is not None:
+        gt = np.asarray(arrays["ground_truth"], np.float64)
+        truth = to_rays(gt[None] if single else gt) / scale
+    trace.solver = f"structured_light_{method}:{trace.solver}"
+    warnings: list[str] = []
+    final_factors = None  # the attenuation the final density implies (None: no attenuation)
+    if model.attenuation is not None:
+        att = model.attenuation
+        if att.sigma_t is None:
+            sigma_int, scores = estimate_sigma(settings_of(method), patterns, b, shape, att, x)
+            sigma_reason = "estimated: best held-out prediction among " + ", ".join(
+                f"{s / scale:.3g}: {e:.4g}" for s, e in scores.items()
+            )
+            close = [s / scale for s, e in scores.items() if e <= SIGMA_FLAT * scores[sigma_int]]
+            if max(close) > 2 * max(min(close), 1e-300) or min(close) == 0 < max(close):
+                warnings.append(
+                    f"sigma_t is poorly determined by these data: held-out errors within 5% of "
+                    f"the best for sigma_t from {min(close):.3g} to {max(close):.3g}; give "
+                    "sigma_t if it is known (a calibration of the medium)."
+                )
+        else:
+            sigma_int, sigma_reason = att.sigma_t * scale, "given"
+        factors_of = attenuation_of(sigma_int, att.projector_from, shape)
+        history, history_start = [], x
+        for i in range(att.iterations):
+            a = factors_of(x)
+            x_new, tr = solve_rays(settings, patterns, b, a, x0=x)
+            trace.absorb(tr)
+            change = float(jnp.linalg.norm(x_new - x) / jnp.maximum(jnp.linalg.norm(x_new), 1e-30))
+            x = x_new
+            consistent = per_ray.forward(per_ray.patterns_only(patterns, factors_of(x), dtype), x)
+            entry = {
+                "iteration": i + 1,
+                "relative_change": change,
+                "residual": float(jnp.linalg.norm(consistent - b) / jnp.linalg.norm(b)),
+            }
+            if truth is not None:
+                entry["nrmse"] = _nrmse(x, truth)
+            history.append(entry)
+            if progress is not None:
+                progress((i + 1) / att.iterations)
+            if change < ATTENUATION_TOL:
+                break
+        final_factors = factors_of(x)
+        if truth is not None:
+            history.insert(0, {"iteration": 0, "nrmse": _nrmse(history_start, truth)})
+        report["attenuation"] = {
+            "sigma_t": sigma_int / scale,
+            "sigma_t_reason": sigma_reason,
+            "projector_from": att.projector_from,
+            "iterations": history,
+            "lowest_transmission": float(jnp.min(final_factors)),
+        }
+    solve_s = time.perf_counter() - t0
+    trace.solve_s = max(trace.solve_s, solve_s - trace.compile_s)
+    xs = per_ray.patterns_only(patterns, final_factors, dtype)
+    residual = float(jnp.linalg.norm(per_ray.forward(xs, x) - b) / jnp.linalg.norm(b))
+    report.update(data_scale=scale, data_scale_reason=scale_reason)
+    volume = to_volume(x, shape) * scale
+    if single:
+        volume = volume[0]
+    return SystemOutcome(
+        x=volume.astype(dtype), trace=trace, residual=residual, model=report, warnings=warnings
+    )

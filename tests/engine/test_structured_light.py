@@ -1,0 +1,226 @@
+"""structured_light: per-ray solvers against a linear program, the seed's 1-D ordering, the
+attenuation correction, temporal coupling, noise, and bad input."""
+
+from __future__ import annotations
+
+import itertools
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+import engine
+from api_schemas import InputProblem
+from engine import runtime
+from engine.solvers import per_ray
+from scenes import simulate_smoke_rays, simulate_structured_light
+from scenes.structured_light import smoke_ray, stripe_patterns
+
+PRECISIONS = ["float32", "float64"]
+
+
+def _run(capture: dict, precision: str = "float32", recon: dict | None = None, **model):
+    spec = {
+        "model": {"system": "structured_light", **model},
+        "recon": {"precision": precision, **(recon or {})},
+    }
+    return engine.reconstruct(spec, capture)
+
+
+def _median_ray_nrmse(x: np.ndarray, truth: np.ndarray) -> float:
+    x, truth = x.reshape(len(x), -1), truth.reshape(len(truth), -1)
+    return float(np.median(np.linalg.norm(x - truth, axis=0) / np.linalg.norm(truth, axis=0)))
+
+
+def _cs_both_lp(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min sum(x) + ||D x||_1, A x = b, x >= 0 as a linear program (x, t): the seed's form."""
+    m, d = a.shape
+    diff = np.diff(np.eye(d), axis=0)
+    cost = np.r_[np.ones(d), np.ones(d - 1)]
+    a_ub = np.block([[diff, -np.eye(d - 1)], [-diff, -np.eye(d - 1)]])
+    result = linprog(
+        cost,
+        A_ub=a_ub,
+        b_ub=np.zeros(2 * (d - 1)),
+        A_eq=np.c_[a, np.zeros((m, d - 1))],
+        b_eq=b,
+        bounds=[(0, None)] * d + [(None, None)] * (d - 1),
+        method="highs",
+    )
+    return result.x[:d]
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_admm_reaches_the_linear_programs_optimum(precision: str) -> None:
+    runtime.configure()
+    dtype = runtime.real_dtype(precision)
+    rng = np.random.default_rng(4)
+    depth, m = 64, 12
+    rho = np.stack([smoke_ray(depth, rng) for _ in range(3)])
+    a = stripe_patterns(m, depth, rng)
+    b = jnp.asarray((rho @ a.T)[None], dtype)
+    xs = per_ray.make_x_step(a, np.eye(depth) + per_ray.depth_gram(depth), None, dtype, b)
+    x, trace = per_ray.cs_admm(xs, b, per_ray.CsWeights(1.0, 1.0), 3000, None)
+    x = np.asarray(x[0], np.float64)
+
+    def objective(v):
+        return v.sum(axis=-1) + np.abs(np.diff(v, axis=-1)).sum(axis=-1)
+
+    lp = np.stack([_cs_both_lp(a, np.asarray(b[0, i], np.float64)) for i in range(3)])
+    assert np.all(x >= 0)
+    np.testing.assert_allclose(x @ a.T, rho @ a.T, rtol=2e-3, atol=2e-3)
+    # the optimum, not just a feasible point
+    np.testing.assert_allclose(objective(x), objective(lp), rtol=2e-3)
+    assert trace.iterations == 3000
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_attenuated_x_step_meets_its_constraint_ray_by_ray(precision: str) -> None:
+    runtime.configure()
+    dtype = runtime.real_dtype(precision)
+    rng = np.random.default_rng(5)
+    depth, m, rays = 16, 6, 5
+    a = stripe_patterns(m, depth, rng)
+    factors = rng.uniform(0.2, 1.0, size=(1, rays, depth))
+    b = rng.uniform(size=(1, rays, m))
+    r = rng.standard_normal((1, rays, depth))
+    metric = np.eye(depth) + per_ray.depth_gram(depth)
+    xs = per_ray.make_x_step(a, metric, factors, dtype)
+    x = np.asarray(per_ray.x_step_apply(xs, jnp.asarray(r, dtype), jnp.asarray(b, dtype), 0.0))
+    tol = 1e-4 if precision == "float32" else 1e-10
+    for i in range(rays):  # the KKT conditions of min 1/2 x'Mx - r'x s.t. A_a x = b, per ray
+        a_ray = a * factors[0, i]
+        np.testing.assert_allclose(a_ray @ x[0, i], b[0, i], atol=tol)
+        lam, *_ = np.linalg.lstsq(a_ray.T, r[0, i] - metric @ x[0, i], rcond=None)
+        np.testing.assert_allclose(a_ray.T @ lam, r[0, i] - metric @ x[0, i], atol=tol * 10)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_one_dimensional_rays_keep_the_seeds_ordering(precision: str) -> None:
+    capture = simulate_smoke_rays(depth=128, patterns=32, rays=16)
+    errors = {
+        method: _median_ray_nrmse(
+            _run(capture, precision, method=method).array, capture["ground_truth"]
+        )
+        for method in ("ls", "nnls", "cs_value", "cs_gradient", "cs_both")
+    }
+    # measured (float32): 0.849, 0.256, 0.128, 0.0006, 0.0006; the seed: 0.330, 0.177, 0.026,
+    # 0.007, 0.001
+    assert errors["ls"] > errors["nnls"] > errors["cs_value"] > errors["cs_gradient"]
+    assert errors["cs_both"] <= 1.5 * errors["cs_gradient"] + 1e-3
+    assert errors["cs_both"] <= 0.01  # the issue's bar at m = D/4, noise-free
+
+
+def test_auto_picks_a_gradient_prior_and_says_why() -> None:
+    capture = simulate_smoke_rays(depth=128, patterns=32, rays=16)
+    result = _run(capture, method="auto")
+    model = result.report.model
+    # measured held-out errors: ls 0.28, nnls 0.21, cs_value 0.17, cs_gradient 0.029, cs_both 0.027
+    assert model["method"] in ("cs_both", "cs_gradient")
+    assert set(model["method_scores"]) == {"ls", "nnls", "cs_value", "cs_gradient", "cs_both"}
+    assert model["method_scores"][model["method"]] < 0.5 * model["method_scores"]["nnls"]
+    assert "held-out patterns" in model["method_reason"]
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_volume_shape_and_error(precision: str) -> None:
+    capture = simulate_structured_light(depth=32, height=16, width=12, patterns=16, seed=1)
+    result = _run(capture, precision, method="cs_both")
+    assert result.array.shape == (32, 16, 12)
+    assert result.array.min() >= 0
+    # measured 0.125 (ls: 0.72)
+    assert result.report.metrics.nrmse < 0.16
+    assert _run(capture, precision, method="ls").report.metrics.nrmse > 0.5
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_attenuation_correction_lowers_the_error_every_iteration(precision: str) -> None:
+    capture = simulate_structured_light(
+        depth=32, height=16, width=16, patterns=16, sigma_t=0.3, seed=1
+    )
+    result = _run(
+        capture, precision, method="cs_both", attenuation={"sigma_t": 0.3, "iterations": 6}
+    )
+    passes = result.report.model["attenuation"]["iterations"]
+    errors = [p["nrmse"] for p in passes]
+    # measured 0.318, 0.113, 0.043, 0.023, 0.018 (stops at a change below 1%)
+    assert len(errors) >= 4
+    assert all(later < earlier for earlier, later in itertools.pairwise(errors))
+    assert errors[-1] < 0.1 * errors[0]
+    assert result.report.model["attenuation"]["lowest_transmission"] < 0.5
+    changes = [p["relative_change"] for p in passes[1:]]
+    assert changes[0] > changes[-1]
+
+
+def test_estimated_sigma_is_reported_with_its_uncertainty() -> None:
+    capture = simulate_structured_light(
+        depth=32, height=16, width=16, patterns=16, sigma_t=0.1, seed=1
+    )
+    result = _run(capture, method="cs_both", attenuation={"sigma_t": None, "iterations": 3})
+    att = result.report.model["attenuation"]
+    assert att["sigma_t_reason"].startswith("estimated: best held-out prediction among 0:")
+    # here the data do not pin sigma_t down (estimated 0 for a true 0.1): the report says so
+    if att["sigma_t"] < 0.05:
+        assert any("sigma_t is poorly determined" in w for w in result.report.warnings)
+
+
+def test_temporal_smoothness_helps_a_slowly_drifting_medium() -> None:
+    capture = simulate_structured_light(
+        depth=32, height=16, width=16, patterns=8, frames=6, drift=0.25, seed=2
+    )
+    alone = _run(capture, method="cs_both", temporal="independent")
+    coupled = _run(capture, method="cs_both", temporal="smooth")
+    assert coupled.array.shape == (6, 32, 16, 16)
+    assert "smooth" in coupled.report.model["temporal"]
+    # measured 0.223 independent, 0.197 coupled
+    assert coupled.report.metrics.nrmse < alone.report.metrics.nrmse - 0.01
+
+
+def test_noise_sigma_turns_the_constraint_into_a_penalty() -> None:
+    capture = simulate_structured_light(
+        depth=32, height=16, width=16, patterns=16, noise=0.01, seed=3
+    )
+    sigma = 0.01 * float(np.abs(capture["measurements"]).max())
+    exact = _run(capture, method="cs_both")
+    penalised = _run(capture, method="cs_both", recon={"noise_sigma": sigma})
+    assert penalised.report.model["penalty_weight"] > 0
+    # measured 0.287 as a constraint, 0.10 with the noise-derived weight
+    assert penalised.report.metrics.nrmse < 0.7 * exact.report.metrics.nrmse
+
+
+@pytest.mark.parametrize(
+    ("shapes", "model", "message"),
+    [
+        (
+            {"measurements": (4, 8, 8), "patterns": (5, 16)},
+            {},
+            "patterns has 5 patterns (rows) but measurements has 4 images per time step",
+        ),
+        (
+            {"measurements": (4, 8, 8), "patterns": (4, 1)},
+            {},
+            "patterns has D = 1 depth slice; a volume needs at least 2",
+        ),
+        (
+            {"measurements": (8, 8), "patterns": (4, 16)},
+            {},
+            "measurements must be (m, H, W), one camera image per pattern, or (T, m, H, W)",
+        ),
+        (
+            {"measurements": (4, 8, 8), "patterns": (4, 16)},
+            {"attenuation": {"sigma_t": None}},
+            "attenuation.sigma_t is null (estimate it) but there are only 4 patterns",
+        ),
+    ],
+)
+def test_bad_shapes_are_refused_with_a_sentence(shapes, model, message) -> None:
+    arrays = {role: np.ones(shape) for role, shape in shapes.items()}
+    with pytest.raises(InputProblem, match=message.replace("(", r"\(").replace(")", r"\)")):
+        _run(arrays, method="cs_both", **model)
+
+
+def test_negative_patterns_are_refused() -> None:
+    arrays = {"measurements": np.ones((4, 8, 8)), "patterns": -np.eye(4, 16)}
+    with pytest.raises(InputProblem, match="a projector's light cannot be negative"):
+        _run(arrays, method="ls")
