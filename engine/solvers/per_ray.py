@@ -199,31 +199,32 @@ def _admm_step(coupled: bool, penalised: bool):
         dx = diff_depth(x)
         z1 = jnp.maximum(x + state.u1 - w1 / state.rho, 0.0)
         z2 = _soft(dx + state.u2, w2 / state.rho)
-        primal = _ray_sum(x - z1) + _ray_sum(dx - z2)
-        dual_vec = (z1 - state.z1) + diff_depth_adjoint(z2 - state.z2)
         u1, u2 = state.u1 + x - z1, state.u2 + dx - z2
-        z3, u3 = state.z3, state.u3
+        z3, u3, tx = state.z3, state.u3, None
         if coupled:
             tx = diff_time(x)
             z3 = _soft(tx + state.u3, w3 / state.rho)
-            primal = primal + _ray_sum(tx - z3)
-            dual_vec = dual_vec + diff_time_adjoint(z3 - state.z3)
             u3 = state.u3 + tx - z3
-        dual = state.rho**2 * _ray_sum(dual_vec)
+
+        def balance_factor():
+            primal = _ray_sum(x - z1) + _ray_sum(dx - z2)
+            dual_vec = (z1 - state.z1) + diff_depth_adjoint(z2 - state.z2)
+            if coupled:
+                primal = primal + _ray_sum(tx - z3)
+                dual_vec = dual_vec + diff_time_adjoint(z3 - state.z3)
+            dual = state.rho**2 * _ray_sum(dual_vec)
+            up = primal > BALANCE_RATIO**2 * dual
+            down = dual > BALANCE_RATIO**2 * primal
+            factor = jnp.where(up, BALANCE_FACTOR, jnp.where(down, 1.0 / BALANCE_FACTOR, 1.0))
+            return factor.astype(state.rho.dtype)
+
         balance = ((state.k % BALANCE_EVERY) == BALANCE_EVERY - 1) & (state.k < BALANCE_UNTIL)
-        up = balance & (primal > BALANCE_RATIO**2 * dual)
-        down = balance & (dual > BALANCE_RATIO**2 * primal)
-        factor = jnp.where(up, BALANCE_FACTOR, jnp.where(down, 1.0 / BALANCE_FACTOR, 1.0))
+        # the residuals cost several passes over the volume: only on the steps that use them
+        factor = jax.lax.cond(balance, balance_factor, lambda: jnp.ones_like(state.rho))
         u1, u2, u3 = u1 / factor, u2 / factor, u3 / factor
-        fit = forward(xs, z1) - b
-        residual = jnp.linalg.norm(fit) / b_norm
-        objective = w1 * jnp.sum(z1) + w2 * jnp.sum(jnp.abs(diff_depth(z1)))
-        if coupled:
-            objective = objective + w3 * jnp.sum(jnp.abs(diff_time(z1)))
-        if penalised:
-            objective = objective + 0.5 * jnp.sum(fit**2)
+        residual = jnp.linalg.norm(forward(xs, z1) - b) / b_norm
         new = AdmmState(x, z1, u1, z2, u2, z3, u3, state.rho * factor, state.k + 1)
-        return new, residual, objective
+        return new, residual, jnp.asarray(jnp.nan, b.dtype)
 
     return step
 
@@ -280,7 +281,6 @@ def cs_admm(
         time_budget_s=time_budget_s,
         progress=progress,
         reuse=True,
-        has_objective=True,
     )
     rho = np.asarray(final.rho).ravel()
     trace.notes["penalty_per_ray"] = {
