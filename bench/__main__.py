@@ -13,6 +13,7 @@ BENCHMARKS = {
     "model_based": "bench.model_based",
     "single_pixel": "bench.single_pixel",
     "single_pixel_video": "bench.single_pixel_video",
+    "structured_light": "bench.structured_light",
 }
 
 

@@ -230,7 +230,9 @@ def _admm_step(coupled: bool, penalised: bool):
 
 
 def _x_of(state: AdmmState) -> jax.Array:
-    return state.x
+    # z1, not x: with m = D the constrained x-step returns the same x every step while z1 (the
+    # nonnegative, thresholded copy) still moves
+    return state.z1
 
 
 def cs_admm(

@@ -194,3 +194,22 @@ def test_flexible_voxels_job_serves_its_interpretation_map(service: RunningServi
         raw = client.get(f"/v1/jobs/{status['id']}/outputs/interpretation_map.npy")
     choice = np.load(io.BytesIO(raw.content))
     assert choice.shape == (2, 32, 32) and set(np.unique(choice)) <= {1, 2, 4}
+
+
+def test_structured_light_job_returns_the_volume(service: RunningService) -> None:
+    from scenes import simulate_structured_light
+
+    capture = simulate_structured_light(depth=16, height=8, width=8, patterns=8)
+    spec = {"model": {"system": "structured_light", "method": "auto"}, "outputs": ["npy"]}
+    with service.client() as client:
+        response = client.post("/v1/jobs", data={"spec": json.dumps(spec)}, files=_files(capture))
+        assert response.status_code == 202, response.text
+        status = _wait(client, response.json()["id"])
+        assert status["state"] == "COMPLETE", status
+        volume = np.load(
+            io.BytesIO(client.get(f"/v1/jobs/{status['id']}/outputs/result.npy").content)
+        )
+        report = client.get(f"/v1/jobs/{status['id']}/outputs/report.json").json()
+    assert volume.shape == (16, 8, 8)
+    assert report["model"]["method"] in ("ls", "nnls", "cs_value", "cs_gradient", "cs_both")
+    assert report["metrics"]["nrmse"] < 0.5
