@@ -250,6 +250,17 @@ def main(quick: bool = False) -> int:
             "seconds": ours["engine_s"],
             "nrmse": ours["nrmse"],
         },
+        *(
+            {
+                "solver": "ours (engine, nnls, batched FISTA; from the volume table)",
+                "method": "nnls",
+                "rays_solved": size * size,
+                "seconds": row["seconds"],
+                "nrmse": row["nrmse"],
+            }
+            for row in rows_volume
+            if row["method"] == "nnls" and row["m"] == size // 4
+        ),
         *baselines(size, size // 4, 64 if quick else None),
     ]
     for row in speed:
