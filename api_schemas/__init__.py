@@ -4,7 +4,7 @@ Pure pydantic: imports neither JAX, nor FastAPI, nor Redis.
 """
 
 from api_schemas.errors import InputProblem
-from api_schemas.jobs import TERMINAL_STATES, JobState, JobStatus
+from api_schemas.jobs import TERMINAL_STATES, JobList, JobState, JobStatus
 from api_schemas.report import Metrics, Report, SolverReport
 from api_schemas.spec import (
     SYSTEMS,
@@ -23,6 +23,7 @@ __all__ = [
     "CodedExposureModel",
     "FlexibleVoxelsModel",
     "InputProblem",
+    "JobList",
     "JobSpec",
     "JobState",
     "JobStatus",

@@ -39,3 +39,12 @@ class JobStatus(BaseModel):
     outputs: list[str] = Field(default_factory=list)
     created_at: str
     updated_at: str | None = None
+    tags: list[str] = Field(default_factory=list)
+    parent: str | None = Field(default=None, description="The job whose inputs this one reuses.")
+
+
+class JobList(BaseModel):
+    jobs: list[JobStatus]
+    next_page_token: str | None = Field(
+        default=None, description="Pass as page_token for the next page; null: the last page."
+    )

@@ -12,6 +12,16 @@ QUEUE_NAME = "recon"
 JOB_FUNCTION = "workers.jobs.run_job"  # by name: the service never imports the worker code
 
 
+def cancel_key(job_id: str) -> str:
+    """Set by the service to ask the worker running this job to stop at its next check."""
+    return f"recon:cancel:{job_id}"
+
+
+def alive_key(job_id: str) -> str:
+    """Kept fresh (short TTL) by the worker while it runs this job."""
+    return f"recon:alive:{job_id}"
+
+
 def connect(url: str | None = None) -> Redis:
     url = url or os.environ.get("REDIS_URL")
     if not url:

@@ -15,6 +15,8 @@ def _state(job: Job) -> JobState:
     if status in (RQStatus.QUEUED, RQStatus.DEFERRED, RQStatus.SCHEDULED, None):
         return JobState.QUEUED
     if status == RQStatus.STARTED:
+        if meta.get("cancel_requested"):
+            return JobState.CANCELING
         return (
             JobState.INITIALIZING
             if meta.get("stage") in (None, "initializing")

@@ -56,25 +56,32 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     from recon_cli.serve import serve
 
-    return serve(args.host, args.port, Path(args.data_dir) if args.data_dir else None)
+    return serve(args.host, args.port, Path(args.data_dir) if args.data_dir else None, args.workers)
 
 
 def cmd_worker(args: argparse.Namespace) -> int:
     from workers.worker import run_worker
 
-    run_worker(burst=args.burst)
+    run_worker(burst=args.burst, max_jobs=args.max_jobs, max_rss_mb=args.max_memory_mb)
     return 0
 
 
 def _client(args: argparse.Namespace):
     from recon_cli.client import Client
 
-    return Client(args.url)
+    return Client(args.url, api_key=os.environ.get("RECON_API_KEY"))
+
+
+def _matching(args: argparse.Namespace, client) -> list[dict]:
+    return client.jobs(state=args.state, system=args.system, tag=args.tag, since=args.since)
 
 
 def cmd_submit(args: argparse.Namespace) -> int:
     status = _client(args).submit(
-        json.loads(Path(args.spec).read_text()), _parse_inputs(args.input)
+        json.loads(Path(args.spec).read_text()),
+        _parse_inputs(args.input),
+        tags=args.tag or None,
+        idempotency_key=args.idempotency_key,
     )
     print(json.dumps(status, indent=2))
     return 0
@@ -86,9 +93,55 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def cmd_wait(args: argparse.Namespace) -> int:
-    status = _client(args).wait(args.job_id, timeout_s=args.timeout)
-    print(json.dumps(status, indent=2))
-    return 0 if status["state"] == "COMPLETE" else 1
+    from recon_cli.batch import printer
+
+    client = _client(args)
+    ids = list(args.job_id) or [j["id"] for j in _matching(args, client)]
+    if not ids:
+        print("recon wait: no job matches", file=sys.stderr)
+        return 1
+    statuses = client.wait_all(ids, timeout_s=args.timeout, on_status=printer())
+    print(file=sys.stderr)
+    print(json.dumps(statuses[ids[0]] if len(ids) == 1 else statuses, indent=2))
+    return 0 if all(s["state"] == "COMPLETE" for s in statuses.values()) else 1
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    for job in _matching(args, _client(args)):
+        print(
+            f"{job['id']}  {job['state']:<14} {job['system']:<18} {job['created_at']}  "
+            + ",".join(job["tags"])
+        )
+    return 0
+
+
+def cmd_cancel(args: argparse.Namespace) -> int:
+    print(json.dumps(_client(args).cancel(args.job_id), indent=2))
+    return 0
+
+
+def cmd_reprocess(args: argparse.Namespace) -> int:
+    client = _client(args)
+    spec = json.loads(Path(args.spec).read_text())
+    tags = args.new_tag or None
+    jobs = _matching(args, client)
+    for job in jobs:
+        new = client.reprocess(job["id"], spec, tags)
+        print(f"{job['id']} -> {new['id']}")
+    print(f"recon reprocess: {len(jobs)} jobs queued again", file=sys.stderr)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from recon_cli.batch import format_rows, report_rows
+
+    client = _client(args)
+    text = format_rows(report_rows(client, _matching(args, client)), args.format)
+    if args.out:
+        Path(args.out).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
 
 
 def cmd_fetch(args: argparse.Namespace) -> int:
@@ -101,6 +154,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from recon_cli.demo import demo
 
     return demo(Path(args.out))
+
+
+def _env_int(name: str) -> int | None:
+    value = os.environ.get(name)
+    return int(value) if value else None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,25 +175,60 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--data-dir", default=None, help="artifact store (default: $RECON_DATA_DIR)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes to supervise")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("worker", help="an RQ worker on $REDIS_URL")
     p.add_argument("--burst", action="store_true", help="exit when the queue is empty")
+    p.add_argument(
+        "--max-jobs",
+        type=int,
+        default=_env_int("RECON_WORKER_MAX_JOBS"),
+        help="exit after this many jobs (default: $RECON_WORKER_MAX_JOBS, else never)",
+    )
+    p.add_argument(
+        "--max-memory-mb",
+        type=float,
+        default=_env_int("RECON_WORKER_MAX_MEMORY_MB"),
+        help="exit after a job that took the peak memory past this (default: "
+        "$RECON_WORKER_MAX_MEMORY_MB, else never)",
+    )
     p.set_defaults(func=cmd_worker)
 
     for name, func, helptext in [
         ("submit", cmd_submit, "POST a capture"),
         ("status", cmd_status, "a job's status"),
-        ("wait", cmd_wait, "poll a job until it ends"),
+        ("wait", cmd_wait, "a progress bar until one job, or every matching job, ends"),
         ("fetch", cmd_fetch, "download a job's outputs"),
+        ("list", cmd_list, "the jobs matching a filter"),
+        ("cancel", cmd_cancel, "cancel a job"),
+        ("reprocess", cmd_reprocess, "run a new spec on every matching job's stored inputs"),
+        ("report", cmd_report, "one table of the matching jobs' report.json files"),
     ]:
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--url", default=DEFAULT_URL, help="service URL (default: $RECON_URL)")
         if name == "submit":
             p.add_argument("spec")
             p.add_argument("--input", action="append", default=[], metavar="ROLE=PATH")
-        else:
+            p.add_argument("--tag", action="append", default=[], help="a tag for the job")
+            p.add_argument("--idempotency-key", help="a retried submit returns the first job")
+        elif name in ("status", "fetch", "cancel"):
             p.add_argument("job_id")
+        if name in ("wait", "list", "reprocess", "report"):
+            if name == "wait":
+                p.add_argument("job_id", nargs="*", help="jobs to wait for (else: the filter)")
+            if name == "reprocess":
+                p.add_argument("spec", help="the new job spec JSON file")
+                p.add_argument(
+                    "--new-tag", action="append", default=[], help="tags of the new jobs"
+                )
+            p.add_argument("--state", help="filter: QUEUED, RUNNING, COMPLETE, ...")
+            p.add_argument("--system", help="filter: the sensing system")
+            p.add_argument("--tag", help="filter: jobs carrying this tag")
+            p.add_argument("--since", help="filter: created at or after this ISO time")
+        if name == "report":
+            p.add_argument("--format", choices=["markdown", "csv"], default="markdown")
+            p.add_argument("--out", help="write the table here (default: stdout)")
         if name == "wait":
             p.add_argument("--timeout", type=float, default=3600.0)
         if name == "fetch":

@@ -1,16 +1,61 @@
-"""`recon serve`: the API and one worker; with no REDIS_URL, a private redis-server too."""
+"""`recon serve`: the API and its workers; with no REDIS_URL, a private redis-server too.
+
+The workers are supervised: one that exits (recycled after its job or memory limit, or
+crashed, or killed) is replaced within a second.
+"""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from recon_io.store import default_root
 
+WORKER_COMMAND = [sys.executable, "-m", "recon_cli.main", "worker"]
 
-def serve(host: str, port: int, data_dir: Path | None = None) -> int:
+
+class Supervisor:
+    """Keeps `count` worker processes running until stopped."""
+
+    def __init__(self, count: int, env: dict[str, str]) -> None:
+        self.env = env
+        self.workers = [self._start() for _ in range(count)]
+        self.replaced = 0
+        self.stopping = threading.Event()
+        self.thread = threading.Thread(target=self._watch, daemon=True)
+        self.thread.start()
+
+    def _start(self) -> subprocess.Popen:
+        return subprocess.Popen(WORKER_COMMAND, env=self.env)
+
+    def _watch(self) -> None:
+        while not self.stopping.wait(1.0):
+            for i, worker in enumerate(self.workers):
+                if worker.poll() is not None and not self.stopping.is_set():
+                    print(
+                        f"recon serve: worker {worker.pid} exited ({worker.returncode}); "
+                        "starting another",
+                        flush=True,
+                    )
+                    self.workers[i] = self._start()
+                    self.replaced += 1
+
+    def stop(self) -> None:
+        self.stopping.set()
+        self.thread.join(timeout=5)
+        for worker in self.workers:
+            worker.terminate()
+        for worker in self.workers:
+            try:
+                worker.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                worker.kill()
+
+
+def serve(host: str, port: int, data_dir: Path | None = None, workers: int = 1) -> int:
     import uvicorn
 
     from jobqueue.embedded import EmbeddedRedis
@@ -35,18 +80,14 @@ def serve(host: str, port: int, data_dir: Path | None = None) -> int:
             flush=True,
         )
     env = {**os.environ, "REDIS_URL": redis_url, "RECON_DATA_DIR": str(data_dir)}
-    # The API process never initialises JAX, so starting the worker from it is safe.
-    worker = subprocess.Popen([sys.executable, "-m", "recon_cli.main", "worker"], env=env)
+    # The API process never initialises JAX, so starting the workers from it is safe.
+    supervisor = Supervisor(workers, env)
     try:
         app = create_app(Settings(redis_url=redis_url, data_dir=data_dir))
         print(f"recon serve: API on http://{host}:{port} (artifacts in {data_dir})", flush=True)
         uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
-        worker.terminate()
-        try:
-            worker.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            worker.kill()
+        supervisor.stop()
         if embedded is not None:
             embedded.stop()
     return 0

@@ -1,6 +1,8 @@
 """The artifact store: one folder per job, with server-made names only.
 
 <root>/jobs/<id>/spec.json
+<root>/jobs/<id>/record.json           (owner, tags, system, created_at, parent: the durable
+                                        job record, beside Redis's)
 <root>/jobs/<id>/inputs/<role>.npy     (validated, converted at upload)
 <root>/jobs/<id>/outputs/<name>
 """
@@ -12,6 +14,7 @@ import os
 import re
 import shutil
 import uuid
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +26,20 @@ _JOB_ID = re.compile(r"^[0-9a-f]{32}$")
 
 def default_root() -> Path:
     return Path(os.environ.get("RECON_DATA_DIR", "var/recon")).resolve()
+
+
+def _write_synced(path: Path, text: str) -> None:
+    with path.open("w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _link_or_copy(source: Path, dest: Path) -> None:
+    try:
+        os.link(source, dest)  # inputs never change once stored, so sharing them is safe
+    except OSError:
+        shutil.copyfile(source, dest)
 
 
 class JobStore:
@@ -55,21 +72,62 @@ class JobStore:
     def outputs_dir(self, job_id: str) -> Path:
         return self.job_dir(job_id) / "outputs"
 
-    def save_job(self, job_id: str, spec: JobSpec, arrays: dict[str, np.ndarray]) -> None:
-        """Store the spec and inputs durably (fsync) before the job may be queued."""
+    def save_job(
+        self,
+        job_id: str,
+        spec: JobSpec,
+        arrays: dict[str, np.ndarray] | None = None,
+        record: dict | None = None,
+        inputs_from: str | None = None,
+    ) -> None:
+        """Store the spec, the record and the inputs durably (fsync) before the job may be
+        queued. inputs_from: another job whose stored inputs this one shares (hard links)."""
         staged = self.staging_dir(job_id) / "job"
         (staged / "inputs").mkdir(parents=True, exist_ok=True)
-        for role, array in arrays.items():
+        for role, array in (arrays or {}).items():
             with (staged / "inputs" / f"{role}.npy").open("wb") as f:
                 np.save(f, array)
                 f.flush()
                 os.fsync(f.fileno())
-        with (staged / "spec.json").open("w") as f:
-            f.write(spec.model_dump_json())
-            f.flush()
-            os.fsync(f.fileno())
+        if inputs_from is not None:
+            for role, path in self.input_paths(inputs_from).items():
+                _link_or_copy(path, staged / "inputs" / f"{role}.npy")
+        _write_synced(staged / "spec.json", spec.model_dump_json())
+        _write_synced(staged / "record.json", json.dumps({"id": job_id, **(record or {})}))
         os.replace(staged, self.job_dir(job_id))
         shutil.rmtree(staged.parent, ignore_errors=True)
+
+    def save_final(self, job_id: str, state: str) -> None:
+        """The job's end state, written once it ends, so the store alone can answer for it."""
+        final = json.dumps({"state": state, "updated_at": datetime.now(UTC).isoformat()})
+        path = self.job_dir(job_id) / "final.json"
+        tmp = path.with_suffix(".tmp")
+        _write_synced(tmp, final)
+        os.replace(tmp, path)
+
+    def load_final(self, job_id: str) -> dict | None:
+        try:
+            return json.loads((self.job_dir(job_id) / "final.json").read_text())
+        except (FileNotFoundError, KeyError, json.JSONDecodeError):
+            return None
+
+    def load_record(self, job_id: str) -> dict | None:
+        try:
+            return json.loads((self.job_dir(job_id) / "record.json").read_text())
+        except (FileNotFoundError, KeyError, json.JSONDecodeError):
+            return None
+
+    def job_ids(self) -> list[str]:
+        """Every stored job, oldest first (by the record's created_at, then id)."""
+        records = [r for r in (self.load_record(p.name) for p in self._job_dirs()) if r]
+        records.sort(key=lambda r: (r.get("created_at", ""), r["id"]))
+        return [r["id"] for r in records]
+
+    def records(self) -> list[dict]:
+        return [r for r in (self.load_record(i) for i in self.job_ids()) if r]
+
+    def _job_dirs(self) -> list[Path]:
+        return [p for p in (self.root / "jobs").iterdir() if self.valid_id(p.name) and p.is_dir()]
 
     def load_spec(self, job_id: str) -> dict:
         return json.loads((self.job_dir(job_id) / "spec.json").read_text())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 import shutil
 from datetime import UTC, datetime
@@ -18,13 +20,24 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from api_schemas import InputProblem, JobSpec, JobStatus, parse_spec
+from api_schemas import (
+    TERMINAL_STATES,
+    InputProblem,
+    JobList,
+    JobSpec,
+    JobState,
+    JobStatus,
+    parse_spec,
+)
 from api_schemas.inputs import check_inputs, check_known_roles, check_role_names
 from jobqueue import connect, job_queue, job_status
-from jobqueue.connection import JOB_FUNCTION
+from jobqueue.connection import JOB_FUNCTION, cancel_key
+from jobqueue.reaper import settle_if_abandoned
 from recon_io import read_array
 from recon_io.store import JobStore
+from service.auth import ANONYMOUS, check_rate, load_keys, owner_of
 from service.limits import BodyLimitMiddleware, BodyTooLarge
+from service.listing import MAX_PAGE, after_token, encode_token, newest_first
 from service.problems import Problem, problem_response
 from service.settings import Settings
 
@@ -36,23 +49,56 @@ MEDIA_TYPES = {
     ".png": "image/png",
     ".json": "application/json",
 }
+TAG = re.compile(r"^[A-Za-z0-9_.:-]{1,64}$")
+MAX_TAGS = 16
+IDEMPOTENCY_TTL_S = 24 * 3600
 
 
-def _validate_and_store(
-    store: JobStore, job_id: str, spec: JobSpec, uploads: dict[str, Path], max_elements: int
-) -> None:
+def parse_tags(raw: str | None) -> list[str]:
+    """A JSON list of strings, or comma-separated; each tag letters, digits and _.:- only."""
+    if raw is None or raw.strip() == "":
+        return []
+    try:
+        tags = json.loads(raw) if raw.lstrip().startswith("[") else raw.split(",")
+    except json.JSONDecodeError:
+        raise InputProblem('tags is not a JSON list; send ["a", "b"] or a,b.') from None
+    if not isinstance(tags, list) or not all(isinstance(t, str) for t in tags):
+        raise InputProblem("tags must be a list of strings.")
+    tags = [t.strip() for t in tags]
+    bad = next((t for t in tags if not TAG.match(t)), None)
+    if bad is not None:
+        raise InputProblem(f"tag {bad!r} is not allowed; a tag is 1-64 letters, digits or _ . : -.")
+    if len(tags) > MAX_TAGS:
+        raise InputProblem(f"{len(tags)} tags; at most {MAX_TAGS} per job.")
+    return sorted(set(tags))
+
+
+def _validate(spec: JobSpec, uploads: dict[str, Path], max_elements: int) -> dict:
     check_role_names(spec, list(uploads))
     arrays: dict[str, np.ndarray] = {
         role: read_array(path, role, max_elements=max_elements) for role, path in uploads.items()
     }
     check_inputs(spec, arrays)
-    store.save_job(job_id, spec, arrays)
+    return arrays
 
 
-async def _save_upload(upload: UploadFile, dest: Path) -> None:
+async def _save_upload(upload: UploadFile, dest: Path) -> str:
+    """Write the part to a server-named file; its sha256 (for Idempotency-Key)."""
+    digest = hashlib.sha256()
     with dest.open("wb") as f:
         while chunk := await upload.read(1 << 20):
             f.write(chunk)
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
+
+
+def _new_record(owner: str, tags: list[str], spec: JobSpec, parent: str | None = None) -> dict:
+    record = {"owner": owner, "tags": tags, "system": spec.system, "created_at": _now()}
+    return record if parent is None else {**record, "parent": parent}
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -60,12 +106,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     store = JobStore(settings.data_dir)
     redis = connect(settings.redis_url)
     queue = job_queue(redis)
+    keys = load_keys(settings.api_keys_file)
 
-    app = FastAPI(title="recon", version="0.1.0")
+    app = FastAPI(title="recon", version="0.2.0")
 
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem) -> JSONResponse:
-        return problem_response(exc.status, exc.detail, request.url.path, **exc.extensions)
+        return problem_response(
+            exc.status, exc.detail, request.url.path, headers=exc.headers, **exc.extensions
+        )
 
     @app.exception_handler(InputProblem)
     async def _input_problem(request: Request, exc: InputProblem) -> JSONResponse:
@@ -93,16 +142,76 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         where = ".".join(str(p) for p in first.get("loc", ()))
         return problem_response(422, f"{where}: {first.get('msg')}.", request.url.path)
 
-    def _fetch(job_id: str) -> Job:
-        if not store.valid_id(job_id):
+    def _owner(request: Request) -> str:
+        owner = owner_of(request.headers.get("authorization"), keys)
+        check_rate(redis, owner, settings.rate_limit_per_minute)
+        return owner
+
+    def _record(job_id: str, owner: str) -> dict:
+        """The job's record if this owner may see it; any other job is simply not there."""
+        record = store.load_record(job_id) if store.valid_id(job_id) else None
+        if record is None or record.get("owner", ANONYMOUS) != owner:
             raise Problem(404, f"there is no job {job_id!r}.")
+        return record
+
+    def _job(job_id: str) -> Job | None:
         try:
             return Job.fetch(job_id, connection=redis, serializer=JSONSerializer)
         except NoSuchJobError:
-            raise Problem(404, f"there is no job {job_id!r}.") from None
+            return None
 
-    def _status(job: Job) -> JobStatus:
-        return job_status(job, store.list_outputs(job.id))
+    def _status(record: dict, job: Job | None = None) -> JobStatus:
+        job_id = record["id"]
+        job = job or _job(job_id)
+        if job is not None and settle_if_abandoned(redis, job, store.save_final):
+            job = _job(job_id)
+        if job is not None:
+            status = job_status(job, store.list_outputs(job_id))
+        else:  # Redis lost it: the store's record and final state still say what happened
+            final = store.load_final(job_id) or {}
+            state = JobState(final.get("state", JobState.QUEUED))
+            status = JobStatus(
+                id=job_id,
+                system=record.get("system", "unknown"),
+                state=state,
+                progress=1.0 if state == JobState.COMPLETE else 0.0,
+                outputs=store.list_outputs(job_id) if state == JobState.COMPLETE else [],
+                created_at=record.get("created_at", ""),
+                updated_at=final.get("updated_at"),
+            )
+        status.tags = record.get("tags", [])
+        status.parent = record.get("parent")
+        return status
+
+    def _enqueue(job_id: str, spec: JobSpec, created_at: str) -> Job:
+        return queue.enqueue_call(
+            JOB_FUNCTION,
+            args=[job_id],
+            job_id=job_id,
+            timeout=settings.job_timeout_s,
+            result_ttl=-1,
+            failure_ttl=30 * 24 * 3600,
+            meta={"system": spec.system, "created_at": created_at, "progress": 0.0},
+        )
+
+    def _accepted(record: dict, job: Job | None, status_code: int = 202, **headers) -> JSONResponse:
+        return JSONResponse(
+            _status(record, job).model_dump(mode="json"),
+            status_code=status_code,
+            headers={"Location": f"/v1/jobs/{record['id']}", **headers},
+        )
+
+    def _reconcile() -> int:
+        """A stored job that never finished and that Redis has lost is queued again."""
+        requeued = 0
+        for record in store.records():
+            if store.load_final(record["id"]) is None and _job(record["id"]) is None:
+                spec = parse_spec(store.load_spec(record["id"]))
+                _enqueue(record["id"], spec, record.get("created_at", _now()))
+                requeued += 1
+        return requeued
+
+    app.state.requeued_at_start = _reconcile()
 
     @app.get("/v1/schema")
     async def schema() -> dict:
@@ -116,6 +225,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.post("/v1/jobs", status_code=202, response_model=JobStatus)
     async def submit(request: Request) -> JSONResponse:
+        owner = _owner(request)
+        idempotency_key = request.headers.get("idempotency-key")
+        if idempotency_key is not None and not 1 <= len(idempotency_key) <= 255:
+            raise Problem(422, "Idempotency-Key must be 1 to 255 characters.")
         length = request.headers.get("content-length")
         if length is not None and length.isdigit() and int(length) > settings.max_upload_bytes:
             raise BodyTooLarge(settings.max_upload_bytes)
@@ -137,11 +250,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     "'spec'."
                 )
             if isinstance(raw_spec, UploadFile):
-                raw_spec = await raw_spec.read()
+                raw_spec = await raw_spec.read(settings.max_spec_bytes + 1)
+            if len(raw_spec) > settings.max_spec_bytes:
+                raise Problem(
+                    413, f"the spec is over the limit of {settings.max_spec_bytes} bytes."
+                )
             spec = parse_spec(raw_spec)
+            raw_tags = form.get("tags")
+            tags = parse_tags(raw_tags if isinstance(raw_tags, str) else None)
             uploads: dict[str, Path] = {}
+            digests: dict[str, str] = {}
             for role, part in form.multi_items():
-                if role == "spec":
+                if role in ("spec", "tags"):
                     continue
                 if not isinstance(part, UploadFile):
                     raise InputProblem(
@@ -151,38 +271,126 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 if role in uploads:
                     raise InputProblem(f"input role {role!r} was sent twice.", role=role)
                 check_known_roles(spec, [role])
-                uploads[role] = staging / f"{len(uploads)}.upload"
-                await _save_upload(part, uploads[role])
-            await run_in_threadpool(
-                _validate_and_store, store, job_id, spec, uploads, settings.max_elements
-            )
+                uploads[role] = staging / f"{len(uploads)}.upload"  # never the client's name
+                digests[role] = await _save_upload(part, uploads[role])
+            arrays = await run_in_threadpool(_validate, spec, uploads, settings.max_elements)
+            if idempotency_key is not None:
+                fingerprint = hashlib.sha256(
+                    json.dumps(
+                        [spec.model_dump(mode="json"), tags, digests], sort_keys=True
+                    ).encode()
+                ).hexdigest()
+                slot = f"recon:idempotency:{owner}:{idempotency_key}"
+                claim = json.dumps({"job": job_id, "fingerprint": fingerprint})
+                if not redis.set(slot, claim, nx=True, ex=IDEMPOTENCY_TTL_S):
+                    first = json.loads(redis.get(slot) or "{}")
+                    if first.get("fingerprint") != fingerprint:
+                        raise Problem(
+                            422,
+                            "this Idempotency-Key was used with a different request (spec, tags "
+                            "or inputs); use a new key for a new job.",
+                        )
+                    record = store.load_record(first["job"])
+                    if record is not None:
+                        return _accepted(record, None, 200, **{"Idempotent-Replayed": "true"})
+            record = _new_record(owner, tags, spec)
+            created_at = record["created_at"]
+            await run_in_threadpool(store.save_job, job_id, spec, arrays, record)
         finally:
             await form.close()
             shutil.rmtree(staging, ignore_errors=True)
+        job = _enqueue(job_id, spec, created_at)
+        return _accepted(store.load_record(job_id), job)
 
-        now = datetime.now(UTC).isoformat()
-        job = queue.enqueue_call(
-            JOB_FUNCTION,
-            args=[job_id],
-            job_id=job_id,
-            timeout=settings.job_timeout_s,
-            result_ttl=-1,
-            failure_ttl=30 * 24 * 3600,
-            meta={"system": spec.system, "created_at": now, "progress": 0.0},
-        )
-        return JSONResponse(
-            _status(job).model_dump(mode="json"),
-            status_code=202,
-            headers={"Location": f"/v1/jobs/{job_id}"},
-        )
+    @app.get("/v1/jobs", response_model=JobList)
+    async def list_jobs(
+        request: Request,
+        state: JobState | None = None,
+        system: str | None = None,
+        tag: str | None = None,
+        limit: int = 50,
+        page_token: str | None = None,
+    ) -> JobList:
+        """Your jobs, newest first; filter by state, system and tag; page with page_token."""
+        owner = _owner(request)
+        if not 1 <= limit <= MAX_PAGE:
+            raise Problem(422, f"limit must be 1 to {MAX_PAGE}; got {limit}.")
+        records = [
+            r
+            for r in newest_first(store.records())
+            if r.get("owner", ANONYMOUS) == owner
+            and (system is None or r.get("system") == system)
+            and (tag is None or tag in r.get("tags", []))
+        ]
+        page, token = [], None
+        for record in after_token(records, page_token):
+            status = _status(record)
+            if state is not None and status.state != state:
+                continue
+            if len(page) == limit:
+                token = encode_token(page[-1][0])
+                break
+            page.append((record, status))
+        return JobList(jobs=[s for _, s in page], next_page_token=token)
 
     @app.get("/v1/jobs/{job_id}", response_model=JobStatus)
-    async def get_job(job_id: str) -> JobStatus:
-        return _status(_fetch(job_id))
+    async def get_job(request: Request, job_id: str) -> JobStatus:
+        return _status(_record(job_id, _owner(request)))
+
+    @app.post("/v1/jobs/{job_id}/cancel", status_code=202, response_model=JobStatus)
+    async def cancel(request: Request, job_id: str) -> JSONResponse:
+        """A queued job is taken off the queue; a running one stops at its next solver check."""
+        record = _record(job_id, _owner(request))
+        job = _job(job_id)
+        status = _status(record, job)
+        if status.state in TERMINAL_STATES:
+            raise Problem(409, f"job {job_id} is already {status.state.value}; nothing to cancel.")
+        if job is not None and status.state == JobState.QUEUED:
+            job.cancel()
+            job.meta.update(error_state=JobState.CANCELED.value, updated_at=_now())
+            job.save_meta()
+            store.save_final(job_id, JobState.CANCELED.value)
+        else:
+            redis.set(cancel_key(job_id), "1", ex=7 * 24 * 3600)
+            if job is not None:
+                job.meta["cancel_requested"] = True
+                job.save_meta()
+        return _accepted(record, None)
+
+    @app.post("/v1/jobs/{job_id}/reprocess", status_code=202, response_model=JobStatus)
+    async def reprocess(request: Request, job_id: str) -> JSONResponse:
+        """A new job on this job's stored inputs: body {"spec": {...}, "tags": [...]}."""
+        owner = _owner(request)
+        source = _record(job_id, owner)
+        try:
+            body = await request.json()
+        except ValueError:
+            raise Problem(
+                422, 'send a JSON body {"spec": {...}} (and optionally "tags": [...]).'
+            ) from None
+        if not isinstance(body, dict) or "spec" not in body:
+            raise Problem(422, 'the body needs a "spec": the new job spec.')
+        raw_spec = json.dumps(body["spec"])
+        if len(raw_spec) > settings.max_spec_bytes:
+            raise Problem(413, f"the spec is over the limit of {settings.max_spec_bytes} bytes.")
+        spec = parse_spec(raw_spec)
+        tags = body.get("tags", source.get("tags", []))
+        tags = parse_tags(json.dumps(tags) if isinstance(tags, list) else str(tags))
+        paths = store.input_paths(job_id)
+
+        def _check() -> None:
+            arrays = {role: np.load(path, mmap_mode="r") for role, path in paths.items()}
+            check_inputs(spec, arrays)
+
+        await run_in_threadpool(_check)
+        new_id = store.new_id()
+        record = _new_record(owner, tags, spec, parent=job_id)
+        await run_in_threadpool(store.save_job, new_id, spec, None, record, job_id)
+        return _accepted(store.load_record(new_id), _enqueue(new_id, spec, record["created_at"]))
 
     @app.get("/v1/jobs/{job_id}/outputs/{name}")
-    async def get_output(job_id: str, name: str) -> FileResponse:
-        _fetch(job_id)
+    async def get_output(request: Request, job_id: str, name: str) -> FileResponse:
+        _record(job_id, _owner(request))
         path = store.outputs_dir(job_id) / name
         if not DOWNLOADABLE.match(name) or not path.is_file():
             available = ", ".join(store.list_outputs(job_id)) or "none yet"

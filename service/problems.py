@@ -10,25 +10,37 @@ PROBLEM_MEDIA_TYPE = "application/problem+json"
 
 TITLES = {
     400: "Bad request",
+    401: "Unauthorized",
     404: "Not found",
     405: "Method not allowed",
     413: "Upload too large",
+    409: "Conflict",
     416: "Range not satisfiable",
     422: "Invalid input",
+    429: "Too many requests",
     500: "Internal error",
     503: "Service unavailable",
 }
 
 
 class Problem(Exception):
-    def __init__(self, status: int, detail: str, **extensions: Any) -> None:
+    def __init__(
+        self, status: int, detail: str, headers: dict[str, str] | None = None, **extensions: Any
+    ) -> None:
         super().__init__(detail)
         self.status = status
         self.detail = detail
+        self.headers = headers or {}
         self.extensions = {k: v for k, v in extensions.items() if v is not None}
 
 
-def problem_response(status: int, detail: str, instance: str, **extensions: Any) -> JSONResponse:
+def problem_response(
+    status: int,
+    detail: str,
+    instance: str,
+    headers: dict[str, str] | None = None,
+    **extensions: Any,
+) -> JSONResponse:
     body = {
         "type": "about:blank",
         "title": TITLES.get(status, "Error"),
@@ -37,4 +49,6 @@ def problem_response(status: int, detail: str, instance: str, **extensions: Any)
         "instance": instance,
         **{k: v for k, v in extensions.items() if v is not None},
     }
-    return JSONResponse(body, status_code=status, media_type=PROBLEM_MEDIA_TYPE)
+    return JSONResponse(
+        body, status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers or None
+    )

@@ -19,4 +19,20 @@ class Settings:
     max_elements: int = field(
         default_factory=lambda: int(os.environ.get("RECON_MAX_ELEMENTS", str(1 << 28)))
     )
-    job_timeout_s: int = 6 * 3600
+    job_timeout_s: int = field(
+        default_factory=lambda: int(os.environ.get("RECON_JOB_TIMEOUT_S", str(6 * 3600)))
+    )
+    max_spec_bytes: int = field(
+        default_factory=lambda: int(os.environ.get("RECON_MAX_SPEC_BYTES", str(64 << 10)))
+    )
+    # a file of `name sha256` lines (recon keys add); unset: no keys, one anonymous owner
+    api_keys_file: Path | None = field(
+        default_factory=lambda: (
+            Path(os.environ["RECON_API_KEYS_FILE"])
+            if os.environ.get("RECON_API_KEYS_FILE")
+            else None
+        )
+    )
+    rate_limit_per_minute: int = field(
+        default_factory=lambda: int(os.environ.get("RECON_RATE_LIMIT_PER_MINUTE", "0"))
+    )

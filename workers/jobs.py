@@ -4,14 +4,23 @@ worker's own process and never inherited across a fork."""
 from __future__ import annotations
 
 import os
+import threading
 import time
 from datetime import UTC, datetime
 
 from rq import get_current_job
+from rq.timeouts import JobTimeoutException
 
 from api_schemas import InputProblem, JobState, parse_spec
+from jobqueue.connection import alive_key, cancel_key
 from recon_io.store import JobStore
 from workers.pipeline import run_files
+
+HEARTBEAT_S, ALIVE_TTL_S, CANCEL_CHECK_S = 2.0, 10, 0.2
+
+
+class JobCanceled(Exception):
+    """The service asked for this job to stop (POST /v1/jobs/{id}/cancel)."""
 
 
 def _now() -> str:
@@ -19,11 +28,18 @@ def _now() -> str:
 
 
 class _MetaWriter:
-    """Writes stage and progress to the job's meta, at most every 0.2 s for progress."""
+    """Writes stage and progress to the job's meta, at most every 0.2 s for progress, and
+    checks for a cancel request as often: the solvers call progress between chunks of
+    iterations, so a canceled job stops within one of them."""
 
     def __init__(self, job) -> None:
         self.job = job
         self.last = 0.0
+        self.last_cancel_check = 0.0
+
+    def check_cancel(self) -> None:
+        if self.job.connection.exists(cancel_key(self.job.id)):
+            raise JobCanceled(self.job.id)
 
     def update(self, **fields) -> None:
         self.job.meta.update(fields, updated_at=_now())
@@ -34,9 +50,37 @@ class _MetaWriter:
 
     def progress(self, fraction: float) -> None:
         now = time.monotonic()
+        if now - self.last_cancel_check >= CANCEL_CHECK_S:
+            self.last_cancel_check = now
+            self.check_cancel()
         if fraction >= 1.0 or now - self.last >= 0.2:
             self.last = now
             self.update(progress=round(min(max(fraction, 0.0), 1.0), 4))
+
+
+class _Heartbeat:
+    """While the job runs, a key with a short TTL says its worker is alive; a killed worker's
+    key lapses within ALIVE_TTL_S, and the service then retries or fails the job."""
+
+    def __init__(self, job) -> None:
+        self.job = job
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._beat, daemon=True)
+
+    def _beat(self) -> None:
+        while not self.stop.is_set():
+            self.job.connection.set(alive_key(self.job.id), os.getpid(), ex=ALIVE_TTL_S)
+            self.stop.wait(HEARTBEAT_S)
+
+    def __enter__(self) -> _Heartbeat:
+        self.job.connection.set(alive_key(self.job.id), os.getpid(), ex=ALIVE_TTL_S)
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join(timeout=5)
+        self.job.connection.delete(alive_key(self.job.id))
 
 
 def run_job(job_id: str) -> dict:
@@ -44,7 +88,20 @@ def run_job(job_id: str) -> dict:
     meta = _MetaWriter(job)
     meta.update(stage="initializing", progress=0.0, worker_pid=os.getpid())
     store = JobStore()
+    with _Heartbeat(job):
+        return _run(job_id, job, meta, store)
+
+
+def _fail(
+    store: JobStore, job_id: str, meta: _MetaWriter, state: JobState, title: str, detail: str
+):
+    meta.update(error_state=state.value, error_title=title, error_detail=detail)
+    store.save_final(job_id, state.value)
+
+
+def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
     try:
+        meta.check_cancel()  # canceled between dequeue and start
         spec = parse_spec(store.load_spec(job_id))
         report = run_files(
             spec,
@@ -53,29 +110,39 @@ def run_job(job_id: str) -> dict:
             progress=meta.progress,
             stage=meta.stage,
         )
-    except InputProblem as exc:
-        meta.update(
-            error_state=JobState.EXECUTOR_ERROR.value,
-            error_title="Invalid input",
-            error_detail=exc.detail,
+    except JobCanceled:
+        _fail(store, job_id, meta, JobState.CANCELED, "Canceled", "the job was canceled.")
+        raise
+    except JobTimeoutException:
+        _fail(
+            store,
+            job_id,
+            meta,
+            JobState.SYSTEM_ERROR,
+            "Timed out",
+            f"the job ran past its time limit of {job.timeout} s and was stopped; raise "
+            "RECON_JOB_TIMEOUT_S or give recon.time_budget_s.",
         )
         raise
+    except InputProblem as exc:
+        _fail(store, job_id, meta, JobState.EXECUTOR_ERROR, "Invalid input", exc.detail)
+        raise
     except OSError as exc:
-        meta.update(
-            error_state=JobState.SYSTEM_ERROR.value,
-            error_title="Storage failed",
-            error_detail=f"the worker could not read or write the job's files: {exc}.",
+        _fail(
+            store,
+            job_id,
+            meta,
+            JobState.SYSTEM_ERROR,
+            "Storage failed",
+            f"the worker could not read or write the job's files: {exc}.",
         )
         raise
     except Exception as exc:
         from engine.errors import SolverDiverged
 
         title = "Solver diverged" if isinstance(exc, SolverDiverged) else "Reconstruction failed"
-        meta.update(
-            error_state=JobState.EXECUTOR_ERROR.value,
-            error_title=title,
-            error_detail=str(exc) or type(exc).__name__,
-        )
+        _fail(store, job_id, meta, JobState.EXECUTOR_ERROR, title, str(exc) or type(exc).__name__)
         raise
     meta.update(stage="done", progress=1.0, timings_s=report.timings_s)
+    store.save_final(job_id, JobState.COMPLETE.value)
     return {"residual": report.residual, "timings_s": report.timings_s}

@@ -1,10 +1,14 @@
 """`recon worker`: an RQ worker that never forks (JAX and fork do not mix).
 
 SimpleWorker runs each job in its own process; the compiled solvers then stay warm in memory
-between jobs, and JAX's persistent compilation cache covers a restarted worker.
+between jobs, and JAX's persistent compilation cache covers a restarted worker. So that a
+long-lived worker does not grow without bound, it exits after `max_jobs` jobs or once its
+resident memory passes `max_rss_mb` after a job (`recon serve` starts a fresh one).
 """
 
 from __future__ import annotations
+
+import resource
 
 from rq import SimpleWorker
 from rq.serializers import JSONSerializer
@@ -14,7 +18,40 @@ from jobqueue import connect, job_queue
 JOB_TIMEOUT_S = 6 * 3600
 
 
-def run_worker(redis_url: str | None = None, burst: bool = False) -> None:
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+class ReconWorker(SimpleWorker):
+    max_rss_mb: float | None = None
+
+    # RQ's command channel (a pub/sub thread) is not used: jobs are canceled through the
+    # service's own cancel key, and closing that channel held a burst worker's exit for 60 s.
+    def subscribe(self) -> None:
+        pass
+
+    def unsubscribe(self) -> None:
+        pass
+
+    def execute_job(self, job, queue):
+        result = super().execute_job(job, queue)
+        if self.max_rss_mb is not None and peak_rss_mb() > self.max_rss_mb:
+            self.log.info(
+                "peak memory %.0f MB is over %.0f MB: stopping to be replaced",
+                peak_rss_mb(),
+                self.max_rss_mb,
+            )
+            self._stop_requested = True
+        return result
+
+
+def run_worker(
+    redis_url: str | None = None,
+    burst: bool = False,
+    max_jobs: int | None = None,
+    max_rss_mb: float | None = None,
+) -> None:
     connection = connect(redis_url)
-    worker = SimpleWorker([job_queue(connection)], connection=connection, serializer=JSONSerializer)
-    worker.work(burst=burst, with_scheduler=False)
+    worker = ReconWorker([job_queue(connection)], connection=connection, serializer=JSONSerializer)
+    worker.max_rss_mb = max_rss_mb
+    worker.work(burst=burst, with_scheduler=False, max_jobs=max_jobs)

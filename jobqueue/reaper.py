@@ -1,0 +1,66 @@
+"""A job whose worker died (SIGKILL, out of memory, a lost host) is retried once, then ends
+SYSTEM_ERROR; it never stays RUNNING.
+
+RQ's own abandoned-job cleanup for a non-forking worker waits for the job's whole timeout (six
+hours here), so the worker keeps a short-lived key fresh while it runs a job
+(workers.jobs._Heartbeat) and whoever looks at a STARTED job whose key has lapsed settles it.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+from redis import Redis
+from rq.job import Job
+from rq.job import JobStatus as RQStatus
+from rq.registry import FailedJobRegistry, StartedJobRegistry
+
+from api_schemas import JobState
+from jobqueue.connection import alive_key, job_queue
+
+GRACE_S = 15.0  # from the start of a job to its first heartbeat
+MAX_ATTEMPTS = 2
+
+
+def settle_if_abandoned(redis: Redis, job: Job, on_final=None) -> bool:
+    """True when the job was abandoned and has now been requeued or failed."""
+    if job.get_status(refresh=False) != RQStatus.STARTED or redis.exists(alive_key(job.id)):
+        return False
+    started = job.started_at
+    if started is not None:
+        if started.tzinfo is None:
+            started = started.replace(tzinfo=UTC)
+        if (datetime.now(UTC) - started).total_seconds() < GRACE_S:
+            return False
+    if not redis.set(f"recon:settle:{job.id}", 1, nx=True, ex=30):
+        return False  # another request is settling it
+    queue = job_queue(redis)
+    StartedJobRegistry(queue=queue).remove_executions(job)
+    attempts = int(job.meta.get("attempts", 1))
+    now = datetime.now(UTC).isoformat()
+    if attempts < MAX_ATTEMPTS:
+        job.meta.update(
+            attempts=attempts + 1,
+            stage=None,
+            progress=0.0,
+            updated_at=now,
+            retried_because="its worker stopped mid-job",
+        )
+        job.save_meta()
+        queue.enqueue_job(job)
+        return True
+    job.meta.update(
+        error_state=JobState.SYSTEM_ERROR.value,
+        error_title="Worker lost",
+        error_detail=(
+            f"the worker running this job stopped (killed or crashed) on all {attempts} "
+            "attempts; the capture may need more memory than a worker has."
+        ),
+        updated_at=now,
+    )
+    job.save_meta()
+    job.set_status(RQStatus.FAILED)
+    FailedJobRegistry(queue=queue).add(job, ttl=job.failure_ttl)
+    if on_final is not None:
+        on_final(job.id, JobState.SYSTEM_ERROR.value)
+    return True

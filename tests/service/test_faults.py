@@ -1,0 +1,168 @@
+"""Real processes: a canceled running job, a worker killed mid-solve (twice), Redis restarted
+between enqueue and dequeue, and reprocessing a finished job's stored inputs."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from fastapi.testclient import TestClient
+from redis import Redis
+
+from jobqueue.embedded import EmbeddedRedis
+from scenes import simulate_structured_light
+from service.app import create_app
+from service.settings import Settings
+from tests.conftest import REPO, RunningService
+
+CAPTURE = simulate_structured_light(depth=32, height=16, width=16, patterns=8)
+# a job that runs for many seconds and reports progress all along: a huge iteration count
+LONG_SPEC = {
+    "model": {"system": "structured_light", "method": "cs_both"},
+    "recon": {"max_iter": 100000, "tol": 1e-300},
+    "outputs": ["npy"],
+}
+SHORT_SPEC = {"model": {"system": "structured_light", "method": "ls"}, "outputs": ["npy"]}
+
+
+def _npy(array: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()
+
+
+def _files() -> list:
+    return [
+        (role, (f"{role}.npy", _npy(CAPTURE[role]), "application/octet-stream"))
+        for role in ("measurements", "patterns", "ground_truth")
+    ]
+
+
+def _worker(redis_url: str, data_dir: Path, log: Path, *extra: str) -> subprocess.Popen:
+    env = {**os.environ, "REDIS_URL": redis_url, "RECON_DATA_DIR": str(data_dir)}
+    return subprocess.Popen(
+        [sys.executable, "-m", "recon_cli.main", "worker", *extra],
+        env=env,
+        cwd=REPO,
+        stdout=log.open("a"),
+        stderr=subprocess.STDOUT,
+    )
+
+
+def _until(client, job_id: str, states: set[str], timeout_s: float = 120.0) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        status = client.get(f"/v1/jobs/{job_id}").json()
+        if status["state"] in states:
+            return status
+        assert time.monotonic() < deadline, status
+        time.sleep(0.3)
+
+
+def _running(client, job_id: str) -> dict:
+    deadline = time.monotonic() + 120
+    while True:
+        status = client.get(f"/v1/jobs/{job_id}").json()
+        if status["state"] == "RUNNING" and status["progress"] > 0:
+            return status
+        assert time.monotonic() < deadline, status
+        time.sleep(0.2)
+
+
+def _client(redis_url: str, data_dir: Path) -> TestClient:
+    return TestClient(create_app(Settings(redis_url=redis_url, data_dir=data_dir)))
+
+
+def _fresh_db(redis_url: str, db: int) -> str:
+    url = f"{redis_url.rsplit('/', 1)[0]}/{db}"
+    Redis.from_url(url).flushdb()
+    return url
+
+
+def _submit(client, spec) -> str:
+    response = client.post("/v1/jobs", data={"spec": json.dumps(spec)}, files=_files())
+    assert response.status_code == 202, response.text
+    return response.json()["id"]
+
+
+def test_a_running_job_stops_when_canceled(redis_url: str, tmp_path: Path) -> None:
+    url = _fresh_db(redis_url, 13)
+    client = _client(url, tmp_path / "store")
+    worker = _worker(url, tmp_path / "store", tmp_path / "worker.log")
+    try:
+        job_id = _submit(client, LONG_SPEC)
+        _running(client, job_id)
+        response = client.post(f"/v1/jobs/{job_id}/cancel")
+        assert response.status_code == 202
+        assert response.json()["state"] == "CANCELING"
+        status = _until(client, job_id, {"CANCELED", "COMPLETE"}, timeout_s=30)
+        assert status["state"] == "CANCELED"
+        assert status["error"] is None  # canceled on request: not an error
+        assert not list((tmp_path / "store" / "jobs" / job_id / "outputs").glob("result*"))
+        # the worker is free again: the next job runs to the end
+        assert _until(client, _submit(client, SHORT_SPEC), {"COMPLETE"})["state"] == "COMPLETE"
+    finally:
+        worker.kill()
+        worker.wait()
+
+
+def test_a_killed_worker_is_retried_once_then_system_error(redis_url: str, tmp_path: Path) -> None:
+    url = _fresh_db(redis_url, 14)
+    client = _client(url, tmp_path / "store")
+    log = tmp_path / "worker.log"
+    job_id = _submit(client, LONG_SPEC)
+    for attempt in (1, 2):
+        worker = _worker(url, tmp_path / "store", log)
+        try:
+            _running(client, job_id)
+        finally:
+            worker.kill()  # SIGKILL mid-solve: no chance to report anything
+            worker.wait()
+        status = _until(client, job_id, {"QUEUED", "SYSTEM_ERROR"}, timeout_s=60)
+        if attempt == 1:
+            assert status["state"] == "QUEUED"  # retried
+        else:
+            assert status["state"] == "SYSTEM_ERROR"
+            assert status["error"]["title"] == "Worker lost"
+            assert "on all 2 attempts" in status["error"]["detail"]
+
+
+def test_queued_jobs_survive_a_redis_restart(tmp_path: Path) -> None:
+    redis = EmbeddedRedis(tmp_path / "redis").start()
+    try:
+        client = _client(redis.url, tmp_path / "store")
+        job_id = _submit(client, SHORT_SPEC)
+        port = redis.port
+        redis.stop()
+        redis = EmbeddedRedis(tmp_path / "redis", port=port).start()  # append-only file replayed
+        client = _client(redis.url, tmp_path / "store")
+        assert client.get(f"/v1/jobs/{job_id}").json()["state"] == "QUEUED"
+        worker = _worker(redis.url, tmp_path / "store", tmp_path / "worker.log", "--burst")
+        assert worker.wait(timeout=180) == 0
+        assert client.get(f"/v1/jobs/{job_id}").json()["state"] == "COMPLETE"
+    finally:
+        redis.stop()
+
+
+def test_reprocess_runs_a_new_spec_on_the_stored_inputs(service: RunningService) -> None:
+    with service.client() as client:
+        first = _submit(client, SHORT_SPEC)
+        assert _until(client, first, {"COMPLETE"})["state"] == "COMPLETE"
+        spec = {**SHORT_SPEC, "model": {"system": "structured_light", "method": "cs_both"}}
+        response = client.post(f"/v1/jobs/{first}/reprocess", json={"spec": spec, "tags": ["v2"]})
+        assert response.status_code == 202, response.text
+        second = response.json()["id"]
+        assert response.json()["parent"] == first and response.json()["tags"] == ["v2"]
+        assert _until(client, second, {"COMPLETE"})["state"] == "COMPLETE"
+        report = client.get(f"/v1/jobs/{second}/outputs/report.json").json()
+    assert report["model"]["method"] == "cs_both"
+    inputs = service.data_dir / "jobs"
+    a = (inputs / first / "inputs" / "measurements.npy").stat()
+    b = (inputs / second / "inputs" / "measurements.npy").stat()
+    assert a.st_ino == b.st_ino  # shared, not uploaded or copied again
