@@ -150,6 +150,21 @@ def cmd_fetch(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_keys_add(args: argparse.Namespace) -> int:
+    from service.auth import add_key
+
+    path = Path(args.file or os.environ.get("RECON_API_KEYS_FILE", ""))
+    if not str(path):
+        print("recon keys add: give --file or set RECON_API_KEYS_FILE", file=sys.stderr)
+        return 2
+    print(add_key(path, args.name))
+    print(
+        f"recon keys add: key for {args.name!r} printed above, only its hash kept in {path}",
+        file=sys.stderr,
+    )
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from recon_cli.demo import demo
 
@@ -235,6 +250,13 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--out", required=True)
             p.add_argument("--name", action="append", default=[])
         p.set_defaults(func=func)
+
+    p = sub.add_parser("keys", help="API keys for the service")
+    keys = p.add_subparsers(dest="keys_command", required=True)
+    k = keys.add_parser("add", help="make a key for NAME; print it once, store its hash")
+    k.add_argument("name")
+    k.add_argument("--file", help="the keys file (default: $RECON_API_KEYS_FILE)")
+    k.set_defaults(func=cmd_keys_add)
 
     p = sub.add_parser("demo", help="serve, submit a simulated capture, fetch, stop")
     p.add_argument("--out", default="demo-output")
