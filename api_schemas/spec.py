@@ -190,6 +190,11 @@ class ReconOptions(_Strict):
     max_iter: Annotated[int, Field(ge=1, le=100_000)] | None = None
     tol: Annotated[float, Field(gt=0)] | None = None
     precision: Literal["float32", "float64"] = "float32"
+    device: Literal["any", "gpu"] = Field(
+        default="any",
+        description="gpu: run only on a worker with a GPU (refused at submission when none "
+        "serves this deployment); any: the first free worker.",
+    )
     time_budget_s: Annotated[float, Field(gt=0)] | None = None
     weight: Annotated[float, Field(ge=0)] | None = Field(
         default=None,

@@ -9,6 +9,7 @@ from rq import Queue
 from rq.serializers import JSONSerializer
 
 QUEUE_NAME = "recon"
+GPU_QUEUE_NAME = "recon-gpu"  # served only by workers with a GPU
 JOB_FUNCTION = "workers.jobs.run_job"  # by name: the service never imports the worker code
 
 
@@ -31,5 +32,12 @@ def connect(url: str | None = None) -> Redis:
     return Redis.from_url(url)
 
 
-def job_queue(connection: Redis) -> Queue:
-    return Queue(QUEUE_NAME, connection=connection, serializer=JSONSerializer)
+def job_queue(connection: Redis, name: str = QUEUE_NAME) -> Queue:
+    return Queue(name, connection=connection, serializer=JSONSerializer)
+
+
+def gpu_workers(connection: Redis) -> int:
+    """Live workers serving the GPU queue (a worker's registration lapses when it dies)."""
+    from rq import Worker
+
+    return len(Worker.all(queue=job_queue(connection, GPU_QUEUE_NAME)))

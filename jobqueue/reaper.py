@@ -34,7 +34,7 @@ def settle_if_abandoned(redis: Redis, job: Job, on_final=None) -> bool:
             return False
     if not redis.set(f"recon:settle:{job.id}", 1, nx=True, ex=30):
         return False  # another request is settling it
-    queue = job_queue(redis)
+    queue = job_queue(redis, job.origin) if job.origin else job_queue(redis)
     StartedJobRegistry(queue=queue).remove_executions(job)
     attempts = int(job.meta.get("attempts", 1))
     now = datetime.now(UTC).isoformat()

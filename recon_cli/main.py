@@ -62,7 +62,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def cmd_worker(args: argparse.Namespace) -> int:
     from workers.worker import run_worker
 
-    run_worker(burst=args.burst, max_jobs=args.max_jobs, max_rss_mb=args.max_memory_mb)
+    run_worker(
+        burst=args.burst,
+        max_jobs=args.max_jobs,
+        max_rss_mb=args.max_memory_mb,
+        device=args.device,
+    )
     return 0
 
 
@@ -207,6 +212,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=_env_int("RECON_WORKER_MAX_MEMORY_MB"),
         help="exit after a job that took the peak memory past this (default: "
         "$RECON_WORKER_MAX_MEMORY_MB, else never)",
+    )
+    p.add_argument(
+        "--device",
+        choices=["auto", "cpu", "gpu"],
+        default=os.environ.get("RECON_WORKER_DEVICE", "auto"),
+        help="gpu also serves jobs that ask for a GPU; auto: gpu when JAX finds one",
     )
     p.set_defaults(func=cmd_worker)
 

@@ -31,7 +31,7 @@ from api_schemas import (
 )
 from api_schemas.inputs import check_inputs, check_known_roles, check_role_names
 from jobqueue import connect, job_queue, job_status
-from jobqueue.connection import JOB_FUNCTION, cancel_key
+from jobqueue.connection import GPU_QUEUE_NAME, JOB_FUNCTION, cancel_key, gpu_workers
 from jobqueue.reaper import settle_if_abandoned
 from recon_io import read_array
 from recon_io.store import JobStore
@@ -106,6 +106,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     store = JobStore(settings.data_dir)
     redis = connect(settings.redis_url)
     queue = job_queue(redis)
+    gpu_queue = job_queue(redis, GPU_QUEUE_NAME)
     keys = load_keys(settings.api_keys_file)
 
     app = FastAPI(title="recon", version="0.2.0")
@@ -183,8 +184,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         status.parent = record.get("parent")
         return status
 
+    def _check_device(spec: JobSpec) -> None:
+        if spec.recon.device == "gpu" and gpu_workers(redis) == 0:
+            raise Problem(
+                422,
+                "recon.device is 'gpu' but no worker with a GPU serves this deployment; leave "
+                "recon.device out (or 'any') to run on a CPU worker.",
+            )
+
     def _enqueue(job_id: str, spec: JobSpec, created_at: str) -> Job:
-        return queue.enqueue_call(
+        target = gpu_queue if spec.recon.device == "gpu" else queue
+        return target.enqueue_call(
             JOB_FUNCTION,
             args=[job_id],
             job_id=job_id,
@@ -256,6 +266,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     413, f"the spec is over the limit of {settings.max_spec_bytes} bytes."
                 )
             spec = parse_spec(raw_spec)
+            _check_device(spec)
             raw_tags = form.get("tags")
             tags = parse_tags(raw_tags if isinstance(raw_tags, str) else None)
             uploads: dict[str, Path] = {}
@@ -374,6 +385,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if len(raw_spec) > settings.max_spec_bytes:
             raise Problem(413, f"the spec is over the limit of {settings.max_spec_bytes} bytes.")
         spec = parse_spec(raw_spec)
+        _check_device(spec)
         tags = body.get("tags", source.get("tags", []))
         tags = parse_tags(json.dumps(tags) if isinstance(tags, list) else str(tags))
         paths = store.input_paths(job_id)

@@ -14,6 +14,7 @@ from rq import SimpleWorker
 from rq.serializers import JSONSerializer
 
 from jobqueue import connect, job_queue
+from jobqueue.connection import GPU_QUEUE_NAME
 
 JOB_TIMEOUT_S = 6 * 3600
 
@@ -45,13 +46,29 @@ class ReconWorker(SimpleWorker):
         return result
 
 
+def has_gpu() -> bool:
+    import jax
+
+    try:
+        return bool(jax.devices("gpu"))
+    except RuntimeError:
+        return False
+
+
 def run_worker(
     redis_url: str | None = None,
     burst: bool = False,
     max_jobs: int | None = None,
     max_rss_mb: float | None = None,
+    device: str = "auto",
 ) -> None:
+    """device: gpu serves the GPU queue first, then the shared one; cpu the shared one only;
+    auto: gpu when JAX sees one."""
     connection = connect(redis_url)
-    worker = ReconWorker([job_queue(connection)], connection=connection, serializer=JSONSerializer)
+    gpu = has_gpu() if device == "auto" else device == "gpu"
+    queues = [job_queue(connection)]
+    if gpu:
+        queues.insert(0, job_queue(connection, GPU_QUEUE_NAME))
+    worker = ReconWorker(queues, connection=connection, serializer=JSONSerializer)
     worker.max_rss_mb = max_rss_mb
     worker.work(burst=burst, with_scheduler=False, max_jobs=max_jobs)

@@ -217,3 +217,30 @@ def test_reprocess_refuses_a_bad_body(redis_url: str, tmp_path: Path, body, deta
     assert response.status_code == 422
     if detail is not None:
         assert response.json()["detail"] == detail
+
+
+def test_a_gpu_job_is_refused_where_no_worker_has_a_gpu(redis_url: str, tmp_path: Path) -> None:
+    client = _app(redis_url, tmp_path, 12)
+    spec = {**SPEC, "recon": {"device": "gpu"}}
+    response = _submit(client, spec=spec)
+    assert response.status_code == 422
+    assert response.json()["detail"] == (
+        "recon.device is 'gpu' but no worker with a GPU serves this deployment; leave "
+        "recon.device out (or 'any') to run on a CPU worker."
+    )
+    from redis import Redis
+    from rq import Worker
+
+    from jobqueue.connection import GPU_QUEUE_NAME, job_queue
+
+    base = redis_url.rsplit("/", 1)[0]
+    connection = Redis.from_url(f"{base}/12")
+    gpu_worker = Worker([job_queue(connection, GPU_QUEUE_NAME)], connection=connection)
+    gpu_worker.register_birth()  # a GPU worker announces itself
+    try:
+        accepted = _submit(client, spec=spec)
+        assert accepted.status_code == 202
+        assert accepted.json()["id"] in job_queue(connection, GPU_QUEUE_NAME).job_ids
+        assert accepted.json()["id"] not in job_queue(connection).job_ids
+    finally:
+        gpu_worker.register_death()
