@@ -1,25 +1,47 @@
-# One Redis (append-only), the API, N workers, one shared artifact volume.
-# Scale workers with: docker compose up --scale worker=4
+# One Redis (append-only, never evicting a job), the API, several workers, one shared artifact
+# volume. More workers: docker compose up --scale worker=8. Workers on other hosts need only
+# REDIS_URL and the artifact store mounted at the same path (RECON_DATA_DIR).
+# Validate with: docker compose config
 services:
   redis:
     image: redis:7
-    command: ["redis-server", "--appendonly", "yes", "--save", ""]
+    command:
+      - redis-server
+      - --appendonly
+      - "yes"
+      - --appendfsync
+      - everysec
+      - --maxmemory-policy
+      - noeviction
+      - --save
+      - ""
     volumes: ["redis-data:/data"]
+    restart: unless-stopped
   api:
     build: .
     command: ["uvicorn", "--factory", "service.app:create_app", "--host", "0.0.0.0", "--port", "8000"]
     environment:
       REDIS_URL: redis://redis:6379/0
+      RECON_DATA_DIR: /data
+      # RECON_API_KEYS_FILE: /data/api-keys   (recon keys add NAME --file /data/api-keys)
+      # RECON_RATE_LIMIT_PER_MINUTE: "600"
     ports: ["8000:8000"]
     volumes: ["artifacts:/data"]
     depends_on: [redis]
+    restart: unless-stopped
   worker:
     build: .
-    command: ["recon", "worker"]
+    command: ["recon", "worker", "--device", "cpu"]
     environment:
       REDIS_URL: redis://redis:6379/0
+      RECON_DATA_DIR: /data
+      RECON_WORKER_MAX_JOBS: "200"
+      RECON_WORKER_MAX_MEMORY_MB: "16000"
     volumes: ["artifacts:/data"]
     depends_on: [redis]
+    restart: unless-stopped  # a recycled or crashed worker comes back
+    deploy:
+      replicas: 4
 volumes:
   redis-data:
   artifacts:

@@ -49,6 +49,46 @@ MEDIA_TYPES = {
     ".png": "image/png",
     ".json": "application/json",
 }
+# The bodies these routes read themselves, described for clients and for the schema fuzzing.
+SUBMIT_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["spec"],
+                    "properties": {
+                        "spec": {"type": "string", "description": "the job spec, JSON"},
+                        "tags": {"type": "string", "description": "JSON list or a,b,c"},
+                    },
+                    "additionalProperties": {
+                        "type": "string",
+                        "format": "binary",
+                        "description": "one file part per input role",
+                    },
+                }
+            }
+        },
+    }
+}
+REPROCESS_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "application/json": {
+                "schema": {
+                    "type": "object",
+                    "required": ["spec"],
+                    "properties": {
+                        "spec": {"type": "object"},
+                        "tags": {"type": "array", "items": {"type": "string"}},
+                    },
+                }
+            }
+        },
+    }
+}
 TAG = re.compile(r"^[A-Za-z0-9_.:-]{1,64}$")
 MAX_TAGS = 16
 IDEMPOTENCY_TTL_S = 24 * 3600
@@ -233,7 +273,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redis.ping()
         return {"status": "ok"}
 
-    @app.post("/v1/jobs", status_code=202, response_model=JobStatus)
+    @app.post("/v1/jobs", status_code=202, response_model=JobStatus, openapi_extra=SUBMIT_BODY)
     async def submit(request: Request) -> JSONResponse:
         owner = _owner(request)
         idempotency_key = request.headers.get("idempotency-key")
@@ -368,7 +408,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 job.save_meta()
         return _accepted(record, None)
 
-    @app.post("/v1/jobs/{job_id}/reprocess", status_code=202, response_model=JobStatus)
+    @app.post(
+        "/v1/jobs/{job_id}/reprocess",
+        status_code=202,
+        response_model=JobStatus,
+        openapi_extra=REPROCESS_BODY,
+    )
     async def reprocess(request: Request, job_id: str) -> JSONResponse:
         """A new job on this job's stored inputs: body {"spec": {...}, "tags": [...]}."""
         owner = _owner(request)
