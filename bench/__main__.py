@@ -14,6 +14,7 @@ BENCHMARKS = {
     "single_pixel": "bench.single_pixel",
     "single_pixel_video": "bench.single_pixel_video",
     "structured_light": "bench.structured_light",
+    "service_load": "bench.service_load",
 }
 
 
