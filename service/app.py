@@ -224,6 +224,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         status.parent = record.get("parent")
         return status
 
+    def _check_space() -> None:
+        free = shutil.disk_usage(store.root).free
+        if free < settings.min_free_bytes:
+            raise Problem(
+                507,
+                f"the artifact store has {free >> 20} MiB free, under the "
+                f"{settings.min_free_bytes >> 20} MiB it keeps in reserve; nothing was stored. "
+                "Free space (or fetch and delete old jobs) and submit again.",
+            )
+
     def _check_device(spec: JobSpec) -> None:
         if spec.recon.device == "gpu" and gpu_workers(redis) == 0:
             raise Problem(
@@ -282,6 +292,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         length = request.headers.get("content-length")
         if length is not None and length.isdigit() and int(length) > settings.max_upload_bytes:
             raise BodyTooLarge(settings.max_upload_bytes)
+        _check_space()
         content_type = request.headers.get("content-type", "")
         if not content_type.startswith("multipart/form-data"):
             raise Problem(
@@ -324,6 +335,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 check_known_roles(spec, [role])
                 uploads[role] = staging / f"{len(uploads)}.upload"  # never the client's name
                 digests[role] = await _save_upload(part, uploads[role])
+            _check_space()  # again, with the uploads on disk
             arrays = await run_in_threadpool(_validate, spec, uploads, settings.max_elements)
             if idempotency_key is not None:
                 fingerprint = hashlib.sha256(
@@ -440,6 +452,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             check_inputs(spec, arrays)
 
         await run_in_threadpool(_check)
+        _check_space()
         new_id = store.new_id()
         record = _new_record(owner, tags, spec, parent=job_id)
         await run_in_threadpool(store.save_job, new_id, spec, None, record, job_id)

@@ -33,6 +33,10 @@ class Settings:
             else None
         )
     )
+    # submissions are refused (507) while the store has less free space than this
+    min_free_bytes: int = field(
+        default_factory=lambda: int(os.environ.get("RECON_MIN_FREE_BYTES", str(256 << 20)))
+    )
     rate_limit_per_minute: int = field(
         default_factory=lambda: int(os.environ.get("RECON_RATE_LIMIT_PER_MINUTE", "0"))
     )

@@ -166,3 +166,21 @@ def test_reprocess_runs_a_new_spec_on_the_stored_inputs(service: RunningService)
     a = (inputs / first / "inputs" / "measurements.npy").stat()
     b = (inputs / second / "inputs" / "measurements.npy").stat()
     assert a.st_ino == b.st_ino  # shared, not uploaded or copied again
+
+
+def test_a_job_past_its_time_limit_ends_with_that_reason(redis_url: str, tmp_path: Path) -> None:
+    url = _fresh_db(redis_url, 1)
+    client = TestClient(
+        create_app(Settings(redis_url=url, data_dir=tmp_path / "store", job_timeout_s=4))
+    )
+    worker = _worker(url, tmp_path / "store", tmp_path / "worker.log")
+    try:
+        job_id = _submit(client, LONG_SPEC)
+        status = _until(client, job_id, {"SYSTEM_ERROR", "EXECUTOR_ERROR", "COMPLETE"})
+        assert status["state"] == "SYSTEM_ERROR"
+        assert status["error"]["title"] == "Timed out"
+        assert "past its time limit of 4 s" in status["error"]["detail"]
+        assert _until(client, _submit(client, SHORT_SPEC), {"COMPLETE"})["state"] == "COMPLETE"
+    finally:
+        worker.kill()
+        worker.wait()

@@ -244,3 +244,16 @@ def test_a_gpu_job_is_refused_where_no_worker_has_a_gpu(redis_url: str, tmp_path
         assert accepted.json()["id"] not in job_queue(connection).job_ids
     finally:
         gpu_worker.register_death()
+
+
+def test_a_full_store_refuses_with_507_and_keeps_nothing(redis_url: str, tmp_path: Path) -> None:
+    client = _app(redis_url, tmp_path, 1, min_free_bytes=1 << 62)
+    response = _submit(client)
+    assert response.status_code == 507
+    assert response.json()["title"] == "Insufficient storage"
+    assert (
+        "MiB free, under the 4398046511104 MiB it keeps in reserve; nothing was stored."
+        in (response.json()["detail"])
+    )
+    store = tmp_path / "store"
+    assert list((store / "jobs").iterdir()) == [] and list((store / "staging").iterdir()) == []
