@@ -8,16 +8,21 @@ hours here), so the worker keeps a short-lived key fresh while it runs a job
 
 from __future__ import annotations
 
+import logging
+import threading
 from datetime import UTC, datetime
 
 from redis import Redis
+from rq.exceptions import NoSuchJobError
 from rq.job import Job
 from rq.job import JobStatus as RQStatus
 from rq.registry import FailedJobRegistry, StartedJobRegistry
+from rq.serializers import JSONSerializer
 
 from api_schemas import JobState
 from jobqueue.connection import alive_key, job_queue
 
+logger = logging.getLogger(__name__)
 GRACE_S = 15.0  # from the start of a job to its first heartbeat
 MAX_ATTEMPTS = 2
 
@@ -64,3 +69,43 @@ def settle_if_abandoned(redis: Redis, job: Job, on_final=None) -> bool:
     if on_final is not None:
         on_final(job.id, JobState.SYSTEM_ERROR.value)
     return True
+
+
+def settle_all(redis: Redis, queue_names: list[str], on_final=None) -> int:
+    """Settle every abandoned job in these queues' started registries; how many."""
+    settled = 0
+    for name in queue_names:
+        registry = StartedJobRegistry(queue=job_queue(redis, name))
+        for job_id in registry.get_job_ids(cleanup=False):
+            try:
+                job = Job.fetch(job_id, connection=redis, serializer=JSONSerializer)
+            except NoSuchJobError:
+                continue
+            settled += settle_if_abandoned(redis, job, on_final)
+    return settled
+
+
+class Sweeper:
+    """A background thread that settles abandoned jobs every `every_s`, so a dead worker's job
+    is retried even when no client is looking at it."""
+
+    def __init__(self, redis: Redis, queue_names: list[str], on_final=None, every_s=5.0):
+        self.args = (redis, queue_names, on_final)
+        self.every_s = every_s
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self.stop.wait(self.every_s):
+            try:
+                settle_all(*self.args)
+            except Exception:  # Redis away for a moment: the next sweep tries again
+                logger.exception("sweeping abandoned jobs failed")
+
+    def start(self) -> Sweeper:
+        self.thread.start()
+        return self
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=10)

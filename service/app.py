@@ -6,6 +6,7 @@ import hashlib
 import json
 import re
 import shutil
+from contextlib import asynccontextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -31,8 +32,8 @@ from api_schemas import (
 )
 from api_schemas.inputs import check_inputs, check_known_roles, check_role_names
 from jobqueue import connect, job_queue, job_status
-from jobqueue.connection import GPU_QUEUE_NAME, JOB_FUNCTION, cancel_key, gpu_workers
-from jobqueue.reaper import settle_if_abandoned
+from jobqueue.connection import GPU_QUEUE_NAME, JOB_FUNCTION, QUEUE_NAME, cancel_key, gpu_workers
+from jobqueue.reaper import Sweeper, settle_if_abandoned
 from recon_io import read_array
 from recon_io.store import JobStore
 from service.auth import ANONYMOUS, check_rate, load_keys, owner_of
@@ -149,7 +150,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     gpu_queue = job_queue(redis, GPU_QUEUE_NAME)
     keys = load_keys(settings.api_keys_file)
 
-    app = FastAPI(title="recon", version="0.2.0")
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI):
+        sweeper = Sweeper(redis, [QUEUE_NAME, GPU_QUEUE_NAME], store.save_final).start()
+        try:
+            yield
+        finally:
+            sweeper.close()
+
+    app = FastAPI(title="recon", version="0.2.0", lifespan=lifespan)
 
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem) -> JSONResponse:

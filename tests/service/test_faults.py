@@ -14,6 +14,9 @@ from pathlib import Path
 import numpy as np
 from fastapi.testclient import TestClient
 from redis import Redis
+from rq.job import Job
+from rq.job import JobStatus as RQStatus
+from rq.serializers import JSONSerializer
 
 from jobqueue.embedded import EmbeddedRedis
 from scenes import simulate_structured_light
@@ -114,23 +117,29 @@ def test_a_running_job_stops_when_canceled(redis_url: str, tmp_path: Path) -> No
 
 def test_a_killed_worker_is_retried_once_then_system_error(redis_url: str, tmp_path: Path) -> None:
     url = _fresh_db(redis_url, 14)
-    client = _client(url, tmp_path / "store")
     log = tmp_path / "worker.log"
-    job_id = _submit(client, LONG_SPEC)
-    for attempt in (1, 2):
-        worker = _worker(url, tmp_path / "store", log)
-        try:
-            _running(client, job_id)
-        finally:
-            worker.kill()  # SIGKILL mid-solve: no chance to report anything
-            worker.wait()
-        status = _until(client, job_id, {"QUEUED", "SYSTEM_ERROR"}, timeout_s=60)
-        if attempt == 1:
-            assert status["state"] == "QUEUED"  # retried
-        else:
-            assert status["state"] == "SYSTEM_ERROR"
-            assert status["error"]["title"] == "Worker lost"
-            assert "on all 2 attempts" in status["error"]["detail"]
+    # as a context manager the app runs its lifespan: the sweeper that settles dead jobs
+    with _client(url, tmp_path / "store") as client:
+        job_id = _submit(client, LONG_SPEC)
+        for attempt in (1, 2):
+            worker = _worker(url, tmp_path / "store", log)
+            try:
+                _running(client, job_id)
+            finally:
+                worker.kill()  # SIGKILL mid-solve: no chance to report anything
+                worker.wait()
+            if attempt == 1:
+                # nobody asks the API: the sweeper alone puts the job back on the queue
+                job = Job.fetch(job_id, connection=Redis.from_url(url), serializer=JSONSerializer)
+                deadline = time.monotonic() + 60
+                while job.get_status(refresh=True) != RQStatus.QUEUED:
+                    assert time.monotonic() < deadline, job.get_status()
+                    time.sleep(0.5)
+                assert client.get(f"/v1/jobs/{job_id}").json()["state"] == "QUEUED"
+            else:
+                status = _until(client, job_id, {"SYSTEM_ERROR"}, timeout_s=60)
+                assert status["error"]["title"] == "Worker lost"
+                assert "on all 2 attempts" in status["error"]["detail"]
 
 
 def test_queued_jobs_survive_a_redis_restart(tmp_path: Path) -> None:
