@@ -82,6 +82,14 @@ class JobStore:
     ) -> None:
         """Store the spec, the record and the inputs durably (fsync) before the job may be
         queued. inputs_from: another job whose stored inputs this one shares (hard links)."""
+        staged = self._stage(job_id, spec, arrays, record)
+        if inputs_from is not None:
+            for role, path in self.input_paths(inputs_from).items():
+                _link_or_copy(path, staged / "inputs" / f"{role}.npy")
+        os.replace(staged, self.job_dir(job_id))
+        shutil.rmtree(staged.parent, ignore_errors=True)
+
+    def _stage(self, job_id: str, spec: JobSpec, arrays, record) -> Path:
         staged = self.staging_dir(job_id) / "job"
         (staged / "inputs").mkdir(parents=True, exist_ok=True)
         for role, array in (arrays or {}).items():
@@ -89,13 +97,16 @@ class JobStore:
                 np.save(f, array)
                 f.flush()
                 os.fsync(f.fileno())
-        if inputs_from is not None:
-            for role, path in self.input_paths(inputs_from).items():
-                _link_or_copy(path, staged / "inputs" / f"{role}.npy")
         _write_synced(staged / "spec.json", spec.model_dump_json())
         _write_synced(staged / "record.json", json.dumps({"id": job_id, **(record or {})}))
-        os.replace(staged, self.job_dir(job_id))
-        shutil.rmtree(staged.parent, ignore_errors=True)
+        return staged
+
+    def publish_outputs(self, job_id: str) -> None:
+        """Make the outputs the worker wrote visible to the service (here they already are)."""
+
+    def output_file(self, job_id: str, name: str) -> Path | None:
+        path = self.outputs_dir(job_id) / name
+        return path if path.is_file() else None
 
     def save_final(self, job_id: str, state: str) -> None:
         """The job's end state, written once it ends, so the store alone can answer for it."""
@@ -140,3 +151,18 @@ class JobStore:
         if not out.is_dir():
             return []
         return sorted(p.name for p in out.iterdir() if p.is_file() and not p.name.startswith("."))
+
+
+def open_store(
+    root: str | Path | None = None, url: str | None = None, options: dict | None = None
+) -> JobStore:
+    """The local store at `root`, or, with a URL (RECON_STORE_URL: s3://bucket/prefix or any
+    fsspec URL), that object store with `root` as this machine's cache."""
+    url = url if url is not None else os.environ.get("RECON_STORE_URL") or None
+    if url is None:
+        return JobStore(root)
+    from recon_io.remote_store import RemoteJobStore
+
+    if options is None:
+        options = json.loads(os.environ.get("RECON_STORE_OPTIONS") or "{}")
+    return RemoteJobStore(url, root, options)

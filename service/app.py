@@ -35,7 +35,7 @@ from jobqueue import connect, job_queue, job_status
 from jobqueue.connection import GPU_QUEUE_NAME, JOB_FUNCTION, QUEUE_NAME, cancel_key, gpu_workers
 from jobqueue.reaper import Sweeper, settle_if_abandoned
 from recon_io import read_array
-from recon_io.store import JobStore
+from recon_io.store import open_store
 from service.auth import ANONYMOUS, check_rate, load_keys, owner_of
 from service.limits import BodyLimitMiddleware, BodyTooLarge
 from service.listing import MAX_PAGE, after_token, encode_token, newest_first
@@ -144,7 +144,7 @@ def _new_record(owner: str, tags: list[str], spec: JobSpec, parent: str | None =
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
-    store = JobStore(settings.data_dir)
+    store = open_store(settings.data_dir, settings.store_url, settings.store_options)
     redis = connect(settings.redis_url)
     queue = job_queue(redis)
     gpu_queue = job_queue(redis, GPU_QUEUE_NAME)
@@ -470,8 +470,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/v1/jobs/{job_id}/outputs/{name}")
     async def get_output(request: Request, job_id: str, name: str) -> FileResponse:
         _record(job_id, _owner(request))
-        path = store.outputs_dir(job_id) / name
-        if not DOWNLOADABLE.match(name) or not path.is_file():
+        path = store.output_file(job_id, name) if DOWNLOADABLE.match(name) else None
+        if path is None:
             available = ", ".join(store.list_outputs(job_id)) or "none yet"
             raise Problem(404, f"job {job_id} has no output {name!r}; available: {available}.")
         return FileResponse(path, media_type=MEDIA_TYPES.get(path.suffix), filename=name)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,6 +14,13 @@ from recon_io.store import default_root
 class Settings:
     redis_url: str = field(default_factory=lambda: os.environ.get("REDIS_URL", ""))
     data_dir: Path = field(default_factory=default_root)
+    # object storage (s3://bucket/prefix, any fsspec URL) for the artifacts; data_dir is then
+    # this machine's cache. Options (JSON): fsspec's, e.g. {"client_kwargs": {"endpoint_url":
+    # ...}} for an S3-compatible server.
+    store_url: str | None = field(default_factory=lambda: os.environ.get("RECON_STORE_URL") or None)
+    store_options: dict = field(
+        default_factory=lambda: json.loads(os.environ.get("RECON_STORE_OPTIONS") or "{}")
+    )
     max_upload_bytes: int = field(
         default_factory=lambda: int(os.environ.get("RECON_MAX_UPLOAD_BYTES", str(2 << 30)))
     )

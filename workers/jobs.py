@@ -13,7 +13,7 @@ from rq.timeouts import JobTimeoutException
 
 from api_schemas import InputProblem, JobState, parse_spec
 from jobqueue.connection import alive_key, cancel_key
-from recon_io.store import JobStore
+from recon_io.store import JobStore, open_store
 from workers.pipeline import run_files
 
 HEARTBEAT_S, ALIVE_TTL_S, CANCEL_CHECK_S = 2.0, 10, 0.2
@@ -87,7 +87,7 @@ def run_job(job_id: str) -> dict:
     job = get_current_job()
     meta = _MetaWriter(job)
     meta.update(stage="initializing", progress=0.0, worker_pid=os.getpid())
-    store = JobStore()
+    store = open_store()
     with _Heartbeat(job):
         return _run(job_id, job, meta, store)
 
@@ -110,6 +110,7 @@ def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
             progress=meta.progress,
             stage=meta.stage,
         )
+        store.publish_outputs(job_id)
     except JobCanceled:
         _fail(store, job_id, meta, JobState.CANCELED, "Canceled", "the job was canceled.")
         raise
