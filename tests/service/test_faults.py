@@ -193,3 +193,43 @@ def test_a_job_past_its_time_limit_ends_with_that_reason(redis_url: str, tmp_pat
     finally:
         worker.kill()
         worker.wait()
+
+
+def test_a_full_disk_at_the_worker_ends_system_error_and_keeps_the_inputs(
+    redis_url: str, tmp_path: Path
+) -> None:
+    url = _fresh_db(redis_url, 1)
+    client = _client(url, tmp_path / "store")
+    big = simulate_structured_light(depth=64, height=32, width=32, patterns=8)
+    files = [
+        (role, (f"{role}.npy", _npy(big[role]), "application/octet-stream"))
+        for role in ("measurements", "patterns")
+    ]
+    response = client.post("/v1/jobs", data={"spec": json.dumps(SHORT_SPEC)}, files=files)
+    job_id = response.json()["id"]
+    env = {
+        **os.environ,
+        "REDIS_URL": url,
+        "RECON_DATA_DIR": str(tmp_path / "store"),
+        "RECON_JAX_CACHE_DIR": "",
+    }
+    # writes past 200 kB fail in the worker (EFBIG: Python ignores SIGXFSZ), as on a full
+    # disk; the 262 kB result cannot be written
+    worker = subprocess.Popen(
+        ["prlimit", "--fsize=200000", sys.executable, "-m", "recon_cli.main", "worker", "--burst"],
+        env=env,
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    assert worker.wait(timeout=180) == 0
+    status = client.get(f"/v1/jobs/{job_id}").json()
+    assert status["state"] == "SYSTEM_ERROR"
+    assert status["error"]["title"] == "Storage failed"
+    outputs = tmp_path / "store" / "jobs" / job_id / "outputs"
+    assert not outputs.exists() or not [p for p in outputs.iterdir() if p.name == "result.npy"]
+    # nothing lost: the inputs are still there and the job can be run again
+    assert sorted(p.name for p in (outputs.parent / "inputs").iterdir()) == [
+        "measurements.npy",
+        "patterns.npy",
+    ]
