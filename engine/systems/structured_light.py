@@ -259,7 +259,15 @@ def solve(
             else "independent"
         ),
     )
-    x, trace = solve_rays(settings, patterns, b, progress=None if model.attenuation else progress)
+    # progress (and with it a cancel check) over the first solve and every attenuation pass
+    stages = 1 + (model.attenuation.iterations if model.attenuation is not None else 0)
+
+    def stage_progress(stage: int):
+        if progress is None:
+            return None
+        return lambda fraction: progress((stage + fraction) / stages)
+
+    x, trace = solve_rays(settings, patterns, b, progress=stage_progress(0))
     truth = None  # with a ground truth, the attenuation passes report their error as well
     if "ground_truth" in arrays and model.attenuation is not None:
         gt = np.asarray(arrays["ground_truth"], np.float64)
@@ -287,7 +295,7 @@ def solve(
         history, history_start = [], x
         for i in range(att.iterations):
             a = factors_of(x)
-            x_new, tr = solve_rays(settings, patterns, b, a, x0=x)
+            x_new, tr = solve_rays(settings, patterns, b, a, x0=x, progress=stage_progress(i + 1))
             trace.absorb(tr)
             change = float(jnp.linalg.norm(x_new - x) / jnp.maximum(jnp.linalg.norm(x_new), 1e-30))
             x = x_new
@@ -300,8 +308,6 @@ def solve(
             if truth is not None:
                 entry["nrmse"] = _nrmse(x, truth)
             history.append(entry)
-            if progress is not None:
-                progress((i + 1) / att.iterations)
             if change < ATTENUATION_TOL:
                 break
         final_factors = factors_of(x)
