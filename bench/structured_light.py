@@ -103,6 +103,36 @@ def ours_in_fresh_process(size: int, m: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def nnls_rows(size: int, m: int, iterations: tuple[int, ...]) -> list[dict]:
+    """Our NNLS at a few iteration counts, for time against error beside scipy's."""
+    from scenes import simulate_structured_light
+
+    capture = simulate_structured_light(depth=size, height=size, width=size, patterns=m)
+    rows = []
+    for count in iterations:
+        import engine
+
+        result = engine.reconstruct(
+            {
+                "model": {"system": "structured_light", "method": "nnls"},
+                "recon": {"max_iter": count},
+            },
+            capture,
+        )
+        t = result.report.timings_s
+        rows.append(
+            {
+                "solver": f"ours (engine, nnls, batched FISTA, {count} iterations)",
+                "method": "nnls",
+                "rays_solved": size * size,
+                "seconds": t["engine"] - t["metrics"],
+                "nrmse": result.report.metrics.nrmse,
+            }
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
 def _cs_both_lp(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     from scipy.optimize import linprog
 
@@ -250,17 +280,7 @@ def main(quick: bool = False) -> int:
             "seconds": ours["engine_s"],
             "nrmse": ours["nrmse"],
         },
-        *(
-            {
-                "solver": "ours (engine, nnls, batched FISTA; from the volume table)",
-                "method": "nnls",
-                "rays_solved": size * size,
-                "seconds": row["seconds"],
-                "nrmse": row["nrmse"],
-            }
-            for row in rows_volume
-            if row["method"] == "nnls" and row["m"] == size // 4
-        ),
+        *nnls_rows(size, size // 4, (100, 200, 500)),
         *baselines(size, size // 4, 64 if quick else None),
     ]
     for row in speed:
