@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 import shutil
 from contextlib import asynccontextmanager
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -30,17 +28,27 @@ from api_schemas import (
     JobStatus,
     parse_spec,
 )
-from api_schemas.inputs import check_inputs, check_known_roles, check_role_names
+from api_schemas.inputs import check_inputs, check_known_roles
 from jobqueue import connect, job_queue, job_status
 from jobqueue.connection import GPU_QUEUE_NAME, JOB_FUNCTION, QUEUE_NAME, cancel_key, gpu_workers
 from jobqueue.reaper import Sweeper, settle_if_abandoned
-from recon_io import read_array
 from recon_io.store import open_store
 from service.auth import ANONYMOUS, check_rate, load_keys, owner_of
 from service.limits import BodyLimitMiddleware, BodyTooLarge
 from service.listing import MAX_PAGE, after_token, encode_token, newest_first
 from service.problems import Problem, problem_response
 from service.settings import Settings
+from service.submission import (
+    IDEMPOTENCY_TTL_S,
+    REPROCESS_BODY,
+    SUBMIT_BODY,
+    fingerprint,
+    new_record,
+    now,
+    parse_tags,
+    save_upload,
+    validate_uploads,
+)
 
 # Output names are made by the workers, never by a client; this pattern admits only those.
 DOWNLOADABLE = re.compile(r"^[a-z][a-z0-9_]*\.(npy|tif|png|json)$")
@@ -50,96 +58,6 @@ MEDIA_TYPES = {
     ".png": "image/png",
     ".json": "application/json",
 }
-# The bodies these routes read themselves, described for clients and for the schema fuzzing.
-SUBMIT_BODY = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["spec"],
-                    "properties": {
-                        "spec": {"type": "string", "description": "the job spec, JSON"},
-                        "tags": {"type": "string", "description": "JSON list or a,b,c"},
-                    },
-                    "additionalProperties": {
-                        "type": "string",
-                        "format": "binary",
-                        "description": "one file part per input role",
-                    },
-                }
-            }
-        },
-    }
-}
-REPROCESS_BODY = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "application/json": {
-                "schema": {
-                    "type": "object",
-                    "required": ["spec"],
-                    "properties": {
-                        "spec": {"type": "object"},
-                        "tags": {"type": "array", "items": {"type": "string"}},
-                    },
-                }
-            }
-        },
-    }
-}
-TAG = re.compile(r"^[A-Za-z0-9_.:-]{1,64}$")
-MAX_TAGS = 16
-IDEMPOTENCY_TTL_S = 24 * 3600
-
-
-def parse_tags(raw: str | None) -> list[str]:
-    """A JSON list of strings, or comma-separated; each tag letters, digits and _.:- only."""
-    if raw is None or raw.strip() == "":
-        return []
-    try:
-        tags = json.loads(raw) if raw.lstrip().startswith("[") else raw.split(",")
-    except json.JSONDecodeError:
-        raise InputProblem('tags is not a JSON list; send ["a", "b"] or a,b.') from None
-    if not isinstance(tags, list) or not all(isinstance(t, str) for t in tags):
-        raise InputProblem("tags must be a list of strings.")
-    tags = [t.strip() for t in tags]
-    bad = next((t for t in tags if not TAG.match(t)), None)
-    if bad is not None:
-        raise InputProblem(f"tag {bad!r} is not allowed; a tag is 1-64 letters, digits or _ . : -.")
-    if len(tags) > MAX_TAGS:
-        raise InputProblem(f"{len(tags)} tags; at most {MAX_TAGS} per job.")
-    return sorted(set(tags))
-
-
-def _validate(spec: JobSpec, uploads: dict[str, Path], max_elements: int) -> dict:
-    check_role_names(spec, list(uploads))
-    arrays: dict[str, np.ndarray] = {
-        role: read_array(path, role, max_elements=max_elements) for role, path in uploads.items()
-    }
-    check_inputs(spec, arrays)
-    return arrays
-
-
-async def _save_upload(upload: UploadFile, dest: Path) -> str:
-    """Write the part to a server-named file; its sha256 (for Idempotency-Key)."""
-    digest = hashlib.sha256()
-    with dest.open("wb") as f:
-        while chunk := await upload.read(1 << 20):
-            f.write(chunk)
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
-def _now() -> str:
-    return datetime.now(UTC).isoformat()
-
-
-def _new_record(owner: str, tags: list[str], spec: JobSpec, parent: str | None = None) -> dict:
-    record = {"owner": owner, "tags": tags, "system": spec.system, "created_at": _now()}
-    return record if parent is None else {**record, "parent": parent}
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -276,7 +194,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         for record in store.records():
             if store.load_final(record["id"]) is None and _job(record["id"]) is None:
                 spec = parse_spec(store.load_spec(record["id"]))
-                _enqueue(record["id"], spec, record.get("created_at", _now()))
+                _enqueue(record["id"], spec, record.get("created_at", now()))
                 requeued += 1
         return requeued
 
@@ -343,20 +261,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     raise InputProblem(f"input role {role!r} was sent twice.", role=role)
                 check_known_roles(spec, [role])
                 uploads[role] = staging / f"{len(uploads)}.upload"  # never the client's name
-                digests[role] = await _save_upload(part, uploads[role])
+                digests[role] = await save_upload(part, uploads[role])
             _check_space()  # again, with the uploads on disk
-            arrays = await run_in_threadpool(_validate, spec, uploads, settings.max_elements)
+            arrays = await run_in_threadpool(validate_uploads, spec, uploads, settings.max_elements)
             if idempotency_key is not None:
-                fingerprint = hashlib.sha256(
-                    json.dumps(
-                        [spec.model_dump(mode="json"), tags, digests], sort_keys=True
-                    ).encode()
-                ).hexdigest()
+                request_print = fingerprint(spec, tags, digests)
                 slot = f"recon:idempotency:{owner}:{idempotency_key}"
-                claim = json.dumps({"job": job_id, "fingerprint": fingerprint})
+                claim = json.dumps({"job": job_id, "fingerprint": request_print})
                 if not redis.set(slot, claim, nx=True, ex=IDEMPOTENCY_TTL_S):
                     first = json.loads(redis.get(slot) or "{}")
-                    if first.get("fingerprint") != fingerprint:
+                    if first.get("fingerprint") != request_print:
                         raise Problem(
                             422,
                             "this Idempotency-Key was used with a different request (spec, tags "
@@ -365,7 +279,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     record = store.load_record(first["job"])
                     if record is not None:
                         return _accepted(record, None, 200, **{"Idempotent-Replayed": "true"})
-            record = _new_record(owner, tags, spec)
+            record = new_record(owner, tags, spec)
             created_at = record["created_at"]
             await run_in_threadpool(store.save_job, job_id, spec, arrays, record)
         finally:
@@ -419,7 +333,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise Problem(409, f"job {job_id} is already {status.state.value}; nothing to cancel.")
         if job is not None and status.state == JobState.QUEUED:
             job.cancel()
-            job.meta.update(error_state=JobState.CANCELED.value, updated_at=_now())
+            job.meta.update(error_state=JobState.CANCELED.value, updated_at=now())
             job.save_meta()
             store.save_final(job_id, JobState.CANCELED.value)
         else:
@@ -463,7 +377,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await run_in_threadpool(_check)
         _check_space()
         new_id = store.new_id()
-        record = _new_record(owner, tags, spec, parent=job_id)
+        record = new_record(owner, tags, spec, parent=job_id)
         await run_in_threadpool(store.save_job, new_id, spec, None, record, job_id)
         return _accepted(store.load_record(new_id), _enqueue(new_id, spec, record["created_at"]))
 
