@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from bench.reference_cs_lp import cs_both_lp
 from bench.report import plot_error_against, write_table
 
 METHODS = ("ls", "nnls", "cs_value", "cs_gradient", "cs_both")
@@ -133,23 +134,6 @@ def nnls_rows(size: int, m: int, iterations: tuple[int, ...]) -> list[dict]:
     return rows
 
 
-def _cs_both_lp(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    from scipy.optimize import linprog
-
-    m, d = a.shape
-    diff = np.diff(np.eye(d), axis=0)
-    result = linprog(
-        np.r_[np.ones(d), np.ones(d - 1)],
-        A_ub=np.block([[diff, -np.eye(d - 1)], [-diff, -np.eye(d - 1)]]),
-        b_ub=np.zeros(2 * (d - 1)),
-        A_eq=np.c_[a, np.zeros((m, d - 1))],
-        b_eq=b,
-        bounds=[(0, None)] * d + [(None, None)] * (d - 1),
-        method="highs",
-    )
-    return result.x[:d]
-
-
 def baselines(size: int, m: int, lp_rays: int | None) -> list[dict]:
     """scipy per ray on the same capture; lp_rays: solve only that many rays (evenly spaced)
     and scale the time to all of them (quick runs)."""
@@ -177,7 +161,7 @@ def baselines(size: int, m: int, lp_rays: int | None) -> list[dict]:
     chosen = np.arange(len(b)) if lp_rays is None else np.linspace(0, len(b) - 1, lp_rays)
     chosen = chosen.round().astype(int)
     t0 = time.perf_counter()
-    x = np.stack([_cs_both_lp(a, b[i]) for i in chosen])
+    x = np.stack([cs_both_lp(a, b[i]) for i in chosen])
     seconds = (time.perf_counter() - t0) * len(b) / len(chosen)
     rows.append(
         {

@@ -8,10 +8,10 @@ import itertools
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.optimize import linprog
 
 import engine
 from api_schemas import InputProblem
+from bench.reference_cs_lp import cs_both_lp
 from engine import runtime
 from engine.solvers import per_ray
 from scenes import simulate_smoke_rays, simulate_structured_light
@@ -33,24 +33,6 @@ def _median_ray_nrmse(x: np.ndarray, truth: np.ndarray) -> float:
     return float(np.median(np.linalg.norm(x - truth, axis=0) / np.linalg.norm(truth, axis=0)))
 
 
-def _cs_both_lp(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """min sum(x) + ||D x||_1, A x = b, x >= 0 as a linear program (x, t): the seed's form."""
-    m, d = a.shape
-    diff = np.diff(np.eye(d), axis=0)
-    cost = np.r_[np.ones(d), np.ones(d - 1)]
-    a_ub = np.block([[diff, -np.eye(d - 1)], [-diff, -np.eye(d - 1)]])
-    result = linprog(
-        cost,
-        A_ub=a_ub,
-        b_ub=np.zeros(2 * (d - 1)),
-        A_eq=np.c_[a, np.zeros((m, d - 1))],
-        b_eq=b,
-        bounds=[(0, None)] * d + [(None, None)] * (d - 1),
-        method="highs",
-    )
-    return result.x[:d]
-
-
 @pytest.mark.parametrize("precision", PRECISIONS)
 def test_admm_reaches_the_linear_programs_optimum(precision: str) -> None:
     runtime.configure()
@@ -67,7 +49,7 @@ def test_admm_reaches_the_linear_programs_optimum(precision: str) -> None:
     def objective(v):
         return v.sum(axis=-1) + np.abs(np.diff(v, axis=-1)).sum(axis=-1)
 
-    lp = np.stack([_cs_both_lp(a, np.asarray(b[0, i], np.float64)) for i in range(3)])
+    lp = np.stack([cs_both_lp(a, np.asarray(b[0, i], np.float64)) for i in range(3)])
     assert np.all(x >= 0)
     np.testing.assert_allclose(x @ a.T, rho @ a.T, rtol=2e-3, atol=2e-3)
     # the optimum, not just a feasible point
