@@ -25,6 +25,7 @@ import httpx
 import numpy as np
 
 from bench.report import write_table
+from recon_cli.serve import api_command
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -63,25 +64,7 @@ def run(jobs: int, workers: int) -> dict:
             )
             for log in logs
         ]
-        procs.append(
-            subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "uvicorn",
-                    "--factory",
-                    "service.app:create_app",
-                    "--host",
-                    "127.0.0.1",
-                    "--port",
-                    str(port),
-                    "--log-level",
-                    "warning",
-                ],
-                env=env,
-                cwd=REPO,
-            )
-        )
+        procs.append(subprocess.Popen(api_command(port), env=env, cwd=REPO))
         url = f"http://127.0.0.1:{port}"
         try:
             for _ in range(300):

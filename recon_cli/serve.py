@@ -17,6 +17,14 @@ from recon_io.store import default_root
 WORKER_COMMAND = [sys.executable, "-m", "recon_cli.main", "worker"]
 
 
+def api_command(port: int, host: str = "127.0.0.1") -> list[str]:
+    """The API as its own uvicorn process (settings from the environment)."""
+    return [
+        sys.executable, "-m", "uvicorn", "--factory", "service.app:create_app",
+        "--host", host, "--port", str(port), "--log-level", "warning",
+    ]  # fmt: skip
+
+
 class Supervisor:
     """Keeps `count` worker processes running until stopped."""
 

@@ -15,6 +15,7 @@ import httpx
 import pytest
 
 from jobqueue.embedded import EmbeddedRedis, free_port
+from recon_cli.serve import api_command
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -73,19 +74,7 @@ def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterato
         stderr=subprocess.STDOUT,
     )
     api = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "uvicorn",
-            "--factory",
-            "service.app:create_app",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--log-level",
-            "warning",
-        ],
+        api_command(port),
         env=env,
         cwd=REPO,
         stdout=(log_dir / "api.log").open("w"),
