@@ -85,9 +85,14 @@ class RemoteJobStore(JobStore):
         body = json.dumps({"state": state, "updated_at": datetime.now(UTC).isoformat()})
         self.fs.pipe_file(self._remote(job_id, "final.json"), body.encode())
 
+    def _ls(self, path: str) -> list[str]:
+        # listings are cached by fsspec filesystems (s3fs); other machines change the store
+        self.fs.invalidate_cache(path)
+        return self.fs.ls(path, detail=False)
+
     def _names(self, job_id: str, folder: str) -> list[str]:
         try:
-            entries = self.fs.ls(self._remote(job_id, folder), detail=False)
+            entries = self._ls(self._remote(job_id, folder))
         except FileNotFoundError:
             return []
         names = [e.rstrip("/").rsplit("/", 1)[-1] for e in entries]
@@ -95,7 +100,7 @@ class RemoteJobStore(JobStore):
 
     def _job_dirs(self) -> list[Path]:
         try:
-            entries = self.fs.ls(f"{self.base}/jobs", detail=False)
+            entries = self._ls(f"{self.base}/jobs")
         except FileNotFoundError:
             return []
         names = [e.rstrip("/").rsplit("/", 1)[-1] for e in entries]

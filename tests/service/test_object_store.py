@@ -84,3 +84,26 @@ def test_a_worker_elsewhere_needs_only_redis_and_the_store_url(
     ]
     # the API's own disk holds no job (only what it cached to serve the download)
     assert not (tmp_path / "api-cache" / "jobs" / job_id / "inputs").exists()
+
+
+def test_a_listing_sees_what_another_machine_wrote_since(s3, tmp_path: Path) -> None:
+    from api_schemas import parse_spec
+    from recon_io.remote_store import RemoteJobStore
+
+    url, options = s3
+    api = RemoteJobStore(url, tmp_path / "api", options)
+    # another machine: its own filesystem object, not fsspec's shared instance
+    worker = RemoteJobStore(url, tmp_path / "worker", {**options, "skip_instance_cache": True})
+    job_id = api.new_id()
+    api.save_job(job_id, parse_spec(json.dumps(SHORT_SPEC)), {"measurements": np.ones(3)}, {})
+    assert api.list_outputs(job_id) == [] and job_id in api.job_ids()
+    out = worker.outputs_dir(job_id)
+    out.mkdir(parents=True)
+    (out / "result.npy").write_bytes(b"x")
+    worker.publish_outputs(job_id)
+    assert api.list_outputs(job_id) == ["result.npy"]  # not the listing cached a moment ago
+    (out / "report.json").write_text("{}")
+    worker.publish_outputs(job_id)
+    assert api.list_outputs(job_id) == ["report.json", "result.npy"]
+    assert api.output_file(job_id, "report.json").read_text() == "{}"
+    assert worker.input_paths(job_id)["measurements"].is_file()
