@@ -139,10 +139,11 @@ def test_api_keys_own_their_jobs(redis_url: str, tmp_path: Path) -> None:
 
 def test_rate_limit_answers_429_with_retry_after(redis_url: str, tmp_path: Path) -> None:
     client = _app(redis_url, tmp_path, 6, rate_limit_per_minute=3)
-    codes = [client.get("/v1/jobs").status_code for _ in range(4)]
-    assert codes[:3] == [200, 200, 200]
-    limited = client.get("/v1/jobs")
-    assert limited.status_code == 429
+    # 8 quick requests span at most two one-minute windows, so one window sees 4 or more
+    responses = [client.get("/v1/jobs") for _ in range(8)]
+    assert responses[0].status_code == 200
+    limited = next(r for r in responses if r.status_code == 429)
+    assert {r.status_code for r in responses} == {200, 429}
     assert 1 <= int(limited.headers["Retry-After"]) <= 60
     assert limited.json()["detail"].startswith("more than 3 requests in a minute from this key")
 

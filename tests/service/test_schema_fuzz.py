@@ -38,6 +38,7 @@ def _fuzz(operation) -> int:
         max_examples=25,
         deadline=None,
         database=None,
+        derandomize=True,  # the same requests on every run: a failure here reproduces
         suppress_health_check=list(HealthCheck),
     )
     def call(case) -> None:
