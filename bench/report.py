@@ -31,22 +31,21 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def plot_time_vs_error(
-    name: str, rows: Sequence[dict], group: str, time_key: str, error_key: str, title: str
-) -> Path:
+def _axes():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
-    for label in sorted({r[group] for r in rows}):
-        pts = [(r[time_key], max(r[error_key], 1e-16)) for r in rows if r[group] == label]
-        ax.scatter(*zip(*pts, strict=True), label=label, s=18)
-    ax.set_xscale("log")
+    return plt.subplots(figsize=(7, 5), dpi=120)
+
+
+def _finish(fig, ax, name: str, x_label: str, y_label: str, title: str) -> Path:
+    import matplotlib.pyplot as plt
+
     ax.set_yscale("log")
-    ax.set_xlabel("seconds (after compile)")
-    ax.set_ylabel(error_key)
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
@@ -55,30 +54,26 @@ def plot_time_vs_error(
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_time_vs_error(
+    name: str, rows: Sequence[dict], group: str, time_key: str, error_key: str, title: str
+) -> Path:
+    fig, ax = _axes()
+    for label in sorted({r[group] for r in rows}):
+        pts = [(r[time_key], max(r[error_key], 1e-16)) for r in rows if r[group] == label]
+        ax.scatter(*zip(*pts, strict=True), label=label, s=18)
+    ax.set_xscale("log")
+    return _finish(fig, ax, name, "seconds (after compile)", error_key, title)
 
 
 def plot_error_against(
     name: str, rows: Sequence[dict], group: str, x_key: str, error_key: str, title: str
 ) -> Path:
     """One line per group: error (log) against x (log), e.g. NRMSE against compression."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
+    fig, ax = _axes()
     for label in dict.fromkeys(r[group] for r in rows):
         pts = sorted((r[x_key], max(r[error_key], 1e-16)) for r in rows if r[group] == label)
         ax.plot(*zip(*pts, strict=True), marker="o", label=label)
     ax.set_xscale("log", base=2)
-    ax.set_yscale("log")
-    ax.set_xlabel(x_key)
-    ax.set_ylabel(error_key)
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    path = RESULTS / f"{name}.png"
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, name, x_key, error_key, title)
