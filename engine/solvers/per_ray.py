@@ -31,6 +31,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.operators.base import Matrix
+from engine.solvers.common import lipschitz
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
 # ADMM converges for a fixed penalty; balancing it only early keeps that guarantee
@@ -331,7 +333,7 @@ def nnls_rays(
     """min ||A_a x - b||^2, x >= 0, per ray: FISTA with the nonnegativity projection, from 0
     (or x0). Step 1 / ||A||^2 by power iteration: valid for every ray, as a <= 1."""
     dtype = b.dtype
-    step_size = jnp.asarray(1.0 / power_iteration_norm_sq(xs.a), dtype)
+    step_size = jnp.asarray(1.0 / lipschitz(Matrix(xs.a)), dtype)
     b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
     start = jnp.zeros((*b.shape[:-1], xs.a.shape[1]), dtype) if x0 is None else x0
     final, trace = run_iterations(
@@ -348,15 +350,6 @@ def nnls_rays(
     )
     trace.step_size = float(step_size)
     return final[0], trace
-
-
-def power_iteration_norm_sq(a: jax.Array, iterations: int = 100) -> float:
-    """||A||^2 (the largest eigenvalue of A^T A) by power iteration, with a 1% margin."""
-    v = jnp.ones((a.shape[1],), a.dtype) / np.sqrt(a.shape[1])
-    for _ in range(iterations):
-        w = a.T @ (a @ v)
-        v = w / jnp.maximum(jnp.linalg.norm(w), jnp.finfo(a.dtype).tiny)
-    return float(jnp.linalg.norm(a @ v) ** 2) * 1.01
 
 
 def min_norm_least_squares(patterns, attenuation, b: jax.Array) -> jax.Array:
