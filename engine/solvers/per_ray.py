@@ -31,8 +31,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.operators.base import Matrix
-from engine.solvers.common import lipschitz
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
 # ADMM converges for a fixed penalty; balancing it only early keeps that guarantee
@@ -331,9 +329,12 @@ def nnls_rays(
     progress: ProgressCallback | None = None,
 ) -> tuple[jax.Array, Trace]:
     """min ||A_a x - b||^2, x >= 0, per ray: FISTA with the nonnegativity projection, from 0
-    (or x0). Step 1 / ||A||^2 by power iteration: valid for every ray, as a <= 1."""
+    (or x0). Step 1 / ||A||^2: valid for every ray, as a <= 1."""
     dtype = b.dtype
-    step_size = jnp.asarray(1.0 / lipschitz(Matrix(xs.a)), dtype)
+    # ||A||^2 exactly: A is m x D and small, so its SVD costs less than compiling the engine's
+    # power-iteration loop would for every job
+    norm_sq = float(np.linalg.norm(np.asarray(xs.a, np.float64), 2)) ** 2
+    step_size = jnp.asarray(1.0 / max(norm_sq, float(np.finfo(np.float64).tiny)), dtype)
     b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
     start = jnp.zeros((*b.shape[:-1], xs.a.shape[1]), dtype) if x0 is None else x0
     final, trace = run_iterations(
