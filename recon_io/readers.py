@@ -3,22 +3,35 @@
 The format is told by the file's first bytes, not its name, because the service stores uploads
 under names of its own. Arrays come back as stored (no axis reordering): the contract's order is
 time / pattern first. An image stack's pages (TIFF pages, EXR parts) are the first axis.
+
+Every file is hostile until proven otherwise: each reader checks what the file declares (which
+array, its dtype and shape) against the element limit before it allocates or decodes anything,
+reads only the array the role names, and follows no reference out of the file. Whatever goes
+wrong inside a reader becomes one InputProblem sentence that names no server path.
 """
 
 from __future__ import annotations
 
-import zipfile
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from api_schemas import InputProblem
-
-# Refuse images whose header declares more elements than this before decoding any pixel.
-DEFAULT_MAX_ELEMENTS = 1 << 28
+from recon_io.declared import DEFAULT_MAX_ELEMENTS, check_declared
+from recon_io.hdf5_reader import read_hdf5
+from recon_io.mat5_reader import read_mat5
+from recon_io.npy_reader import read_npy_stream, read_npz
 
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
-_IMAGE_SIGNATURES = (b"II*\x00", b"MM\x00*", b"\x76\x2f\x31\x01", b"\x89PNG\r\n\x1a\n")
+# signature -> the OpenImageIO plugin that reads it (never let OIIO guess from the bytes)
+_IMAGE_SIGNATURES = {
+    b"II*\x00": "tiff",
+    b"MM\x00*": "tiff",
+    b"\x76\x2f\x31\x01": "openexr",
+    b"\x89PNG\r\n\x1a\n": "png",
+}
+_EXTENSIONS = {"tiff": "tif", "openexr": "exr", "png": "png"}
 _OIIO_DTYPES = {
     "uint8": np.uint8,
     "uint16": np.uint16,
@@ -29,6 +42,8 @@ _OIIO_DTYPES = {
     "float": np.float32,
     "double": np.float64,
 }
+
+__all__ = ["DEFAULT_MAX_ELEMENTS", "read_array", "sniff_format"]
 
 
 def sniff_format(head: bytes) -> str | None:
@@ -47,52 +62,34 @@ def sniff_format(head: bytes) -> str | None:
     return None
 
 
-def _pick(named: dict[str, np.ndarray], role: str, what: str) -> np.ndarray:
-    if role in named:
-        return named[role]
-    if len(named) == 1:
-        return next(iter(named.values()))
-    raise InputProblem(
-        f"{role}: the {what} holds {len(named)} arrays ({', '.join(sorted(named)) or 'none'}); "
-        f"name the one to use {role!r} or send a file with a single array.",
-        role=role,
-    )
+def _read_npy(path: Path, role: str, max_elements: int) -> np.ndarray:
+    with path.open("rb") as f:
+        return read_npy_stream(f, path.stat().st_size, role, max_elements, ".npy file")
 
 
-def _read_npz(path: Path, role: str) -> np.ndarray:
-    with np.load(path, allow_pickle=False) as z:
-        return _pick({k: z[k] for k in z.files}, role, ".npz archive")
-
-
-def _read_mat5(path: Path, role: str) -> np.ndarray:
-    from scipy.io import loadmat
-
-    variables = {k: v for k, v in loadmat(path).items() if not k.startswith("__")}
-    variables = {
-        k: v for k, v in variables.items() if isinstance(v, np.ndarray) and v.dtype != object
-    }
-    return _pick(variables, role, ".mat file")
-
-
-def _read_mat73(path: Path, role: str) -> np.ndarray:
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        names = {k: f[k] for k in f if isinstance(f[k], h5py.Dataset) and not k.startswith("#")}
-        data = _pick(names, role, ".mat (v7.3) file")[()]
-    # MATLAB writes column-major; h5py shows the axes reversed. Undo it so v7.3 and v5 agree.
-    return np.ascontiguousarray(np.transpose(data))
-
-
-def _read_image(path: Path, role: str, max_elements: int) -> np.ndarray:
+def _read_image(path: Path, role: str, max_elements: int, head: bytes) -> np.ndarray:
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise InputProblem(f"{role}: the image could not be opened ({oiio.geterror()}).", role=role)
+    plugin = next(name for sig, name in _IMAGE_SIGNATURES.items() if head.startswith(sig))
+    # OIIO picks its plugin by the name's extension, and an upload's name has none: it would
+    # then try every plugin it has. Give it a name that says the sniffed format, and check.
+    with tempfile.TemporaryDirectory(prefix="recon-image-") as tmp:
+        alias = Path(tmp) / f"upload.{_EXTENSIONS[plugin]}"
+        alias.symlink_to(path.resolve())
+        inp = oiio.ImageInput.open(str(alias))
+        if inp is None:
+            oiio.geterror()  # clear it: it names the file
+            raise InputProblem(f"{role}: the {plugin} image could not be opened.", role=role)
+        if inp.format_name() != plugin:
+            inp.close()
+            raise InputProblem(f"{role}: the file is not a {plugin} image.", role=role)
+        return _read_pages(inp, role, max_elements)
+
+
+def _read_pages(inp, role: str, max_elements: int) -> np.ndarray:
     try:
         pages, specs = [], []
-        while inp.seek_subimage(len(specs), 0):
+        while len(specs) <= max_elements and inp.seek_subimage(len(specs), 0):
             specs.append(inp.spec())
         first = specs[0]
         declared = sum(s.width * s.height * s.nchannels for s in specs)
@@ -127,8 +124,18 @@ def _read_image(path: Path, role: str, max_elements: int) -> np.ndarray:
         inp.close()
 
 
-def read_array(path: str | Path, role: str, max_elements: int = DEFAULT_MAX_ELEMENTS) -> np.ndarray:
-    """Read the array for `role` from `path`; every failure is one InputProblem sentence."""
+def _scrub(message: str, path: Path) -> str:
+    """A library's message without the server's file names in it."""
+    for name in (str(path.resolve()), str(path), str(path.parent)):
+        message = message.replace(name, "<upload>")
+    return message
+
+
+def read_array(
+    path: str | Path, role: str, max_elements: int = DEFAULT_MAX_ELEMENTS, key: str | None = None
+) -> np.ndarray:
+    """Read the array for `role` (or the one named `key`) from `path`; every failure is one
+    InputProblem sentence."""
     path = Path(path)
     with path.open("rb") as f:
         head = f.read(1024)
@@ -139,26 +146,35 @@ def read_array(path: str | Path, role: str, max_elements: int = DEFAULT_MAX_ELEM
             "EXR or PNG image stack.",
             role=role,
         )
+    if key is not None and fmt in ("npy", "image"):
+        raise InputProblem(
+            f"{role}: a key ({key!r}) names an array inside a .mat, .npz or .h5 file, but this "
+            f"file is {fmt}, which holds one array; leave the key out.",
+            role=role,
+        )
     try:
         if fmt == "npy":
-            array = np.load(path, allow_pickle=False)
+            array = _read_npy(path, role, max_elements)
         elif fmt == "npz":
-            array = _read_npz(path, role)
+            array = read_npz(path, role, max_elements, key)
         elif fmt == "mat5":
-            array = _read_mat5(path, role)
+            array = read_mat5(path, role, max_elements, key)
         elif fmt == "mat73":
-            array = _read_mat73(path, role)
+            array = read_hdf5(path, role, max_elements, key)
         else:
-            array = _read_image(path, role, max_elements)
-    except InputProblem:
-        raise
-    except (OSError, ValueError, zipfile.BadZipFile, KeyError, IndexError) as exc:
+            array = _read_image(path, role, max_elements, head)
+    except InputProblem as exc:
+        raise InputProblem(_scrub(exc.detail, path), role=role) from None
+    except MemoryError:
         raise InputProblem(
-            f"{role} looks like {fmt} but could not be read ({exc}); check the file is complete.",
+            f"{role} is too large to read on this server; send a smaller capture.", role=role
+        ) from None
+    except Exception as exc:  # hostile bytes can make any library raise anything
+        reason = _scrub(str(exc) or type(exc).__name__, path)
+        raise InputProblem(
+            f"{role} looks like {fmt} but could not be read ({reason}); check the file is "
+            "complete.",
             role=role,
-        ) from exc
-    if array.size > max_elements:
-        raise InputProblem(
-            f"{role} has {array.size} values, over the limit of {max_elements}.", role=role
-        )
+        ) from None
+    check_declared(role, array.shape, array.dtype, max_elements, "array")
     return array

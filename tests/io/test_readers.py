@@ -104,11 +104,11 @@ def test_truncated_npy_is_refused(tmp_path: Path) -> None:
     np.save(tmp_path / "a.npy", STACK)
     data = (tmp_path / "a.npy").read_bytes()
     (tmp_path / "a.npy").write_bytes(data[: len(data) // 2])
-    with pytest.raises(InputProblem, match="looks like npy but could not be read"):
+    with pytest.raises(InputProblem, match=r"declares shape .* but holds 146 bytes"):
         read_array(tmp_path / "a.npy", "mask")
 
 
 def test_pickled_object_arrays_are_refused(tmp_path: Path) -> None:
     np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
-    with pytest.raises(InputProblem, match="could not be read"):
+    with pytest.raises(InputProblem, match="declares dtype object, which is not a real number"):
         read_array(tmp_path / "obj.npy", "mask")
