@@ -14,6 +14,7 @@ from api_schemas.spec import (
     OutputKind,
     P2C2Model,
     ReconOptions,
+    load_json,
     parse_spec,
 )
 
@@ -33,5 +34,6 @@ __all__ = [
     "ReconOptions",
     "Report",
     "SolverReport",
+    "load_json",
     "parse_spec",
 ]

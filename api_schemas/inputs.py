@@ -3,6 +3,8 @@ queues anything and the engine can refuse it when called directly, with the same
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from api_schemas.errors import InputProblem
@@ -70,3 +72,14 @@ def check_inputs(spec: JobSpec, inputs: dict[str, np.ndarray]) -> tuple[int, ...
     if check_values is not None:  # checks on the values themselves (a binary code, ...)
         check_values(inputs)
     return shape
+
+
+def check_result_size(shape: tuple[int, ...], max_elements: int) -> None:
+    """Refuse, before anything is queued, a job whose result alone would be over the limit
+    (model parameters such as image_shape or frame_shape can ask for one)."""
+    count = math.prod(shape)
+    if count > max_elements:
+        raise InputProblem(
+            f"the result would be {list(shape)}, {count} values, over the limit of "
+            f"{max_elements}; ask for a smaller image, volume or video."
+        )

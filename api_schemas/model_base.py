@@ -10,7 +10,8 @@ Shape = tuple[int, ...]
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # a weight or budget of Infinity/NaN would be stored as null and silently run the default
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 def check_truth(shapes: dict[str, Shape], result: Shape, layout: str) -> Shape:

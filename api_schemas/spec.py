@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from enum import StrEnum
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -235,15 +236,41 @@ def _first_error_sentence(err: ValidationError) -> str:
     return f"spec field '{where}': {message}."
 
 
+def _refuse_constant(name: str) -> None:
+    raise InputProblem(f"the JSON holds {name}, which is not a finite number; send finite numbers.")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        _refuse_constant(text)
+    return value
+
+
+def load_json(raw: str | bytes, what: str = "spec") -> Any:
+    """JSON as a client sent it, every failure one InputProblem sentence: not UTF-8, not JSON,
+    nested too deeply, an integer of thousands of digits, a non-finite number."""
+    if isinstance(raw, bytes):
+        try:
+            raw = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise InputProblem(f"{what} is not UTF-8 text; send it as UTF-8 JSON.") from None
+    try:
+        return json.loads(raw, parse_constant=_refuse_constant, parse_float=_finite_float)
+    except json.JSONDecodeError as exc:
+        raise InputProblem(f"{what} is not valid JSON ({exc.msg} at position {exc.pos}).") from exc
+    except RecursionError:
+        raise InputProblem(f"{what} is nested too deeply to be read.") from None
+    except InputProblem:
+        raise
+    except ValueError:  # int() past Python's digit limit
+        raise InputProblem(f"{what} holds a number with too many digits to read.") from None
+
+
 def parse_spec(raw: str | bytes | dict[str, Any]) -> JobSpec:
     """Parse a job spec, turning every failure into one InputProblem sentence."""
     if isinstance(raw, str | bytes):
-        try:
-            raw = json.loads(raw)
-        except json.JSONDecodeError as exc:
-            raise InputProblem(
-                f"spec is not valid JSON ({exc.msg} at position {exc.pos})."
-            ) from exc
+        raw = load_json(raw)
     if not isinstance(raw, dict):
         raise InputProblem("spec must be a JSON object with 'model', 'recon' and 'outputs'.")
     model = raw.get("model")
@@ -251,9 +278,10 @@ def parse_spec(raw: str | bytes | dict[str, Any]) -> JobSpec:
         raise InputProblem(
             "spec.model.system is missing; set it to one of: " + ", ".join(sorted(SYSTEMS)) + "."
         )
-    if model["system"] not in SYSTEMS:
+    system = model["system"]
+    if not isinstance(system, str) or system not in SYSTEMS:
         raise InputProblem(
-            f"unknown system {model['system']!r}; known systems: "
+            f"unknown system {repr(system)[:64]}; known systems: "
             + ", ".join(sorted(SYSTEMS))
             + "."
         )
@@ -261,3 +289,5 @@ def parse_spec(raw: str | bytes | dict[str, Any]) -> JobSpec:
         return JobSpec.model_validate(raw)
     except ValidationError as exc:
         raise InputProblem(_first_error_sentence(exc)) from exc
+    except RecursionError:
+        raise InputProblem("spec is nested too deeply to be read.") from None

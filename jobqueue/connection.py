@@ -23,13 +23,13 @@ def alive_key(job_id: str) -> str:
     return f"recon:alive:{job_id}"
 
 
-def connect(url: str | None = None) -> Redis:
+def connect(url: str | None = None, **options) -> Redis:
     url = url or os.environ.get("REDIS_URL")
     if not url:
         raise RuntimeError(
             "REDIS_URL is not set; point it at a Redis server (redis://host:port/0)."
         )
-    return Redis.from_url(url)
+    return Redis.from_url(url, **options)
 
 
 def job_queue(connection: Redis, name: str = QUEUE_NAME) -> Queue:

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from datetime import UTC, datetime
 
 from redis import Redis
+from redis.exceptions import RedisError
 from rq.exceptions import NoSuchJobError
 from rq.job import Job
 from rq.job import JobStatus as RQStatus
@@ -87,20 +89,37 @@ def settle_all(redis: Redis, queue_names: list[str], on_final=None) -> int:
 
 class Sweeper:
     """A background thread that settles abandoned jobs every `every_s`, so a dead worker's job
-    is retried even when no client is looking at it."""
+    is retried even when no client is looking at it; and, every `reconcile_every_s`, calls
+    `reconcile` (which queues stored jobs that Redis does not hold)."""
 
-    def __init__(self, redis: Redis, queue_names: list[str], on_final=None, every_s=5.0):
+    def __init__(
+        self,
+        redis: Redis,
+        queue_names: list[str],
+        on_final=None,
+        every_s=5.0,
+        reconcile=None,
+        reconcile_every_s=60.0,
+    ):
         self.args = (redis, queue_names, on_final)
         self.every_s = every_s
+        self.reconcile = reconcile
+        self.reconcile_every_s = reconcile_every_s
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
 
     def _run(self) -> None:
+        last_reconcile = time.monotonic()
         while not self.stop.wait(self.every_s):
             try:
                 settle_all(*self.args)
-            except Exception:  # Redis away for a moment: the next sweep tries again
-                logger.exception("sweeping abandoned jobs failed")
+                if self.reconcile and time.monotonic() - last_reconcile >= self.reconcile_every_s:
+                    last_reconcile = time.monotonic()
+                    self.reconcile()
+            except RedisError as exc:  # Redis away for a moment: the next sweep tries again
+                logger.warning("sweeping jobs failed, Redis unavailable: %s", exc)
+            except Exception:
+                logger.exception("sweeping jobs failed")
 
     def start(self) -> Sweeper:
         self.thread.start()

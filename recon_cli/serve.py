@@ -7,6 +7,7 @@ crashed, or killed) is replaced within a second.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -63,8 +64,17 @@ class Supervisor:
                 worker.kill()
 
 
+def _exit_on_sigterm(signum: int, _frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def serve(host: str, port: int, data_dir: Path | None = None, workers: int = 1) -> int:
     import uvicorn
+
+    # systemd and `docker stop` send SIGTERM. uvicorn shuts down on it and then re-raises it
+    # to the handler that was there before: the default one would end this process before
+    # the `finally` below stops the workers and the private redis-server. This one unwinds.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
 
     from jobqueue.embedded import EmbeddedRedis
     from service.app import create_app

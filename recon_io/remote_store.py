@@ -61,6 +61,18 @@ class RemoteJobStore(JobStore):
         finally:
             shutil.rmtree(staged.parent, ignore_errors=True)
 
+    def _remove(self, remote: str) -> None:
+        if self.fs.exists(remote):
+            self.fs.rm(remote, recursive=True)
+
+    def discard_outputs(self, job_id: str) -> None:
+        self._remove(self._remote(job_id, "outputs"))
+        super().discard_outputs(job_id)
+
+    def delete_job(self, job_id: str) -> None:
+        self._remove(self._remote(job_id))
+        super().delete_job(job_id)
+
     def _json(self, job_id: str, name: str) -> dict | None:
         try:
             return json.loads(self.fs.cat_file(self._remote(job_id, name)))

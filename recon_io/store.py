@@ -104,6 +104,14 @@ class JobStore:
     def publish_outputs(self, job_id: str) -> None:
         """Make the outputs the worker wrote visible to the service (here they already are)."""
 
+    def discard_outputs(self, job_id: str) -> None:
+        """A failed job's partial outputs go: a job either has all its outputs or none."""
+        shutil.rmtree(self.outputs_dir(job_id), ignore_errors=True)
+
+    def delete_job(self, job_id: str) -> None:
+        """Remove a job that was stored but could not be queued, so nothing is left of it."""
+        shutil.rmtree(self.job_dir(job_id), ignore_errors=True)
+
     def output_file(self, job_id: str, name: str) -> Path | None:
         path = self.outputs_dir(job_id) / name
         return path if path.is_file() else None

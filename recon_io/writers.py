@@ -45,6 +45,8 @@ def _write_npy(path: Path, array: np.ndarray) -> None:
 def _write_image_stack(path: Path, pages: np.ndarray, fmt: str) -> None:
     import OpenImageIO as oiio
 
+    if pages.ndim == 1:  # a time series (a photodiode's): one page, one row
+        pages = pages[None]
     pages = pages.reshape(-1, *pages.shape[-2:])
     height, width = pages.shape[1:]
     spec = oiio.ImageSpec(width, height, 1, fmt)
@@ -82,8 +84,32 @@ def tile_frames(array: np.ndarray, max_frames: int = 16) -> np.ndarray:
     return (grid * 255).round().astype(np.uint8)
 
 
+def plot_series(series: np.ndarray, height: int = 240, width: int = 640) -> np.ndarray:
+    """A 1-D result as a line plot: dark line on white, inside a frame, 0.5/99.5 percentiles
+    to the frame's bottom and top."""
+    from skimage.draw import line_aa
+
+    series = np.asarray(series, dtype=np.float64).ravel()
+    canvas = np.ones((height, width))
+    margin = 12
+    canvas[margin, margin:-margin] = canvas[-margin - 1, margin:-margin] = 0.6
+    canvas[margin:-margin, margin] = canvas[margin:-margin, -margin - 1] = 0.6
+    lo, hi = np.percentile(series, [0.5, 99.5])
+    scaled = np.clip((series - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
+    inner_h, inner_w = height - 2 * margin - 3, width - 2 * margin - 3
+    xs = margin + 1 + np.round(np.linspace(0, inner_w, len(series))).astype(int)
+    ys = margin + 1 + np.round((1 - scaled) * inner_h).astype(int)
+    if len(series) == 1:
+        canvas[ys[0] - 1 : ys[0] + 2, xs[0] - 1 : xs[0] + 2] = 0
+    for i in range(len(series) - 1):
+        rr, cc, value = line_aa(ys[i], xs[i], ys[i + 1], xs[i + 1])
+        canvas[rr, cc] = np.minimum(canvas[rr, cc], 1 - value)
+    return (canvas * 255).round().astype(np.uint8)
+
+
 def _write_preview(path: Path, array: np.ndarray) -> None:
-    _write_image_stack(path, tile_frames(array)[None], "uint8")
+    picture = plot_series(array) if array.ndim == 1 else tile_frames(array)
+    _write_image_stack(path, picture[None], "uint8")
 
 
 def write_extras(out_dir: str | Path, extras: dict[str, np.ndarray]) -> list[str]:

@@ -2,22 +2,29 @@
 
 from __future__ import annotations
 
+import asyncio
+import errno
 import json
 import re
 import shutil
+import time
 from contextlib import asynccontextmanager
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
+from redis.exceptions import RedisError
 from rq.exceptions import NoSuchJobError
 from rq.job import Job
 from rq.serializers import JSONSerializer
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
+from starlette.responses import MalformedRangeHeader, RangeNotSatisfiable, Response
 
 from api_schemas import (
     TERMINAL_STATES,
@@ -26,9 +33,10 @@ from api_schemas import (
     JobSpec,
     JobState,
     JobStatus,
+    load_json,
     parse_spec,
 )
-from api_schemas.inputs import check_inputs, check_known_roles
+from api_schemas.inputs import check_inputs, check_known_roles, check_result_size
 from jobqueue import connect, job_queue, job_status
 from jobqueue.connection import GPU_QUEUE_NAME, JOB_FUNCTION, QUEUE_NAME, cancel_key, gpu_workers
 from jobqueue.reaper import Sweeper, settle_if_abandoned
@@ -42,6 +50,7 @@ from service.submission import (
     IDEMPOTENCY_TTL_S,
     REPROCESS_BODY,
     SUBMIT_BODY,
+    check_tags,
     fingerprint,
     new_record,
     now,
@@ -58,25 +67,52 @@ MEDIA_TYPES = {
     ".png": "image/png",
     ".json": "application/json",
 }
+# errors of a disk that is full (or a file-size limit): the server's fault, 507
+DISK_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
+REDIS_RETRY_AFTER_S = 5
+IDEMPOTENCY_WAIT_S = 30.0
+RECONCILE_MIN_AGE_S = 30.0
+
+
+def _storage_problem(exc: OSError) -> Problem:
+    if exc.errno in DISK_FULL:
+        return Problem(
+            507,
+            "the server ran out of disk space while storing the capture; nothing was stored. "
+            "Try again later or send a smaller capture.",
+        )
+    return Problem(
+        503,
+        "the server could not store the capture; nothing was stored. Try again shortly.",
+        headers={"Retry-After": str(REDIS_RETRY_AFTER_S)},
+    )
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     store = open_store(settings.data_dir, settings.store_url, settings.store_options)
-    redis = connect(settings.redis_url)
+    # bounded: with Redis down or frozen a request answers 503 within seconds, never hangs
+    redis = connect(settings.redis_url, socket_timeout=5, socket_connect_timeout=5)
     queue = job_queue(redis)
     gpu_queue = job_queue(redis, GPU_QUEUE_NAME)
     keys = load_keys(settings.api_keys_file)
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI):
-        sweeper = Sweeper(redis, [QUEUE_NAME, GPU_QUEUE_NAME], store.save_final).start()
+        sweeper = Sweeper(
+            redis,
+            [QUEUE_NAME, GPU_QUEUE_NAME],
+            store.save_final,
+            reconcile=lambda: _reconcile(min_age_s=RECONCILE_MIN_AGE_S),
+            reconcile_every_s=settings.reconcile_every_s,
+        ).start()
         try:
             yield
         finally:
             sweeper.close()
 
-    app = FastAPI(title="recon", version="0.2.0", lifespan=lifespan)
+    # no trailing-slash redirects: their Location echoes the client's Host header
+    app = FastAPI(title="recon", version="0.2.0", lifespan=lifespan, redirect_slashes=False)
 
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem) -> JSONResponse:
@@ -87,6 +123,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.exception_handler(InputProblem)
     async def _input_problem(request: Request, exc: InputProblem) -> JSONResponse:
         return problem_response(422, exc.detail, request.url.path, role=exc.role)
+
+    @app.exception_handler(RedisError)
+    async def _redis_down(request: Request, exc: RedisError) -> JSONResponse:
+        return problem_response(
+            503,
+            "the job queue (Redis) is unavailable; nothing was queued. Try again in a few seconds.",
+            request.url.path,
+            headers={"Retry-After": str(REDIS_RETRY_AFTER_S)},
+        )
 
     @app.exception_handler(BodyTooLarge)
     async def _too_large(request: Request, exc: BodyTooLarge) -> JSONResponse:
@@ -188,15 +233,83 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             headers={"Location": f"/v1/jobs/{record['id']}", **headers},
         )
 
-    def _reconcile() -> int:
-        """A stored job that never finished and that Redis has lost is queued again."""
+    def _reconcile(min_age_s: float = 0.0) -> int:
+        """A stored job that never finished and that Redis does not hold is queued (again).
+        min_age_s: leave younger jobs alone, their submission may still be queueing them."""
         requeued = 0
+        cutoff = datetime.now(UTC) - timedelta(seconds=min_age_s)
         for record in store.records():
+            created = record.get("created_at")
+            if min_age_s and created and datetime.fromisoformat(created) > cutoff:
+                continue
             if store.load_final(record["id"]) is None and _job(record["id"]) is None:
                 spec = parse_spec(store.load_spec(record["id"]))
                 _enqueue(record["id"], spec, record.get("created_at", now()))
                 requeued += 1
         return requeued
+
+    def _single(form, name: str):
+        values = form.getlist(name)
+        if len(values) > 1:
+            raise InputProblem(f"the {name!r} part was sent {len(values)} times; send it once.")
+        return values[0] if values else None
+
+    async def _spec_part(form) -> bytes | str:
+        raw_spec = _single(form, "spec")
+        if raw_spec is None:
+            raise InputProblem(
+                "the 'spec' part is missing; send the job spec JSON as a form field named 'spec'."
+            )
+        if isinstance(raw_spec, UploadFile):
+            raw_spec = await raw_spec.read(settings.max_spec_bytes + 1)
+        if len(raw_spec) > settings.max_spec_bytes:
+            raise Problem(413, f"the spec is over the limit of {settings.max_spec_bytes} bytes.")
+        return raw_spec
+
+    async def _claim(slot: str, job_id: str, request_print: str) -> dict | None:
+        """Own the Idempotency-Key (None), or the record of the job it already names. A request
+        that finds the key claimed but its job not yet stored waits for it: answering with a
+        second job would break the key's promise."""
+        claim = json.dumps({"job": job_id, "fingerprint": request_print})
+        deadline = time.monotonic() + IDEMPOTENCY_WAIT_S
+        while True:
+            if redis.set(slot, claim, nx=True, ex=IDEMPOTENCY_TTL_S):
+                return None
+            first = json.loads(redis.get(slot) or "{}")
+            if first:
+                if first.get("fingerprint") != request_print:
+                    raise Problem(
+                        422,
+                        "this Idempotency-Key was used with a different request (spec, tags "
+                        "or inputs); use a new key for a new job.",
+                    )
+                record = store.load_record(first["job"])
+                if record is not None:
+                    return record
+            if time.monotonic() > deadline:
+                raise Problem(
+                    503,
+                    "an earlier request with this Idempotency-Key is still being stored; "
+                    "send it again in a few seconds.",
+                    headers={"Retry-After": str(REDIS_RETRY_AFTER_S)},
+                )
+            await asyncio.sleep(0.05)
+
+    def _release(slot: str, job_id: str) -> None:
+        try:
+            if json.loads(redis.get(slot) or "{}").get("job") == job_id:
+                redis.delete(slot)
+        except RedisError:
+            pass  # the claim lapses with its TTL
+
+    def _enqueue_or_forget(job_id: str, spec: JobSpec, created_at: str) -> Job:
+        """Queue a stored job; if Redis fails now, remove what was stored, so a 503 means
+        nothing is left (the client retries) and no stored job waits for a queue."""
+        try:
+            return _enqueue(job_id, spec, created_at)
+        except RedisError:
+            store.delete_job(job_id)
+            raise
 
     app.state.requeued_at_start = _reconcile()
 
@@ -227,25 +340,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "send the capture as multipart/form-data: a 'spec' part (JSON) and one file part "
                 "per input role.",
             )
-        form = await request.form(max_files=32, max_fields=8, max_part_size=1 << 20)
+        try:
+            form = await request.form(max_files=32, max_fields=8, max_part_size=1 << 20)
+        except ClientDisconnect:
+            return Response(status_code=400)  # the client is gone; nothing to tell it
+        except OSError as exc:  # spooling the upload to disk failed
+            raise _storage_problem(exc) from None
         job_id = store.new_id()
         staging = store.staging_dir(job_id)
+        claimed: str | None = None
         try:
-            raw_spec = form.get("spec")
-            if raw_spec is None:
-                raise InputProblem(
-                    "the 'spec' part is missing; send the job spec JSON as a form field named "
-                    "'spec'."
-                )
-            if isinstance(raw_spec, UploadFile):
-                raw_spec = await raw_spec.read(settings.max_spec_bytes + 1)
-            if len(raw_spec) > settings.max_spec_bytes:
-                raise Problem(
-                    413, f"the spec is over the limit of {settings.max_spec_bytes} bytes."
-                )
-            spec = parse_spec(raw_spec)
+            spec = parse_spec(await _spec_part(form))
             _check_device(spec)
-            raw_tags = form.get("tags")
+            raw_tags = _single(form, "tags")
             tags = parse_tags(raw_tags if isinstance(raw_tags, str) else None)
             uploads: dict[str, Path] = {}
             digests: dict[str, str] = {}
@@ -261,31 +368,31 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     raise InputProblem(f"input role {role!r} was sent twice.", role=role)
                 check_known_roles(spec, [role])
                 uploads[role] = staging / f"{len(uploads)}.upload"  # never the client's name
-                digests[role] = await save_upload(part, uploads[role])
+                try:
+                    digests[role] = await save_upload(part, uploads[role])
+                except OSError as exc:
+                    raise _storage_problem(exc) from None
             _check_space()  # again, with the uploads on disk
             arrays = await run_in_threadpool(validate_uploads, spec, uploads, settings.max_elements)
             if idempotency_key is not None:
-                request_print = fingerprint(spec, tags, digests)
                 slot = f"recon:idempotency:{owner}:{idempotency_key}"
-                claim = json.dumps({"job": job_id, "fingerprint": request_print})
-                if not redis.set(slot, claim, nx=True, ex=IDEMPOTENCY_TTL_S):
-                    first = json.loads(redis.get(slot) or "{}")
-                    if first.get("fingerprint") != request_print:
-                        raise Problem(
-                            422,
-                            "this Idempotency-Key was used with a different request (spec, tags "
-                            "or inputs); use a new key for a new job.",
-                        )
-                    record = store.load_record(first["job"])
-                    if record is not None:
-                        return _accepted(record, None, 200, **{"Idempotent-Replayed": "true"})
+                request_print = fingerprint(spec, tags, digests)
+                first = await _claim(slot, job_id, request_print)
+                if first is not None:
+                    return _accepted(first, None, 200, **{"Idempotent-Replayed": "true"})
+                claimed = slot
             record = new_record(owner, tags, spec)
-            created_at = record["created_at"]
-            await run_in_threadpool(store.save_job, job_id, spec, arrays, record)
+            try:
+                await run_in_threadpool(store.save_job, job_id, spec, arrays, record)
+            except OSError as exc:
+                raise _storage_problem(exc) from None
+            job = _enqueue_or_forget(job_id, spec, record["created_at"])
+            claimed = None  # the job exists: the key now names it for good
         finally:
             await form.close()
             shutil.rmtree(staging, ignore_errors=True)
-        job = _enqueue(job_id, spec, created_at)
+            if claimed is not None:  # this request failed: a retry under the key may go on
+                _release(claimed, job_id)
         return _accepted(store.load_record(job_id), job)
 
     @app.get("/v1/jobs", response_model=JobList)
@@ -353,33 +460,44 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """A new job on this job's stored inputs: body {"spec": {...}, "tags": [...]}."""
         owner = _owner(request)
         source = _record(job_id, owner)
-        try:
-            body = await request.json()
-        except ValueError:
-            raise Problem(
-                422, 'send a JSON body {"spec": {...}} (and optionally "tags": [...]).'
-            ) from None
+        body = load_json(await _capped_body(request), "the body")
         if not isinstance(body, dict) or "spec" not in body:
             raise Problem(422, 'the body needs a "spec": the new job spec.')
-        raw_spec = json.dumps(body["spec"])
-        if len(raw_spec) > settings.max_spec_bytes:
-            raise Problem(413, f"the spec is over the limit of {settings.max_spec_bytes} bytes.")
-        spec = parse_spec(raw_spec)
+        spec = parse_spec(body["spec"])
         _check_device(spec)
-        tags = body.get("tags", source.get("tags", []))
-        tags = parse_tags(json.dumps(tags) if isinstance(tags, list) else str(tags))
+        tags = check_tags(body["tags"]) if "tags" in body else source.get("tags", [])
         paths = store.input_paths(job_id)
 
         def _check() -> None:
             arrays = {role: np.load(path, mmap_mode="r") for role, path in paths.items()}
-            check_inputs(spec, arrays)
+            check_result_size(check_inputs(spec, arrays), settings.max_elements)
 
         await run_in_threadpool(_check)
         _check_space()
         new_id = store.new_id()
         record = new_record(owner, tags, spec, parent=job_id)
-        await run_in_threadpool(store.save_job, new_id, spec, None, record, job_id)
-        return _accepted(store.load_record(new_id), _enqueue(new_id, spec, record["created_at"]))
+        try:
+            await run_in_threadpool(store.save_job, new_id, spec, None, record, job_id)
+        except OSError as exc:
+            store.delete_job(new_id)
+            raise _storage_problem(exc) from None
+        job = _enqueue_or_forget(new_id, spec, record["created_at"])
+        return _accepted(store.load_record(new_id), job)
+
+    async def _capped_body(request: Request) -> bytes:
+        """The body, read only up to the spec limit (a 20 MB body is cut off, not parsed)."""
+        limit = settings.max_spec_bytes + 4096  # the spec plus room for its tags
+        body = bytearray()
+        try:
+            async for chunk in request.stream():
+                body += chunk
+                if len(body) > limit:
+                    raise Problem(413, f"the body is over the limit of {limit} bytes.")
+        except ClientDisconnect:
+            raise Problem(400, "the request body ended early.") from None
+        if not body:
+            raise Problem(422, 'send a JSON body {"spec": {...}} (and optionally "tags": [...]).')
+        return bytes(body)
 
     @app.get("/v1/jobs/{job_id}/outputs/{name}")
     async def get_output(request: Request, job_id: str, name: str) -> FileResponse:
@@ -388,7 +506,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if path is None:
             available = ", ".join(store.list_outputs(job_id)) or "none yet"
             raise Problem(404, f"job {job_id} has no output {name!r}; available: {available}.")
+        _check_range(request.headers.get("range"), path.stat().st_size)
         return FileResponse(path, media_type=MEDIA_TYPES.get(path.suffix), filename=name)
+
+    def _check_range(http_range: str | None, size: int) -> None:
+        """Starlette answers a bad Range in plain text; answer it as every other error."""
+        if http_range is None:
+            return
+        try:
+            FileResponse._parse_range_header(http_range, size)
+        except MalformedRangeHeader as exc:
+            raise Problem(
+                400,
+                f"the Range header {http_range[:80]!r} is malformed ({exc.content}); send "
+                "bytes=START-END.",
+            ) from None
+        except RangeNotSatisfiable:
+            raise Problem(
+                416,
+                f"the Range header asks for bytes past the end of the {size}-byte file.",
+                headers={"Content-Range": f"bytes */{size}"},
+            ) from None
 
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
     return app

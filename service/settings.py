@@ -45,6 +45,10 @@ class Settings:
     min_free_bytes: int = field(
         default_factory=lambda: int(os.environ.get("RECON_MIN_FREE_BYTES", str(256 << 20)))
     )
+    # how often the API queues stored jobs that Redis lost (after an outage or a crash)
+    reconcile_every_s: float = field(
+        default_factory=lambda: float(os.environ.get("RECON_RECONCILE_EVERY_S", "60"))
+    )
     rate_limit_per_minute: int = field(
         default_factory=lambda: int(os.environ.get("RECON_RATE_LIMIT_PER_MINUTE", "0"))
     )

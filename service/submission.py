@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 from starlette.datastructures import UploadFile
 
-from api_schemas import InputProblem, JobSpec
-from api_schemas.inputs import check_inputs, check_role_names
+from api_schemas import InputProblem, JobSpec, load_json
+from api_schemas.inputs import check_inputs, check_result_size, check_role_names
 from recon_io import read_array
 
 # The bodies these routes read themselves, described for clients and for the schema fuzzing.
@@ -64,16 +64,19 @@ def parse_tags(raw: str | None) -> list[str]:
     """A JSON list of strings, or comma-separated; each tag letters, digits and _.:- only."""
     if raw is None or raw.strip() == "":
         return []
-    try:
-        tags = json.loads(raw) if raw.lstrip().startswith("[") else raw.split(",")
-    except json.JSONDecodeError:
-        raise InputProblem('tags is not a JSON list; send ["a", "b"] or a,b.') from None
+    tags = load_json(raw, "tags") if raw.lstrip().startswith("[") else raw.split(",")
+    return check_tags(tags)
+
+
+def check_tags(tags: object) -> list[str]:
     if not isinstance(tags, list) or not all(isinstance(t, str) for t in tags):
-        raise InputProblem("tags must be a list of strings.")
+        raise InputProblem('tags must be a list of strings, e.g. ["run-3", "lab:a"].')
     tags = [t.strip() for t in tags]
     bad = next((t for t in tags if not TAG.match(t)), None)
     if bad is not None:
-        raise InputProblem(f"tag {bad!r} is not allowed; a tag is 1-64 letters, digits or _ . : -.")
+        raise InputProblem(
+            f"tag {bad[:80]!r} is not allowed; a tag is 1-64 letters, digits or _ . : -."
+        )
     if len(tags) > MAX_TAGS:
         raise InputProblem(f"{len(tags)} tags; at most {MAX_TAGS} per job.")
     return sorted(set(tags))
@@ -84,7 +87,7 @@ def validate_uploads(spec: JobSpec, uploads: dict[str, Path], max_elements: int)
     arrays: dict[str, np.ndarray] = {
         role: read_array(path, role, max_elements=max_elements) for role, path in uploads.items()
     }
-    check_inputs(spec, arrays)
+    check_result_size(check_inputs(spec, arrays), max_elements)
     return arrays
 
 

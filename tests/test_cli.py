@@ -107,3 +107,21 @@ def test_run_refuses_nan_naming_role_and_index(tmp_path: Path) -> None:
     done = _recon("run", str(tmp_path / "spec.json"), *args, "--out", str(tmp_path / "out"))
     assert done.returncode == 2
     assert done.stderr.startswith("recon run: measurements contains nan at index [0, 4, 9]")
+
+
+def test_recon_run_refuses_an_hdf5_input_that_points_outside_itself(tmp_path: Path) -> None:
+    from tests.io import hostile_files as hostile
+
+    secret = tmp_path / "secret.txt"
+    secret.write_bytes(b"password=hunter2\n" * 8)
+    meas = hostile.external_storage(tmp_path / "meas.mat", secret, 136)
+    np.save(tmp_path / "mask.npy", np.ones((1, 136, 1)))
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"model": {"system": "coded_exposure"}}))
+    done = _recon(
+        "run", str(spec), "--input", f"measurements={meas}", "--input",
+        f"mask={tmp_path / 'mask.npy'}", "--out", str(tmp_path / "out"),
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert "external storage is refused" in done.stderr
+    assert not (tmp_path / "out" / "result.npy").exists()

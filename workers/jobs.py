@@ -4,6 +4,7 @@ worker's own process and never inherited across a fork."""
 from __future__ import annotations
 
 import os
+import re
 import threading
 import time
 from datetime import UTC, datetime
@@ -17,6 +18,7 @@ from recon_io.store import JobStore, open_store
 from workers.pipeline import run_files
 
 HEARTBEAT_S, ALIVE_TTL_S, CANCEL_CHECK_S = 2.0, 10, 0.2
+SERVER_PATH = re.compile(r"/[^\s'\"]+")
 
 
 class JobCanceled(Exception):
@@ -92,10 +94,19 @@ def run_job(job_id: str) -> dict:
         return _run(job_id, job, meta, store)
 
 
+def _reason(exc: OSError) -> str:
+    """What went wrong, without the server's paths that an OSError's message names."""
+    return exc.strerror or SERVER_PATH.sub("<file>", str(exc)) or type(exc).__name__
+
+
 def _fail(
     store: JobStore, job_id: str, meta: _MetaWriter, state: JobState, title: str, detail: str
 ):
     meta.update(error_state=state.value, error_title=title, error_detail=detail)
+    try:  # a failed job has no outputs: none half-written, none from before the failure
+        store.discard_outputs(job_id)
+    except OSError:
+        pass  # the store itself is failing; the final state below says so
     store.save_final(job_id, state.value)
 
 
@@ -135,7 +146,7 @@ def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
             meta,
             JobState.SYSTEM_ERROR,
             "Storage failed",
-            f"the worker could not read or write the job's files: {exc}.",
+            f"the worker could not read or write the job's files ({_reason(exc)}).",
         )
         raise
     except Exception as exc:

@@ -249,8 +249,8 @@ CASES = {
     "wrong dtype": (
         {"spec": SPEC},
         [GOOD_MEAS, _part("mask", _npy(CAPTURE["mask"].astype(np.complex64)))],
-        "mask has dtype complex64, which is not a real number type; send integers or floats "
-        "(8/16-bit, float16/32/64).",
+        "mask: the .npy file declares dtype complex64, which is not a real number type; send "
+        "integers or floats (8/16-bit, float16/32/64).",
         "mask",
     ),
 }

@@ -226,8 +226,14 @@ def test_a_full_disk_at_the_worker_ends_system_error_and_keeps_the_inputs(
     status = client.get(f"/v1/jobs/{job_id}").json()
     assert status["state"] == "SYSTEM_ERROR"
     assert status["error"]["title"] == "Storage failed"
+    detail = status["error"]["detail"]
+    assert detail.startswith("the worker could not read or write the job's files (")
+    assert str(tmp_path) not in detail  # no server path in what a client is told
     outputs = tmp_path / "store" / "jobs" / job_id / "outputs"
-    assert not outputs.exists() or not [p for p in outputs.iterdir() if p.name == "result.npy"]
+    # a failed job has no outputs at all: none listed, none on disk to download
+    assert status["outputs"] == []
+    assert not outputs.exists() or list(outputs.iterdir()) == []
+    assert client.get(f"/v1/jobs/{job_id}/outputs/result.npy").status_code == 404
     # nothing lost: the inputs are still there and the job can be run again
     assert sorted(p.name for p in (outputs.parent / "inputs").iterdir()) == [
         "measurements.npy",
