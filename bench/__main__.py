@@ -15,6 +15,7 @@ BENCHMARKS = {
     "single_pixel_video": "bench.single_pixel_video",
     "structured_light": "bench.structured_light",
     "service_load": "bench.service_load",
+    "zoo": "bench.zoo",
 }
 
 

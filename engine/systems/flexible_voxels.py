@@ -3,11 +3,16 @@
 Each b x b block fires its K = b*b pixels in K sub-intervals of the frame. For every temporal
 factor r dividing K the capture is rebinned into r frames per frame, each from the K/r pixels
 per block that fired in that bin, filled in by normalised convolution (and keeping each
-measured pixel exactly). Then the motion-aware merge: optical flow on the fastest
-interpretation (r = K) gives each pixel's speed, and each pixel takes the finest spatial
-resolution (smallest r) whose motion over one bin stays under about one pixel, scaled by that
-interpretation's sample spacing sqrt(r) (its interpolation already blurs that much; with the
-bare one-pixel rule the merge lost to the r = 4 interpretation on the simulated scene).
+measured pixel exactly). Then the motion-aware merge picks, per pixel, the interpretation that
+predicts its neighbourhood best: each measured pixel is left out and predicted from the other
+pixels of its bin (the same normalised convolution); that error holds both costs of an
+interpretation (the spatial interpolation of a sparse bin, and the motion inside a long bin),
+so it needs no flow and works within one frame. The left-out error overstates the error of an
+interpretation by the share 1/r of sub-frames where the pixel is measured, not interpolated;
+the score is the error times (1 - BIAS/r), averaged over a 2b x 2b window. With two or more
+frames, pixels whose same-bin samples did not change from frame to frame are static and read at
+full resolution. (Before, motion came only from flow between frames: at F = 1 every pixel was
+taken as static, up to 19 dB below the fastest interpretation on a translating scene.)
 """
 
 from __future__ import annotations
@@ -21,12 +26,14 @@ import numpy as np
 from jax.scipy.signal import convolve2d
 
 from api_schemas import JobSpec
-from engine.flow import flow
 from engine.operators.flexible_voxels import FlexibleVoxelSampling, multiresolution_order
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome
 
-MAX_MOTION_PER_BIN_PX = 1.0  # at full resolution; an interpretation's sample spacing scales it
+# Fitted on a zoo sample at F = 1 (scenes.zoo, seed 100: 9 members, natural / shapes / smooth,
+# translating, object, static; 0-2 % noise) from {0, 0.5, 0.75} and windows {b, 2b, 3b};
+# checked at F = 2 on the sample of seed 7 and in tests/engine/test_zoo.py.
+LEFT_OUT_BIAS = 0.5
 CHANGE_THRESHOLD = 0.02  # of the capture's range: a same-pixel change below this is no motion
 
 
@@ -60,27 +67,41 @@ def interpretation(op: FlexibleVoxelSampling, y: jnp.ndarray, r: int) -> jnp.nda
     return jnp.repeat(stacked, length, axis=1).reshape(op.in_shape)
 
 
-def _speed(fastest: jnp.ndarray, k: int) -> np.ndarray:
-    """Per frame and pixel, the fastest motion in px per sub-interval (F, H, W).
+def left_out_error(op: FlexibleVoxelSampling, y: jnp.ndarray, r: int) -> jnp.ndarray:
+    """(F, H, W): each pixel's squared error when it is predicted, as interpretation r fills
+    a pixel it did not measure, from the other pixels that fired in its bin."""
+    length = op.k // r
+    bins = op.subinterval // length
+    kernel = _tent(max(1, math.ceil(math.sqrt(r))), y.dtype)
+    centre = kernel[kernel.shape[0] // 2, kernel.shape[1] // 2]
+    error = jnp.zeros_like(y)
+    for q in range(r):
+        fired = (bins == q).astype(y.dtype)
 
-    Flow is taken between the same bin of consecutive frames of the r = K interpretation: those
-    two sub-frames come from the same pixels, so a static scene shows no motion at all, where
-    neighbouring bins (different pixels, interpolated differently) would show false motion.
-    A single frame has no motion estimate and is taken as static."""
-    frames, _, height, width = fastest.shape
+        def predict(frame, fired=fired):
+            num = convolve2d(frame * fired, kernel, mode="same") - frame * fired * centre
+            den = convolve2d(fired, kernel, mode="same") - fired * centre
+            return num / jnp.maximum(den, jnp.finfo(y.dtype).tiny)
+
+        error = error + fired * (jax.vmap(predict)(y) - y) ** 2
+    return error
+
+
+def _unchanged(fastest: jnp.ndarray, block: int) -> np.ndarray:
+    """(F, H, W) True where the same pixels saw the same value in consecutive frames (within
+    CHANGE_THRESHOLD of the range), a block around included: nothing moved there. A single
+    frame has no such evidence: all False."""
+    frames = fastest.shape[0]
     if frames < 2:
-        return np.zeros((frames, height, width), np.float32)
-    first = fastest[:-1].reshape(-1, height, width)
-    second = fastest[1:].reshape(-1, height, width)
-    u, v = jax.vmap(flow)(first, second)
-    # Horn-Schunck's smoothness spreads motion into the static surround; where the same pixels
-    # did not change between the two frames, nothing moved there, whatever the flow says.
+        return np.zeros((frames, *fastest.shape[2:]), bool)
+    from scipy.ndimage import maximum_filter
+
     span = jnp.maximum(jnp.max(fastest) - jnp.min(fastest), jnp.finfo(fastest.dtype).tiny)
-    changed = jnp.abs(second - first) > CHANGE_THRESHOLD * span
-    magnitude = jnp.where(changed, jnp.sqrt(u * u + v * v), 0.0)
-    per_pair = np.asarray(magnitude).reshape(frames - 1, k, height, width) / k
-    per_pair = per_pair.max(axis=1)  # over the bins of the frame pair
-    return np.concatenate([per_pair, per_pair[-1:]], axis=0)  # last frame: its last pair
+    changed = np.asarray(jnp.any(jnp.abs(fastest[1:] - fastest[:-1]) > CHANGE_THRESHOLD * span, 1))
+    changed = np.concatenate([changed, changed[-1:]], axis=0) | np.concatenate(
+        [changed[:1], changed], axis=0
+    )
+    return ~maximum_filter(changed, size=(1, block, block))
 
 
 def solve(
@@ -110,16 +131,18 @@ def solve(
     if progress is not None:
         progress(0.5)
 
-    speed = _speed(videos[k].reshape(frames, k, height, width), k)
-    from scipy.ndimage import maximum_filter
+    from scipy.ndimage import uniform_filter
 
-    speed = maximum_filter(speed, size=(1, b, b))  # a moving edge moves its neighbourhood too
-    # finest resolution whose motion over one bin (K/r sub-intervals) stays under a pixel
-    choice = np.full(speed.shape, k, dtype=np.int64)
-    for r in reversed(factors):
-        # motion blur below the interpretation's own sample spacing (sqrt(r) px) costs nothing
-        allowed = MAX_MOTION_PER_BIN_PX * math.sqrt(r)
-        choice = np.where(speed * (k / r) <= allowed, r, choice)
+    window = 2 * b
+    scores = np.stack(
+        [
+            uniform_filter(np.asarray(left_out_error(op, y, r)), size=(1, window, window))
+            * (1 - LEFT_OUT_BIAS / r)
+            for r in factors
+        ]
+    )
+    choice = np.asarray(factors)[np.argmin(scores, axis=0)]
+    choice = np.where(_unchanged(videos[k].reshape(frames, k, height, width), b), 1, choice)
     stack = np.stack([np.asarray(videos[r]).reshape(frames, k, height, width) for r in factors])
     index = np.searchsorted(factors, choice)  # (F, H, W) into factors
     merged = np.take_along_axis(stack, index[None, :, None], axis=0)[0].reshape(op.in_shape)
@@ -144,13 +167,16 @@ def solve(
         if model_spec.firing_order is not None
         else "default multi-resolution (ordered-dither) order",
         "interpretations": factors,
-        "max_motion_per_bin_px": MAX_MOTION_PER_BIN_PX,
         "share_of_pixels_per_interpretation": shares,
-        "merge_reason": "per pixel, the smallest temporal factor r whose motion over one bin "
-        "(flow between the same bin of consecutive frames of the r = K interpretation, max "
-        f"over the bins, kept only where those pixels changed by over {CHANGE_THRESHOLD:g} of "
-        f"the range, dilated by one block) is at most {MAX_MOTION_PER_BIN_PX:g} px times its "
-        "sample spacing sqrt(r)",
+        "merge_reason": "per pixel, the interpretation r that best predicts left-out pixels "
+        f"of its own bins over a {window}x{window} window (error times (1 - "
+        f"{LEFT_OUT_BIAS:g}/r): a measured pixel is exact in 1/r of its sub-frames)"
+        + (
+            f"; pixels whose same-bin samples changed by under {CHANGE_THRESHOLD:g} of the "
+            "range between frames are static (r = 1)"
+            if frames > 1
+            else ""
+        ),
     }
     extras = {"interpretation_map": choice.astype(np.int32)}
     for r in factors:

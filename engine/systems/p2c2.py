@@ -2,20 +2,19 @@
 
 A A^T is diagonal here too (each low-resolution pixel sums its own s x s block), so GAP's exact
 projection applies. Recovery:
-1. GAP with per-frame TV. The seed starts from wavelet/DCT sparsity; measured on the simulated
-   scene, L1 in a 3-D DCT or Haar basis (FISTA, continuation) gave 20.0 dB, no better than
-   upsampling the coarse frames (20.1), while GAP-TV gives 22.3, so TV starts the loop.
+1. GAP with 3-D TV (the sub-frames coupled), started from the naive reading: each coarse
+   pixel's level (measurement / binned code sum) bilinearly upsampled and held. GAP-TV per
+   frame from A^T y, as before, landed below that naive reading on most of the scene zoo
+   (-5.8 to +2 dB, median -3.6) and 6 dB below it on a textured disc.
 2. Optical flow on that video, forward and backward, keeping only pixels where the two cancel
    (occlusions fail the check).
 3. GAP again from there, its denoiser now TV followed by a brightness-constancy re-solve:
    argmin_z ||z - x||^2 + CONSTANCY_STRENGTH ||B z||^2 by CG, B the residual of each frame
    against the next one carried back along the trusted flow. Steps 2-3 repeat
    `flow_iterations` times.
-Measured at T = 8, s = 2 on 64x64 scenes: a textured disc over a textured background gains
-+1.5 to +1.9 dB after 2 rounds (3 seeds), +1.7 to +2.3 after 3; the flat disc over a smooth
-background only +0.4 to +0.6, since flow finds little to lock onto there (0.9 px mean error on
-GAP-TV's frames against 0.2 px on the true ones; with the true flow the same re-solve gains
-+3.3 dB).
+Measured at T = 8, s = 2 on 64x64 scenes (scenes.zoo, 9 members of the sample of seed 100):
+-0.4 to +3.9 dB over the upsampled naive reading, median +0.7; the flow rounds add 0.1-0.5 dB
+to step 1. The issue's goal (+2 dB over upsampling) is reached only on translating scenes.
 """
 
 from __future__ import annotations
@@ -34,10 +33,24 @@ from engine.solvers.gap import gap_denoise
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT, TV_INNER, GAP_ITERATIONS = 0.3, 5, 40
+# The first pass: GAP with 3-D TV (couples the sub-frames) from the upsampled coarse level.
+# Per-frame TV from GAP's usual start A^T y landed 0.8-5.8 dB *below* upsampling on the zoo
+# (scenes.zoo sample seed 0, 9 members); 3-D TV from the upsampled start at weight 0.1
+# (from {0.1, 0.3, 0.6, 1.0} on that sample; checked on the sample of seed 1) is the start.
+TV3D_WEIGHT = 0.1
 # Flow smoothness 0.2 (not flow's 0.05: coded artefacts otherwise read as motion; mean flow
 # error 0.94 against 1.46 px) and constancy strength 4 (16 gained nothing more): both from
 # the simulated scene.
 FLOW_ALPHA, CONSTANCY_STRENGTH = 0.2, 4.0
+
+
+def upsampled_level(level: np.ndarray, factor: int, frames: int) -> np.ndarray:
+    """(K, T, H, W): each snapshot's coarse level (measurement / binned code sum), bilinearly
+    upsampled and held for its T sub-frames: the naive reading, and GAP's starting point."""
+    from scipy.ndimage import zoom
+
+    up = np.stack([zoom(frame, factor, order=1, mode="nearest", grid_mode=True) for frame in level])
+    return np.repeat(up[:, None], frames, axis=1)
 
 
 def solve(
@@ -65,8 +78,12 @@ def solve(
     iterations = recon.max_iter or GAP_ITERATIONS
     kind = ("p2c2", s)
 
-    total = Trace(solver="p2c2_gap_tv_then_flow")
-    x, trace = gap_denoise(op.mask, y, "tv_per_frame", weight, TV_INNER, iterations, kind=kind)
+    total = Trace(solver="p2c2_gap_tv3d_then_flow")
+    start = jnp.asarray(upsampled_level(level, s, t) / np.asarray(scale, dtype), dtype)
+    first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
+    x, trace = gap_denoise(
+        op.mask, y, "tv_3d", first_weight, TV_INNER, iterations, kind=kind, x0=start
+    )
     total.absorb(trace)
     rounds = []
     for round_index in range(model_spec.flow_iterations):
@@ -90,7 +107,8 @@ def solve(
         total.absorb(trace)
         rounds.append({"trusted_flow_fraction": float(jnp.mean(ok))})
     total.stop_reason = (
-        f"GAP-TV, then {model_spec.flow_iterations} brightness-constancy GAP runs "
+        f"GAP-TV (3-D) from the upsampled level, then {model_spec.flow_iterations} "
+        "brightness-constancy GAP runs "
         f"of {iterations} iterations"
     )
     if progress is not None:
@@ -102,11 +120,12 @@ def solve(
         "spatial_factor": s,
         "snapshots": k,
         "frames_per_snapshot": t,
-        "prior": "tv_per_frame, then tv_per_frame + brightness constancy along the flow",
+        "prior": "tv_3d from the upsampled coarse level, then tv_per_frame + brightness "
+        "constancy along the flow",
         "constancy_strength": CONSTANCY_STRENGTH,
         "flow_alpha": FLOW_ALPHA,
-        "prior_reason": "GAP-TV starts the loop: DCT/Haar sparsity measured no better than "
-        "upsampling on the simulated scene",
+        "prior_reason": "3-D TV from the upsampled level starts the loop: per-frame TV from "
+        "A^T y, and DCT/Haar sparsity, measured below upsampling on the scene zoo",
         "weight": float(weight),
         "flow": f"pyramidal Horn-Schunck, forward/backward consistency < {CONSISTENCY_PX} px",
         "flow_rounds": rounds,

@@ -1,0 +1,126 @@
+"""Every system over a sample of the scene zoo: the gain in PSNR over its naive baseline
+(scenes.zoo_captures) on each member, min / median / max, and the time.
+
+`python -m bench zoo` (18 members a system; --quick: 6) writes bench/results/zoo.md, .csv,
+.png; `python -m bench.zoo --members N --systems a,b` runs a chosen part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from scenes import zoo
+from scenes.zoo_captures import MAKERS, case, psnr
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def run_case(system: str, member: zoo.Member, **recon) -> dict:
+    import engine
+    from api_schemas import parse_spec
+
+    c = case(system, member)
+    spec = parse_spec({"model": c.model, "recon": {**c.recon, **recon}})
+    t0 = time.perf_counter()
+    result = engine.reconstruct(spec, c.arrays)
+    seconds = time.perf_counter() - t0
+    ours, base = psnr(result.array, c.truth), psnr(c.baseline, c.truth)
+    return {
+        "system": system,
+        "member": member.label(),
+        "baseline": c.baseline_name,
+        "baseline_psnr": base,
+        "ours_psnr": ours,
+        "gain_db": ours - base,
+        "seconds": seconds,
+    }
+
+
+def main(quick: bool = False) -> None:
+    run(members=6 if quick else 18, seed=100, systems=list(MAKERS))
+
+
+def cli(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m bench.zoo")
+    parser.add_argument("--members", type=int, default=18)
+    parser.add_argument("--seed", type=int, default=100)
+    parser.add_argument("--systems", default=",".join(MAKERS))
+    args = parser.parse_args(argv)
+    run(args.members, args.seed, args.systems.split(","))
+
+
+def run(members: int, seed: int, systems: list[str]) -> None:
+    rows = []
+    for system in systems:
+        for member in zoo.sample(members, seed=seed):
+            row = run_case(system, member)
+            rows.append(row)
+            print(
+                f"{system:18s} {row['member']:42s} base {row['baseline_psnr']:6.2f} "
+                f"ours {row['ours_psnr']:6.2f} gain {row['gain_db']:+6.2f} "
+                f"{row['seconds']:6.2f}s",
+                flush=True,
+            )
+    write(rows, members, seed)
+
+
+def write(rows: list[dict], members: int, seed: int) -> None:
+    import csv
+
+    RESULTS.mkdir(exist_ok=True)
+    with (RESULTS / "zoo.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    systems = list(dict.fromkeys(r["system"] for r in rows))
+    lines = [
+        f"# Every system over the scene zoo ({members} members each, sample seed {seed}; "
+        "`python -m bench zoo`)",
+        "",
+        "Gain = PSNR(ours) - PSNR(naive baseline) on each member; time per capture on this "
+        "machine (first member includes compilation).",
+        "",
+        "| system | naive baseline | baseline PSNR median | ours median | gain min | gain "
+        "median | gain max | time median (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for system in systems:
+        sel = [r for r in rows if r["system"] == system]
+        gains = np.array([r["gain_db"] for r in sel])
+        lines.append(
+            f"| {system} | {sel[0]['baseline']} | "
+            f"{np.median([r['baseline_psnr'] for r in sel]):.2f} | "
+            f"{np.median([r['ours_psnr'] for r in sel]):.2f} | {gains.min():+.2f} | "
+            f"{np.median(gains):+.2f} | {gains.max():+.2f} | "
+            f"{np.median([r['seconds'] for r in sel]):.2f} |"
+        )
+    (RESULTS / "zoo.md").write_text("\n".join(lines) + "\n")
+    _plot(rows, systems)
+
+
+def _plot(rows: list[dict], systems: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    data = [[r["gain_db"] for r in rows if r["system"] == s] for s in systems]
+    ax.boxplot(data, whis=(0, 100))
+    for i, gains in enumerate(data, start=1):
+        ax.scatter(np.full(len(gains), i) + np.linspace(-0.15, 0.15, len(gains)), gains, s=8)
+    ax.set_xticks(range(1, len(systems) + 1), systems, rotation=20)
+    ax.axhline(0.0, color="grey", lw=0.8)
+    ax.set_ylabel("gain over the naive baseline (dB)")
+    ax.set_title("Every system over the scene zoo: min / median / max and each member")
+    fig.tight_layout()
+    fig.savefig(RESULTS / "zoo.png", dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    cli()

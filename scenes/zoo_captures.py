@@ -1,0 +1,248 @@
+"""Captures of zoo members for every system, each with its ground truth and its naive
+baseline: what a lab would get from the capture without us.
+
+Baselines (computed here in numpy, independent of the engine's solvers):
+- coded_exposure: each pixel's snapshot divided by its code sum, held for every sub-frame;
+- p2c2: that, bilinearly upsampled from the coarse sensor;
+- flexible_voxels: the better of the static (full-resolution) and the fastest interpretation;
+- coded_strobing: a conventional camera, each frame's sum divided by its open slots, held;
+- multi_exposure: the best single-frame Tikhonov deconvolution, with its best weight (oracle);
+- cs_lds: frame-by-frame minimum-norm least squares;
+- single_pixel: minimum-norm least squares;
+- structured_light: minimum-norm least squares along every ray.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenes import zoo
+from scenes.zoo import Member
+
+PEAK = 255.0
+
+
+@dataclass
+class Case:
+    system: str
+    member: Member
+    model: dict
+    arrays: dict[str, np.ndarray]
+    truth: np.ndarray
+    baseline_name: str
+    baseline: np.ndarray
+    recon: dict = field(default_factory=dict)
+
+
+PSNR_CAP_DB = 60.0  # above this a result is exact for every purpose; gains stop counting
+
+
+def psnr(x: np.ndarray, truth: np.ndarray) -> float:
+    peak = float(np.max(np.abs(truth)))
+    mse = float(np.mean((np.asarray(x, np.float64) - truth) ** 2))
+    return min(PSNR_CAP_DB, 10 * np.log10(peak**2 / max(mse, 1e-30)))
+
+
+def _rng(member: Member, salt: int) -> np.random.Generator:
+    return np.random.default_rng([member.seed, salt])  # the codes: their own seed stream
+
+
+def coded_exposure(member: Member, frames: int = 8, size: int = 48) -> Case:
+    rng = _rng(member, 1)
+    truth = zoo.video(member, frames, size, size) * PEAK
+    mask = (rng.random((frames, size, size)) < 0.5).astype(np.float64)
+    meas = zoo.add_noise((truth * mask).sum(0), member.noise, rng)
+    code = mask.sum(0)
+    held = np.where(code > 0, meas / np.maximum(code, 1), meas.mean() / frames)
+    return Case(
+        "coded_exposure",
+        member,
+        {"system": "coded_exposure"},
+        {"measurements": meas[None].astype(np.float32), "mask": mask.astype(np.float32)},
+        truth,
+        "snapshot / code sum, held",
+        np.repeat(held[None], frames, 0),
+    )
+
+
+def p2c2(member: Member, frames: int = 8, size: int = 64, factor: int = 2) -> Case:
+    from scipy.ndimage import zoom
+
+    rng = _rng(member, 2)
+    truth = zoo.video(member, frames, size, size) * PEAK
+    mask = (rng.random((frames, size, size)) < 0.5).astype(np.float64)
+    coarse = size // factor
+    meas = (truth * mask).sum(0).reshape(coarse, factor, coarse, factor).sum((1, 3))
+    meas = zoo.add_noise(meas, member.noise, rng)
+    code = mask.sum(0).reshape(coarse, factor, coarse, factor).sum((1, 3))
+    level = meas / np.maximum(code, 1)
+    up = zoom(level, factor, order=1, mode="nearest", grid_mode=True)
+    return Case(
+        "p2c2",
+        member,
+        {"system": "p2c2", "spatial_factor": factor},
+        {"measurements": meas[None].astype(np.float32), "mask": mask.astype(np.float32)},
+        truth,
+        "coarse level bilinearly upsampled, held",
+        np.repeat(up[None], frames, 0),
+    )
+
+
+def flexible_voxels(member: Member, frames: int = 1, block: int = 4, size: int = 64) -> Case:
+    from engine.operators.flexible_voxels import multiresolution_order
+
+    rng = _rng(member, 3)
+    k = block * block
+    truth = zoo.video(member, frames * k, size, size) * PEAK
+    order = multiresolution_order(block)
+    tiled = np.tile(order, (size // block, size // block))
+    sub = truth.reshape(frames, k, size, size)
+    meas = np.take_along_axis(sub, tiled[None, None], axis=1)[:, 0]
+    meas = zoo.add_noise(meas, member.noise, rng)
+    static = np.repeat(meas, k, axis=0)  # every pixel's one sample held for its frame
+    fastest = _fastest_interpretation(meas, tiled, block)
+    better = max((static, fastest), key=lambda v: psnr(v, truth))
+    return Case(
+        "flexible_voxels",
+        member,
+        {"system": "flexible_voxels", "block": block},
+        {"measurements": meas.astype(np.float32)},
+        truth,
+        "better of the static and the fastest interpretation",
+        better,
+    )
+
+
+def _fastest_interpretation(meas: np.ndarray, tiled: np.ndarray, block: int) -> np.ndarray:
+    """Each sub-interval's samples (one per block) bilinearly spread over the frame."""
+    from scipy.interpolate import griddata
+
+    f, h, w = meas.shape
+    k = block * block
+    out = np.empty((f * k, h, w))
+    yy, xx = np.mgrid[0:h, 0:w]
+    for frame in range(f):
+        for bin_ in range(k):
+            pts = np.argwhere(tiled == bin_)
+            vals = meas[frame][tiled == bin_]
+            lin = griddata(pts, vals, (yy, xx), method="linear")
+            near = griddata(pts, vals, (yy, xx), method="nearest")
+            out[frame * k + bin_] = np.where(np.isnan(lin), near, lin)
+    return out
+
+
+def single_pixel(member: Member, size: int = 32, ratio: float = 0.16) -> Case:
+    import jax.numpy as jnp
+
+    from api_schemas.single_pixel import PatternsGenerator
+    from engine import runtime
+    from scenes.single_pixel import _generated_operator
+
+    runtime.configure()
+    rng = _rng(member, 4)
+    truth = zoo.image(member.family, size, size, np.random.default_rng(member.seed)) * PEAK
+    m = round(ratio * size * size)
+    gen = PatternsGenerator(type="hadamard_scrambled", seed=int(rng.integers(1 << 30)))
+    op = _generated_operator(gen, (size, size), 1, m)
+    y = np.asarray(op.forward(jnp.asarray(truth))) / op.scale
+    y = zoo.add_noise(y, member.noise, rng)
+    # rows of a scrambled Hadamard matrix are orthogonal with norm^2 N: min-norm LS = A^T y / N
+    least_squares = np.asarray(op.adjoint(jnp.asarray(y))) / op.scale / (size * size)
+    least_squares = least_squares.reshape(size, size)
+    return Case(
+        "single_pixel",
+        member,
+        {"system": "single_pixel", "image_shape": [size, size],
+         "patterns_generator": gen.model_dump()},
+        {"measurements": y.astype(np.float32)},
+        truth,
+        "minimum-norm least squares",
+        least_squares,
+    )  # fmt: skip
+
+
+def multi_exposure(
+    member: Member, lengths=(5.0, 9.0, 14.0), size: int = 64, noise_floor: float = 0.005
+) -> Case:
+    rng = _rng(member, 5)
+    truth = zoo.image(member.family, size, size, np.random.default_rng(member.seed)) * PEAK
+    theta = np.deg2rad(member.direction_deg)
+    fy = np.fft.fftfreq(size)[:, None]
+    fx = np.fft.fftfreq(size)[None, :]
+    along = fx * np.cos(theta) - fy * np.sin(theta)
+    otf = np.sinc(np.asarray(lengths)[:, None, None] * along[None])
+    frames = np.real(np.fft.ifft2(np.fft.fft2(truth)[None] * otf))
+    lengths_arr = np.asarray(lengths)
+    sigma = (max(member.noise, noise_floor) * PEAK) * lengths_arr.max() / lengths_arr
+    frames = frames + rng.normal(0.0, 1.0, frames.shape) * sigma[:, None, None]
+    best, best_score = None, -np.inf
+    for k in range(len(lengths)):
+        spectrum = np.fft.fft2(frames[k])
+        for weight in np.geomspace(1e-4, 1.0, 13):
+            estimate = np.real(np.fft.ifft2(spectrum * otf[k] / (otf[k] ** 2 + weight)))
+            score = psnr(estimate, truth)
+            if score > best_score:
+                best, best_score = estimate, score
+    return Case(
+        "multi_exposure",
+        member,
+        {"system": "multi_exposure", "blur_lengths_px": list(lengths),
+         "direction_deg": member.direction_deg},
+        {"measurements": frames.astype(np.float32)},
+        truth,
+        "best single-frame Tikhonov deconvolution, best weight",
+        best,
+    )  # fmt: skip
+
+
+def structured_light(member: Member, depth: int = 32, size: int = 12, patterns: int = 8) -> Case:
+    from scenes.structured_light import smoke_volume, stripe_patterns
+
+    rng = _rng(member, 6)
+    scene_rng = np.random.default_rng(member.seed)
+    if member.family == "natural":  # smoke: compact puffs
+        volume = smoke_volume(depth, size, size, scene_rng)[0]
+    elif member.family == "shapes":  # slabs of constant density
+        volume = np.zeros((depth, size, size))
+        for _ in range(3):
+            z0 = scene_rng.integers(0, depth - depth // 4)
+            y0, x0 = scene_rng.integers(0, size // 2, 2)
+            volume[z0 : z0 + depth // 6, y0 : y0 + size // 2, x0 : x0 + size // 2] = (
+                scene_rng.uniform(0.3, 1.0)
+            )
+    else:  # a smooth, everywhere-positive field
+        zz, yy, xx = np.mgrid[0:depth, 0:size, 0:size] / depth
+        volume = 0.5 + 0.5 * np.cos(
+            2 * np.pi * (zz * scene_rng.uniform(0.5, 2) + 0.3 * yy + 0.2 * xx)
+        )
+        volume *= np.exp(-(((zz - scene_rng.uniform(0.3, 0.7)) / 0.25) ** 2))
+    codes = stripe_patterns(patterns, depth, rng)
+    meas = np.einsum("kd,dhw->khw", codes, volume)
+    meas = zoo.add_noise(meas, member.noise, rng)
+    pinv = np.linalg.pinv(codes)
+    least_squares = np.einsum("dk,khw->dhw", pinv, meas)
+    return Case(
+        "structured_light",
+        member,
+        {"system": "structured_light", "method": "auto"},
+        {"measurements": meas.astype(np.float32), "patterns": codes.astype(np.float32)},
+        volume,
+        "minimum-norm least squares per ray",
+        least_squares,
+    )
+
+
+MAKERS = {
+    "coded_exposure": coded_exposure,
+    "p2c2": p2c2,
+    "flexible_voxels": flexible_voxels,
+    "single_pixel": single_pixel,
+    "multi_exposure": multi_exposure,
+    "structured_light": structured_light,
+}
+
+
+def case(system: str, member: Member, **sizes) -> Case:
+    return MAKERS[system](member, **sizes)

@@ -1,0 +1,47 @@
+"""Every system on a sample of the scene zoo (scenes.zoo: natural, piecewise-constant and
+smooth scenes; panning, a crossing object, still; 0-2 % noise; codes drawn per member): its
+gain in PSNR over its naive baseline (scenes.zoo_captures) on EVERY member, not on the mean.
+
+The sample (seed 11) is not the one any constant was fitted on (seeds 0, 1, 100). The floors
+are the measured minimum less 0.5 dB; where a floor is negative the system still loses to its
+naive reading on some member, which the bench (python -m bench zoo) shows in full and the
+closing note of issue 15 states. The larger sample lives in the bench.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import parse_spec
+from scenes import zoo
+from scenes.zoo_captures import case, psnr
+
+SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object, and still
+# system: (floor on every member, floor on the median), dB over the naive baseline;
+# measured on this sample (min / median): coded_exposure -6.70 / +2.37 (noisy still and
+# object scenes: GAP fits the noise), p2c2 -2.16 / +0.53, flexible_voxels -1.42 / 0.00,
+# single_pixel +1.23 / +3.66, multi_exposure +1.86 / +5.22, structured_light +4.33 / +7.87
+FLOORS = {
+    "coded_exposure": (-7.2, 1.8),
+    "p2c2": (-2.7, 0.1),
+    "flexible_voxels": (-1.9, -0.3),
+    "single_pixel": (0.7, 3.0),
+    "multi_exposure": (1.3, 4.5),
+    "structured_light": (3.8, 7.0),
+}
+
+
+@pytest.mark.parametrize("system", sorted(FLOORS))
+def test_every_member_gains_over_the_naive_baseline(system: str) -> None:
+    gains = {}
+    for member in SAMPLE:
+        c = case(system, member)
+        result = engine.reconstruct(parse_spec({"model": c.model}), c.arrays)
+        assert np.all(np.isfinite(result.array))
+        gains[member.label()] = psnr(result.array, c.truth) - psnr(c.baseline, c.truth)
+    every, median = FLOORS[system]
+    worst = min(gains, key=gains.get)
+    assert gains[worst] >= every, (worst, gains)
+    assert np.median(list(gains.values())) >= median, gains
