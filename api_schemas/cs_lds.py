@@ -42,10 +42,21 @@ class CsLdsModel(Strict):
     frame_shape: tuple[Annotated[int, Field(ge=1)], Annotated[int, Field(ge=1)]]
     state_dim: Annotated[int, Field(ge=1)] | Literal["auto"] = "auto"
     matrices_generator: MatricesGenerator | None = None
+    basis: Literal["auto", "wavelet", "dct"] = Field(
+        default="auto",
+        description="the basis C's columns are row-sparse in: the 2-D DCT, or `wavelet` "
+        "(family `wavelet`, `levels` deep); auto: each candidate is fitted on 80 % of the "
+        "innovation measurements and the one that best predicts the held-out 20 % is used.",
+    )
     wavelet: Literal["haar", "db2", "db3", "db4"] = "db2"
+    levels: Annotated[int, Field(ge=1, le=12)] | None = Field(
+        default=None,
+        description="wavelet levels; null: full depth (as many as the frame's sides halve "
+        "evenly). auto tries the `wavelet` family and Haar, both at full depth.",
+    )
     sparsity: Annotated[int, Field(ge=1)] | None = Field(
         default=None,
-        description="Wavelet rows of C kept by CoSaMP (shared by its d columns); null: a third "
+        description="Basis rows of C kept by CoSaMP (shared by its d columns); null: a third "
         "of the measurements per unknown, M*T / (3 d).",
     )
 
@@ -55,9 +66,15 @@ class CsLdsModel(Strict):
     @model_validator(mode="after")
     def _check_shape(self) -> CsLdsModel:
         h, w = self.frame_shape
-        if (h & -h) < 4 or (w & -w) < 4:
+        if self.levels is not None and self.basis != "wavelet":
+            raise ValueError("levels applies to basis 'wavelet' only; set basis: 'wavelet'")
+        if self.basis != "wavelet":  # auto leaves out the wavelets a frame cannot take
+            return self
+        need = self.levels or 1
+        if min(h & -h, w & -w) < 1 << need:
             raise ValueError(
-                f"frame_shape {h}x{w}: each side must be divisible by 4 (two wavelet levels)"
+                f"frame_shape {h}x{w}: each side must be divisible by {1 << need} ({need} "
+                "wavelet levels); crop the frames, or use basis 'dct'"
             )
         return self
 

@@ -8,28 +8,57 @@ import numpy as np
 from api_schemas.cs_lds import MatricesGenerator, generate_matrices
 
 
-def dynamic_texture(
-    frames: int, height: int, width: int, state_dim: int, support: int, rng, wavelet="db2"
-) -> np.ndarray:
-    """(frames, H, W): C (N x d) = Psi Theta, Theta with `support` shared nonzero rows (coarse
-    scales more likely), x_{t+1} = A x_t, A a damped random rotation (all modes persist)."""
+def _observation_columns(kind, state_dim, height, width, support, rng, wavelet) -> np.ndarray:
+    """(N, d): C's columns. `wavelet`: `support` shared nonzero rows of Theta in a 2-level
+    wavelet basis (coarse scales more likely; a smooth C); `dct`: the same in the 2-D DCT;
+    `blocks`: piecewise constant on one shared layout of random rectangles, each column its
+    own values."""
     import jax.numpy as jnp
 
     from engine import runtime
-    from engine.operators.transforms import Wavelet
+    from engine.operators.transforms import DCT, Wavelet
 
     runtime.configure()  # the basis is built in float64
-
     n = height * width
-    psi = Wavelet((state_dim, height, width), 2, wavelet, dtype=np.float64)
+    if kind == "blocks":
+        yy, xx = np.mgrid[0:height, 0:width]
+        layout = np.zeros((height, width), int)
+        for label in range(1, max(2, support // 10) + 1):
+            y0, x0 = rng.integers(0, height - 4), rng.integers(0, width - 4)
+            hh, ww = rng.integers(4, height // 2), rng.integers(4, width // 2)
+            layout[(yy >= y0) & (yy < y0 + hh) & (xx >= x0) & (xx < x0 + ww)] = label
+        values = rng.standard_normal((layout.max() + 1, state_dim))
+        return values[layout.ravel()]
     yy, xx = np.mgrid[0:height, 0:width]
     coarseness = 1.0 / (1.0 + np.maximum(yy / height, xx / width) * 8)  # pyramid corner first
     prob = coarseness.ravel() / coarseness.sum()
     rows = rng.choice(n, size=support, replace=False, p=prob)
     theta = np.zeros((n, state_dim))
-    theta[rows] = rng.standard_normal((support, state_dim)) * coarseness.ravel()[rows, None]
-    c_images = np.asarray(psi.adjoint(jnp.asarray(theta.T.reshape(state_dim, height, width))))
-    c = c_images.reshape(state_dim, n).T
+    weights = coarseness.ravel()[rows, None] if kind == "wavelet" else 1.0
+    theta[rows] = rng.standard_normal((support, state_dim)) * weights
+    if kind == "wavelet":
+        basis = Wavelet((state_dim, height, width), 2, wavelet, dtype=np.float64)
+    elif kind == "dct":
+        basis = DCT((state_dim, height, width), 2, dtype=np.float64)
+    else:
+        raise ValueError(f"unknown observation kind {kind!r}: wavelet, dct or blocks")
+    c_images = np.asarray(basis.adjoint(jnp.asarray(theta.T.reshape(state_dim, height, width))))
+    return c_images.reshape(state_dim, n).T
+
+
+def dynamic_texture(
+    frames: int,
+    height: int,
+    width: int,
+    state_dim: int,
+    support: int,
+    rng,
+    wavelet="db2",
+    kind: str = "wavelet",
+) -> np.ndarray:
+    """(frames, H, W): y_t = C x_t, C from `kind` (_observation_columns), x_{t+1} = A x_t,
+    A a damped random rotation (all modes persist)."""
+    c = _observation_columns(kind, state_dim, height, width, support, rng, wavelet)
     q, _ = np.linalg.qr(rng.standard_normal((state_dim, state_dim)))
     a = 0.98 * q
     x = np.empty((state_dim, frames))
@@ -51,11 +80,12 @@ def simulate_cs_lds(
     noise_rms: float = 0.0,
     seed: int = 0,
     peak: float = 255.0,
+    kind: str = "wavelet",
 ) -> dict:
     """measurements (T, M), ground_truth (T, H, W) in units of peak, and the generator (a
     MatricesGenerator) that made the matrices; M = N / compression per frame."""
     rng = np.random.default_rng(seed)
-    video = dynamic_texture(frames, height, width, state_dim, support, rng) * peak
+    video = dynamic_texture(frames, height, width, state_dim, support, rng, kind=kind) * peak
     n = height * width
     m = max(2, round(n / compression))
     gen = MatricesGenerator(seed=seed + 1, common=max(1, round(m * common_fraction)))

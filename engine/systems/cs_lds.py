@@ -4,8 +4,13 @@
    d, so their SVD gives X up to an invertible d x d map: X = S_d V_d^T. `auto` picks d at the
    largest drop of the singular values (log ratio of neighbours).
 2. Observation matrix: z_t = phi_t C x_t is linear in C; its d columns share one support in a
-   wavelet basis (C = Psi Theta, Theta row-sparse), so C comes from model-based CoSaMP: rows of
+   basis (C = Psi Theta, Theta row-sparse), so C comes from model-based CoSaMP: rows of
    Theta chosen by their norm across the d columns, least squares on the merged support (CG).
+   The basis: the 2-D DCT or a wavelet (any depth). `auto` fits each candidate on 80 % of the
+   innovation measurements and keeps the one that best predicts the other 20 % (the states
+   come from the common measurements, so the held-out rows are a fair test of C alone). With
+   only a 2-level db2 wavelet, a C sparse in the DCT came back at 15-17 dB SNR at 20x and one
+   of piecewise-constant blocks at 18-22 dB.
 3. Frames y_t = C x_t.
 """
 
@@ -19,12 +24,13 @@ import numpy as np
 
 from api_schemas import JobSpec
 from api_schemas.cs_lds import generate_matrices
-from engine.operators.transforms import Wavelet
+from engine.operators.transforms import DCT, Wavelet
 from engine.solvers.common import cg_fixed
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
 COSAMP_ITERATIONS, CG_STEPS = 15, 30
+HOLD_OUT_EVERY = 5  # auto basis: every fifth innovation row is held out to score a basis
 
 
 def choose_state_dim(singular_values: np.ndarray, limit: int) -> tuple[int, str]:
@@ -41,25 +47,27 @@ def choose_state_dim(singular_values: np.ndarray, limit: int) -> tuple[int, str]
     )
 
 
-def _operators(phi_c, phi_i, states, psi, shape):
-    """A(Theta) = [phi_t C x_t]_t with C = Psi(Theta), and its adjoint."""
+def _operators(psi, shape):
+    """A(Theta; data) = [phi_t C x_t]_t with C = Psi(Theta), and its adjoint; the matrices
+    and states come as arguments (data), so a compiled step does not embed them."""
     h, w = shape
-    d = states.shape[0]
 
-    def forward(theta):  # (d, H, W) wavelet coefficients of C's columns -> (T, M)
-        c = psi.adjoint(theta).reshape(d, h * w)  # rows: C^T
+    def forward(theta, data):  # (d, H, W) coefficients of C's columns -> (T, M)
+        phi_c, phi_i, states = data
+        c = psi.adjoint(theta).reshape(theta.shape[0], h * w)  # rows: C^T
         frames = states.T @ c  # (T, N): y_t = C x_t
         return jnp.concatenate([frames @ phi_c.T, jnp.einsum("tmn,tn->tm", phi_i, frames)], 1)
 
-    def adjoint(r):  # (T, M) -> (d, H, W)
+    def adjoint(r, data):  # (T, M) -> (d, H, W)
+        phi_c, phi_i, states = data
         mc = phi_c.shape[0]
         back = r[:, :mc] @ phi_c + jnp.einsum("tmn,tm->tn", phi_i, r[:, mc:])  # (T, N)
-        return psi.forward((states @ back).reshape(d, h, w))
+        return psi.forward((states @ back).reshape(states.shape[0], h, w))
 
     return forward, adjoint
 
 
-def cosamp_rows(forward, adjoint, z, shape_theta, k: int, iterations: int, steps: int):
+def cosamp_rows(forward, adjoint, z, data, shape_theta, k: int, iterations: int, steps: int):
     """Model-based CoSaMP: Theta (d, H, W) with k nonzero rows (pixels of the coefficient
     images) shared by all d columns."""
     d, h, w = shape_theta
@@ -68,32 +76,84 @@ def cosamp_rows(forward, adjoint, z, shape_theta, k: int, iterations: int, steps
     def row_norms(theta):
         return jnp.sum(theta.reshape(d, n) ** 2, axis=0)
 
-    def masked(mask):
-        def apply(theta):
-            t = theta * mask
-            return adjoint(forward(t)) * mask
-
-        return apply
-
     @jax.jit
-    def one(theta):
-        proxy = adjoint(z - forward(theta))
+    def one(theta, z, data):
+        def masked(mask):
+            return lambda t: adjoint(forward(t * mask, data), data) * mask
+
+        proxy = adjoint(z - forward(theta, data), data)
         candidates = jax.lax.top_k(row_norms(proxy), 2 * k)[1]
         support = (row_norms(theta) > 0).astype(z.dtype)
         support = support.at[candidates].set(1.0).reshape(1, h, w)
-        rhs = adjoint(z) * support
+        rhs = adjoint(z, data) * support
         solved = cg_fixed(masked(support), rhs, theta * support, steps)
         keep = jax.lax.top_k(row_norms(solved), k)[1]
         mask = jnp.zeros(n, z.dtype).at[keep].set(1.0).reshape(1, h, w)
         pruned = solved * mask
-        return pruned, jnp.linalg.norm(z - forward(pruned))
+        return pruned, jnp.linalg.norm(z - forward(pruned, data))
 
     theta = jnp.zeros(shape_theta, z.dtype)
     history = []
     for _ in range(iterations):
-        theta, res = one(theta)
+        theta, res = one(theta, z, data)
         history.append(float(res))
     return theta, history
+
+
+def basis_candidates(model, shape: tuple[int, int]) -> list[tuple[str, str, int | None]]:
+    """(name, wavelet family, levels) of every basis the model allows on this frame."""
+    h, w = shape
+    depth = min(int(np.log2(h & -h)), int(np.log2(w & -w)))
+    if model.basis == "dct":
+        return [("dct", "", None)]
+    if model.basis == "wavelet":
+        levels = model.levels or depth
+        return [(f"{model.wavelet} wavelet, {levels} levels", model.wavelet, levels)]
+    found = [("dct", "", None)]
+    for family, levels in ((model.wavelet, depth), ("haar", depth)):
+        name = f"{family} wavelet, {levels} levels"
+        if 1 <= levels <= depth and name not in [c[0] for c in found]:
+            found.append((name, family, levels))
+    return found
+
+
+def _basis(candidate, d: int, shape, dtype):
+    name, family, levels = candidate
+    h, w = shape
+    if name == "dct":
+        return DCT((d, h, w), 2, dtype=dtype)
+    return Wavelet((d, h, w), 2, family, levels=levels, dtype=dtype)
+
+
+def _fit(candidate, z, data, d, shape, k):
+    psi = _basis(candidate, d, shape, z.dtype)
+    forward, adjoint = _operators(psi, shape)
+    theta, history = cosamp_rows(
+        forward, adjoint, z, data, (d, *shape), k, COSAMP_ITERATIONS, CG_STEPS
+    )
+    return psi, forward, theta, history
+
+
+def choose_basis(candidates, z, data, d, shape, k, mc: int) -> tuple[int, list[float]]:
+    """Index of the candidate whose C, fitted without every fifth innovation row, predicts
+    those rows best; the relative prediction errors."""
+    phi_c, phi_i, states = data
+    rows = np.arange(phi_i.shape[1])
+    held, kept = (
+        rows[rows % HOLD_OUT_EVERY == HOLD_OUT_EVERY - 1],
+        rows[rows % HOLD_OUT_EVERY != HOLD_OUT_EVERY - 1],
+    )
+    z_fit = jnp.concatenate([z[:, :mc], z[:, mc:][:, kept]], axis=1)
+    z_held = z[:, mc:][:, held]
+    fit_data = (phi_c, phi_i[:, kept], states)
+    held_norm = float(jnp.linalg.norm(z_held)) or 1.0
+    scores = []
+    for candidate in candidates:
+        psi, _, theta, _ = _fit(candidate, z_fit, fit_data, d, shape, k)
+        frames = states.T @ psi.adjoint(theta).reshape(d, -1)  # (T, N)
+        predicted = jnp.einsum("tmn,tn->tm", phi_i[:, held], frames)
+        scores.append(float(jnp.linalg.norm(predicted - z_held)) / held_norm)
+    return int(np.argmin(scores)), scores
 
 
 def solve(
@@ -128,21 +188,29 @@ def solve(
         d, d_reason = choose_state_dim(s, limit)
     else:
         d, d_reason = int(model.state_dim), "given"
-    states = jnp.asarray(s[:d, None] * vt[:d], dtype)  # (d, T), up to an invertible d x d map
+    # X = V_d^T: orthonormal states (C absorbs S_d). With X = S_d V_d^T the least squares in
+    # C had the condition number (s_1 / s_d)^2 (3.6e4 on the DCT texture) and CG's 30 steps
+    # stopped at 15-20 dB SNR; whitened, the same CoSaMP reaches 44-50 dB.
+    states = jnp.asarray(vt[:d], dtype)  # (d, T)
     n = h * w
     # merged support (3k rows) must fit in the frame and in the measurements
     k = model.sparsity or max(1, min(n // 3, (m * frames) // (3 * d)))
     k = min(k, n // 3)
-    psi = Wavelet((d, h, w), 2, model.wavelet, dtype=dtype)  # every level: DC is one row
-    forward, adjoint = _operators(phi_c, phi_i, states, psi, (h, w))
-    theta, history = cosamp_rows(forward, adjoint, z, (d, h, w), k, COSAMP_ITERATIONS, CG_STEPS)
+    data = (phi_c, phi_i, states)
+    candidates = basis_candidates(model, (h, w))
+    scores = None
+    chosen = 0
+    if len(candidates) > 1 and phi_i.shape[1] >= HOLD_OUT_EVERY:
+        chosen, scores = choose_basis(candidates, z, data, d, (h, w), k, mc)
+    psi, forward, theta, history = _fit(candidates[chosen], z, data, d, (h, w), k)
     c = psi.adjoint(theta).reshape(d, n)
     video = np.asarray(states.T @ c).reshape(frames, h, w)
     solve_s = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
 
-    residual = float(jnp.linalg.norm(z - forward(theta)) / jnp.linalg.norm(z))
+    z_norm = float(jnp.linalg.norm(z))
+    residual = float(jnp.linalg.norm(z - forward(theta, data))) / (z_norm or 1.0)
     trace = Trace(
         solver="svd_states_then_model_based_cosamp",
         iterations=COSAMP_ITERATIONS,
@@ -159,7 +227,16 @@ def solve(
         "innovation_measurements": m - mc,
         "compression": n / m,
         "matrices": source,
-        "wavelet": model.wavelet,
+        "basis": candidates[chosen][0],
+        "basis_reason": (
+            "given"
+            if scores is None
+            else "best prediction of the held-out innovation measurements (every "
+            f"{HOLD_OUT_EVERY}th row, fitted without them)"
+        ),
+        "basis_scores": None
+        if scores is None
+        else {c[0]: round(v, 5) for c, v in zip(candidates, scores, strict=True)},
         "support_rows": k,
         "support_rule": "given" if model.sparsity else "M*T / (3 d)",
         "data_scale": scale,
