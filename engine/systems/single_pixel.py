@@ -30,8 +30,18 @@ from engine.systems.common import SystemOutcome, data_scale
 from engine.systems.single_pixel_video import VideoSettings, flow_recovery, previews, upsample
 
 # On the internal [0, 1] scale with A scaled by 1/sqrt(N); from a sweep on the simulated
-# 64x64 scene (scenes.single_pixel) at 10% measurements.
+# 64x64 scene (scenes.single_pixel) at 10% measurements. Used as given weights only when the
+# capture is too small to hold measurements out (below); otherwise the weight is chosen per
+# capture: on the scene zoo at 16 % (32x32 and 64x64, sample seed 3) the best weight per
+# member ran from 2.5e-4 to 2e-3, and the fixed 8e-3 lost 4.1 dB on average to it.
 TV_WEIGHT, WAVELET_WEIGHT, ITERATIONS = 8e-3, 8e-3, 1000
+# The weight by hold-out: each candidate is fitted without every HOLD_OUT_EVERY-th measurement
+# (never the first: with Hadamard patterns it is the image's mean), and the one that predicts
+# those measurements best is used for the full fit. On that zoo sample it lands 0.04 dB below
+# the best of the same grid chosen with the ground truth; with 300 iterations per candidate
+# instead of the full 1000 it chose too strong a weight (1.1 dB below).
+WEIGHT_CANDIDATES = (2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3, 8e-3)
+HOLD_OUT_EVERY, CV_ITERATIONS, MIN_HELD_OUT = 10, 1000, 8
 # CS-MUVI, same scale; from sweeps on scenes.simulate_single_pixel_video at 64x64x16, 256
 # measurements per frame (frame by frame: 27.1 dB). A strong quadratic coupling is best with
 # the true flow (35.9 dB) but turns the preview flow's errors into artefacts (25.6); the L1
@@ -72,6 +82,38 @@ def operator_for(model, arrays: dict, m: int, dtype):
     return DensePatterns(patterns, model.frames, dtype), f"rademacher seed {gen.seed}, dense int8"
 
 
+def weight_key(kwargs: dict) -> str:
+    return "tv_weight" if "tv_weight" in kwargs else "l1_weight"
+
+
+def weight_by_hold_out(op, y, kwargs: dict, start, m: int, dtype) -> tuple[float, dict]:
+    """The candidate weight whose fit without every HOLD_OUT_EVERY-th measurement predicts
+    those measurements best; the relative prediction error of each."""
+    from engine.operators.base import Diagonal
+
+    index = np.arange(m)
+    held = (index % HOLD_OUT_EVERY == HOLD_OUT_EVERY - 1) & (index > 0)
+    keep = jnp.asarray(~held, dtype)
+    fit_op = Diagonal(keep) @ op
+    y_fit = y * keep
+    held_y = y * (1 - keep)
+    held_norm = float(jnp.linalg.norm(held_y)) or 1.0
+    scores = {}
+    for candidate in WEIGHT_CANDIDATES:
+        x, _ = pdhg(
+            fit_op,
+            y_fit,
+            nonnegative=True,
+            max_iter=CV_ITERATIONS,
+            x0=start,
+            **{**kwargs, weight_key(kwargs): candidate},
+        )
+        miss = (op.forward(x) - y) * (1 - keep)
+        scores[f"{candidate:g}"] = float(jnp.linalg.norm(miss)) / held_norm
+    best = min(scores, key=scores.get)
+    return float(best), scores
+
+
 def solve(
     spec: JobSpec,
     arrays: dict[str, np.ndarray],
@@ -107,6 +149,7 @@ def solve(
         and model.video != "independent"
     )
     video_report = None
+    weight_scores = None
     start = None
     if gen is not None and gen.type == "dual_scale":
         start = upsample(previews(op, meas / op.scale) / scale, model.image_shape)
@@ -131,6 +174,14 @@ def solve(
             progress=progress,
         )
     else:
+        if (
+            recon.weight is None
+            and model.frames == 1  # windows of a video: one fit, at the default weight
+            and recon.time_budget_s is None  # a budget: one fit, at the default weight
+            and m // HOLD_OUT_EVERY >= MIN_HELD_OUT
+        ):
+            weight, weight_scores = weight_by_hold_out(op, y, kwargs, start, m, dtype)
+            kwargs = {**kwargs, weight_key(kwargs): weight}
         x, trace = pdhg(
             op,
             y,
@@ -154,7 +205,13 @@ def solve(
         "weight": float(weight),
         "weight_reason": "given by recon.weight"
         if recon.weight is not None
-        else "default on the internal [0, 1] scale, from a sweep on a simulated scene",
+        else (
+            "default on the internal [0, 1] scale, from a sweep on a simulated scene"
+            if weight_scores is None
+            else f"of {len(WEIGHT_CANDIDATES)} candidates, the best predictor of every "
+            f"{HOLD_OUT_EVERY}th measurement fitted without them"
+        ),
+        "weight_scores": weight_scores,
         "video": video_report
         if flow_video
         else ("each window recovered on its own" if model.frames > 1 else None),

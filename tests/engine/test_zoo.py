@@ -22,12 +22,13 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # system: (floor on every member, floor on the median), dB over the naive baseline;
 # measured on this sample (min / median): coded_exposure -6.70 / +2.37 (noisy still and
 # object scenes: GAP fits the noise), p2c2 -2.16 / +0.53, flexible_voxels -1.42 / 0.00,
-# single_pixel +1.23 / +3.66, multi_exposure +1.86 / +5.22, structured_light +4.33 / +7.87
+# single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
+# +1.86 / +5.22, structured_light +4.33 / +7.87
 FLOORS = {
     "coded_exposure": (-7.2, 1.8),
     "p2c2": (-2.7, 0.1),
     "flexible_voxels": (-1.9, -0.3),
-    "single_pixel": (0.7, 3.0),
+    "single_pixel": (2.0, 5.5),
     "multi_exposure": (1.3, 4.5),
     "structured_light": (3.8, 7.0),
 }
