@@ -11,9 +11,10 @@ from api_schemas.model_base import Shape, Strict, check_truth
 
 
 class MultiExposureModel(Strict):
-    """K registered frames of one scene moving at constant velocity, each blurred by a box of
-    length blur_lengths_px[k] along direction_deg (its exposure times the speed), brightness
-    normalised per frame; circular boundaries."""
+    """K frames of one scene moving at constant velocity, each blurred by a box of length
+    blur_lengths_px[k] along direction_deg (its exposure times the speed), brightness
+    normalised per frame. The frames need not be registered: each box may sit anywhere along
+    the motion (frame_offsets_px), and the scene goes on past the frame's border."""
 
     system: Literal["multi_exposure"] = "multi_exposure"
     blur_lengths_px: list[Annotated[float, Field(ge=0, le=1000)]] | Literal["estimate"]
@@ -31,11 +32,18 @@ class MultiExposureModel(Strict):
         default=40.0, description="'estimate' searches lengths up to this for the longest frame."
     )
     regularizer: Literal["tv", "l2"] = "tv"
-    frame_weights: Literal["exposure", "equal"] = Field(
-        default="exposure",
-        description="'exposure': frames are brightness-normalised and read-noise limited, so "
-        "frame k's noise grows as 1/exposure (1/blur length) and its data term is weighted "
-        "by (L_k / L_max)^2; 'equal': every frame counts the same.",
+    frame_weights: Literal["noise", "exposure", "equal"] = Field(
+        default="noise",
+        description="'noise': each frame's data term weighted by 1/sigma_k^2, sigma_k its "
+        "noise estimated from the frame itself (MAD of the finest wavelet band); 'exposure': "
+        "(L_k / L_max)^2, as for brightness-normalised read-noise-limited frames; 'equal'.",
+    )
+    frame_offsets_px: list[float] | Literal["estimate"] | None = Field(
+        default="estimate",
+        description="Where each frame's blur box is centred along the motion, px (the "
+        "result is the scene at their mean). null: all at one point (registered at the box "
+        "centres); 'estimate': found with the blur by the joint model's residual, sub-pixel, "
+        "which also covers boxes that start where each frame's exposure starts.",
     )
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements",)
@@ -51,6 +59,10 @@ class MultiExposureModel(Strict):
                 )
         elif self.direction_deg is None:
             raise ValueError("direction_deg may be null only with blur_lengths_px 'estimate'")
+        if isinstance(self.frame_offsets_px, list) and len(self.frame_offsets_px) != (
+            self.frame_count()
+        ):
+            raise ValueError("frame_offsets_px needs one offset per frame")
         return self
 
     def frame_count(self) -> int | None:

@@ -23,13 +23,18 @@ def frequencies(shape: tuple[int, int], dtype) -> tuple[jax.Array, jax.Array]:
     return fy, fx
 
 
-def box_otf(shape, lengths: jax.Array, direction_deg, dtype) -> jax.Array:
+def box_otf(shape, lengths: jax.Array, direction_deg, dtype, offsets=None) -> jax.Array:
     """(K, H, W) transfer functions of boxes of the given lengths (px) along the direction
-    (degrees counter-clockwise from +x; rows grow downwards)."""
+    (degrees counter-clockwise from +x; rows grow downwards); with `offsets` (px along the
+    motion) each box's centre is moved by its offset, and the transfer function is complex."""
     fy, fx = frequencies(shape, dtype)
     theta = jnp.deg2rad(jnp.asarray(direction_deg, dtype))
     along = fx * jnp.cos(theta) - fy * jnp.sin(theta)
-    return jnp.sinc(jnp.asarray(lengths, dtype)[:, None, None] * along[None])
+    otf = jnp.sinc(jnp.asarray(lengths, dtype)[:, None, None] * along[None])
+    if offsets is None:
+        return otf
+    phase = -2 * jnp.pi * jnp.asarray(offsets, dtype)[:, None, None] * along[None]
+    return otf * jnp.exp(1j * phase)
 
 
 def gradient_symbol(shape, dtype) -> jax.Array:
@@ -40,23 +45,43 @@ def gradient_symbol(shape, dtype) -> jax.Array:
 
 def blur(image: jax.Array, otf: jax.Array) -> jax.Array:
     """The K blurred frames of one image."""
-    return jnp.real(jnp.fft.ifft2(jnp.fft.fft2(image)[None] * otf))
+    return jnp.real(jnp.fft.ifft2(jnp.fft.fft2(image)[None] * otf)).astype(image.dtype)
+
+
+def gram(otf: jax.Array) -> jax.Array:
+    """sum_k |H_k|^2: the data term's normal operator, diagonal in Fourier (real)."""
+    return jnp.sum(jnp.abs(otf) ** 2, axis=0)
+
+
+def back_projection(frames: jax.Array, otf: jax.Array) -> jax.Array:
+    """sum_k conj(H_k) Y_k in Fourier."""
+    return jnp.sum(jnp.conj(otf) * jnp.fft.fft2(frames), axis=0)
 
 
 def tikhonov(frames: jax.Array, otf: jax.Array, weight) -> jax.Array:
     """argmin_x sum_k ||h_k * x - y_k||^2 + weight ||grad x||^2, exactly."""
-    y_hat = jnp.fft.fft2(frames)
-    numerator = jnp.sum(otf * y_hat, axis=0)
-    denominator = jnp.sum(otf**2, axis=0) + weight * gradient_symbol(frames.shape[1:], otf.dtype)
-    denominator = jnp.maximum(denominator, jnp.finfo(otf.dtype).tiny)
-    return jnp.real(jnp.fft.ifft2(numerator / denominator))
+    real = frames.dtype
+    numerator = back_projection(frames, otf)
+    denominator = gram(otf) + weight * gradient_symbol(frames.shape[1:], real)
+    denominator = jnp.maximum(denominator, jnp.finfo(real).tiny)
+    return jnp.real(jnp.fft.ifft2(numerator / denominator)).astype(real)
 
 
-@jax.jit
-def joint_residual(frames: jax.Array, otf: jax.Array, weight) -> jax.Array:
-    """||h_k * x - y_k||^2 summed over frames, x the joint Tikhonov solution."""
+@functools.partial(jax.jit, static_argnames="pad")
+def joint_residual(frames: jax.Array, otf: jax.Array, weight, pad: int = 0) -> jax.Array:
+    """||h_k * x - y_k||^2 summed over frames, x the joint Tikhonov solution; with `pad`, the
+    frames were padded by that much and only the inside counts (the padding is not data)."""
     x = tikhonov(frames, otf, weight)
-    return jnp.sum((blur(x, otf) - frames) ** 2)
+    miss = blur(x, otf) - frames
+    if pad:
+        miss = miss[:, pad:-pad, pad:-pad]
+    return jnp.sum(miss**2)
+
+
+def pad_frames(frames: jax.Array, pad: int) -> jax.Array:
+    """Frames reflected outwards by `pad` px: the scene goes on past the border, so a
+    Fourier-exact solve on the padded frames never wraps one border onto the other."""
+    return jnp.pad(frames, ((0, 0), (pad, pad), (pad, pad)), mode="reflect")
 
 
 def _gradient(x):
@@ -76,6 +101,7 @@ def _admm_step():
         # x: the quadratic in x is diagonal in Fourier
         v_hat = jnp.fft.fft2(_divergence_adjoint(d0 - u0, d1 - u1))
         x_new = jnp.real(jnp.fft.ifft2((rhs_hat + rho * v_hat) / (data_gram + rho * grad_symbol)))
+        x_new = x_new.astype(d0.dtype)
         g0, g1 = _gradient(x_new)
         a0, a1 = g0 + u0, g1 + u1
         magnitude = jnp.sqrt(a0 * a0 + a1 * a1)
@@ -103,10 +129,10 @@ def tv_deconvolve(
     (max of sum_k |H_k|^2 over max |grad|^2 = 8); no step is hand-set."""
     dtype = frames.dtype
     shape = frames.shape[1:]
-    data_gram = jnp.sum(otf**2, axis=0)
+    data_gram = gram(otf).astype(dtype)
     grad_symbol = gradient_symbol(shape, dtype)
     rho = jnp.asarray(float(jnp.max(data_gram)) / 8.0, dtype)
-    rhs_hat = jnp.sum(otf * jnp.fft.fft2(frames), axis=0)
+    rhs_hat = back_projection(frames, otf)
     x0 = tikhonov(frames, otf, jnp.asarray(1e-2, dtype))
     zeros = jnp.zeros(shape, dtype)
     g0, g1 = _gradient(x0)

@@ -1,5 +1,6 @@
 """A sharp textured image with edges, blurred by K box lengths along one direction (the
-band-limited box of engine.deblur), with Gaussian noise."""
+band-limited box of engine.deblur), with Gaussian noise. The scene extends past the frame
+(blurred on a larger canvas, then cropped), as a camera sees it: nothing wraps around."""
 
 from __future__ import annotations
 
@@ -35,14 +36,16 @@ def simulate_multi_exposure(
     At constant velocity each frame's exposure is proportional to its blur length, so a short
     frame gathers less light: frames are brightness-normalised and the read noise, noise_rms of
     peak in the longest frame, grows as L_max / L_k in the others."""
+    from scenes.zoo_captures import motion_blurred
+
     rng = np.random.default_rng(seed)
-    image = sharp_scene(height, width, rng)
-    fy = np.fft.fftfreq(height)[:, None]
-    fx = np.fft.fftfreq(width)[None, :]
-    theta = np.deg2rad(direction_deg)
-    along = fx * np.cos(theta) - fy * np.sin(theta)
-    otf = np.sinc(np.asarray(blur_lengths_px, float)[:, None, None] * along[None])
-    frames = np.real(np.fft.ifft2(np.fft.fft2(image)[None] * otf))
+    # the scene goes on past the frame: blurred on a larger canvas, then cropped (no wrap)
+    margin = int(max(blur_lengths_px)) + 8
+    canvas = sharp_scene(height + 2 * margin, width + 2 * margin, rng)
+    image = canvas[margin:-margin, margin:-margin]
+    frames = motion_blurred(
+        canvas, blur_lengths_px, direction_deg, np.zeros(len(blur_lengths_px)), margin
+    )
     lengths = np.maximum(np.asarray(blur_lengths_px, float), 1.0)
     sigma = noise_rms * lengths.max() / lengths
     frames = frames + rng.normal(0.0, 1.0, frames.shape) * sigma[:, None, None]

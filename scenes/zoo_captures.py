@@ -163,28 +163,76 @@ def single_pixel(member: Member, size: int = 32, ratio: float = 0.16) -> Case:
     )  # fmt: skip
 
 
-def multi_exposure(
-    member: Member, lengths=(5.0, 9.0, 14.0), size: int = 64, noise_floor: float = 0.005
-) -> Case:
-    rng = _rng(member, 5)
-    truth = zoo.image(member.family, size, size, np.random.default_rng(member.seed)) * PEAK
-    theta = np.deg2rad(member.direction_deg)
-    fy = np.fft.fftfreq(size)[:, None]
-    fx = np.fft.fftfreq(size)[None, :]
+def motion_blurred(
+    image: np.ndarray, lengths, direction_deg: float, offsets, crop: int
+) -> np.ndarray:
+    """Frames of `image` blurred by boxes of the given lengths along the direction, each
+    shifted by its offset (px, along the motion), then cropped by `crop` on every side: the
+    scene goes on past the frame's border (nothing wraps around)."""
+    h, w = image.shape
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.fftfreq(w)[None, :]
+    theta = np.deg2rad(direction_deg)
     along = fx * np.cos(theta) - fy * np.sin(theta)
-    otf = np.sinc(np.asarray(lengths)[:, None, None] * along[None])
-    frames = np.real(np.fft.ifft2(np.fft.fft2(truth)[None] * otf))
-    lengths_arr = np.asarray(lengths)
-    sigma = (max(member.noise, noise_floor) * PEAK) * lengths_arr.max() / lengths_arr
-    frames = frames + rng.normal(0.0, 1.0, frames.shape) * sigma[:, None, None]
+    lengths, offsets = np.asarray(lengths, float), np.asarray(offsets, float)
+    otf = np.sinc(lengths[:, None, None] * along[None]) * np.exp(
+        -2j * np.pi * offsets[:, None, None] * along[None]
+    )
+    frames = np.real(np.fft.ifft2(np.fft.fft2(image)[None] * otf))
+    return frames[:, crop : h - crop, crop : w - crop]
+
+
+def _single_frame_baseline(frames, lengths, direction_deg, offsets, truth):
+    """The best single-frame Tikhonov deconvolution (its true box and offset, the best weight
+    chosen with the ground truth): what one frame gives at best."""
+    h, w = truth.shape
+    fy = np.fft.fftfreq(h)[:, None]
+    fx = np.fft.fftfreq(w)[None, :]
+    theta = np.deg2rad(direction_deg)
+    along = fx * np.cos(theta) - fy * np.sin(theta)
+    grad = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
     best, best_score = None, -np.inf
-    for k in range(len(lengths)):
+    for k, length in enumerate(lengths):
+        otf = np.sinc(length * along) * np.exp(-2j * np.pi * offsets[k] * along)
         spectrum = np.fft.fft2(frames[k])
         for weight in np.geomspace(1e-4, 1.0, 13):
-            estimate = np.real(np.fft.ifft2(spectrum * otf[k] / (otf[k] ** 2 + weight)))
+            estimate = np.real(
+                np.fft.ifft2(spectrum * np.conj(otf) / (np.abs(otf) ** 2 + weight * grad))
+            )
             score = psnr(estimate, truth)
             if score > best_score:
                 best, best_score = estimate, score
+    return best
+
+
+ALIGNMENTS = {"static": "centred", "translate": "start", "object": "start+offsets"}
+
+
+def multi_exposure(
+    member: Member, lengths=(5.0, 9.0, 14.0), size: int = 64, noise_floor: float = 0.005
+) -> Case:
+    """Frames of one scene with blur boxes: `centred` on a common point (registered), or
+    starting where each frame's own exposure starts (how consecutive exposures of a moving
+    object come off a sensor; the member's motion `translate`), and then also moved by up
+    to 3 px between exposures (`object`). Still members are registered. Read noise is
+    Gaussian, the longer frames brighter (brightness-normalised: the short ones noisier)."""
+    rng = _rng(member, 5)
+    margin = int(max(lengths)) + 8
+    canvas = zoo.image(
+        member.family, size + 2 * margin, size + 2 * margin, np.random.default_rng(member.seed)
+    )
+    truth = canvas[margin:-margin, margin:-margin] * PEAK
+    alignment = ALIGNMENTS[member.motion]
+    offsets = np.zeros(len(lengths))
+    if alignment != "centred":  # each box runs from its exposure's start: centre at L_k / 2
+        offsets = np.asarray(lengths) / 2
+    if alignment == "start+offsets":
+        offsets = offsets + rng.uniform(-3, 3, len(lengths))
+    offsets = offsets - offsets.mean()  # the truth: the scene at the mean of the box centres
+    frames = motion_blurred(canvas * PEAK, lengths, member.direction_deg, offsets, margin)
+    lengths_arr = np.asarray(lengths)
+    sigma = (max(member.noise, noise_floor) * PEAK) * lengths_arr.max() / lengths_arr
+    frames = frames + rng.normal(0.0, 1.0, frames.shape) * sigma[:, None, None]
     return Case(
         "multi_exposure",
         member,
@@ -193,7 +241,7 @@ def multi_exposure(
         {"measurements": frames.astype(np.float32)},
         truth,
         "best single-frame Tikhonov deconvolution, best weight",
-        best,
+        _single_frame_baseline(frames, lengths, member.direction_deg, offsets, truth),
     )  # fmt: skip
 
 

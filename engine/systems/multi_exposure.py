@@ -29,6 +29,10 @@ ADMM_ITERATIONS = 200
 ESTIMATE_WEIGHT = 1e-3  # Tikhonov weight of the model whose residual scores a motion
 NULL_LEVEL = 0.05  # every frame below 5% of its box envelope at one frequency: a shared null
 SPEED_STEPS, DIRECTION_STEP_DEG, REFINE_PASSES = 41, 6.0, 3
+OFFSET_SLACK_PX, OFFSET_PASSES = 4.0, 2  # offsets searched over +-(L_max / 2 + slack)
+# the scene goes on past the border: frames are padded (reflected) by the longest blur plus
+# the offsets before the Fourier-exact solves, which then never wrap one border onto the other
+PAD_SLACK_PX = 8
 
 
 def _estimate(frames, model, dtype) -> dict:
@@ -40,11 +44,13 @@ def _estimate(frames, model, dtype) -> dict:
         else np.asarray([model.direction_deg])
     )
     weight = jnp.asarray(ESTIMATE_WEIGHT, dtype)
-    shape = frames.shape[1:]
+    pad = int(np.ceil(model.max_blur_px / 2)) + PAD_SLACK_PX
+    padded = deblur.pad_frames(frames, pad)
+    shape = padded.shape[1:]
 
     def score(speed, direction):
         otf = deblur.box_otf(shape, speed * exposures, direction, dtype)
-        return float(deblur.joint_residual(frames, otf, weight))
+        return float(deblur.joint_residual(padded, otf, weight, pad=pad))
 
     tried = [(score(s, d), s, d) for d in directions for s in speeds]
     best, speed, direction = min(tried)
@@ -66,12 +72,47 @@ def _estimate(frames, model, dtype) -> dict:
     }
 
 
-def _frame_weights(model, lengths) -> np.ndarray:
+def _frame_weights(model, lengths, frames) -> tuple[np.ndarray, list[float] | None]:
+    """The weights of the frames' data terms and, with 'noise', each frame's noise."""
     if model.frame_weights == "equal":
-        return np.ones(len(lengths))
+        return np.ones(len(lengths)), None
+    if model.frame_weights == "noise":
+        sigma = np.array([float(estimate_noise_mad(np.asarray(f))) for f in frames])
+        sigma = np.maximum(sigma, 1e-6 * max(float(sigma.max()), 1e-12))
+        return (sigma.min() / sigma) ** 2, [float(v) for v in sigma]
     exposure = np.asarray(model.exposures if model.exposures else lengths, float)
     exposure = np.maximum(exposure, 1e-12)
-    return (exposure / exposure.max()) ** 2
+    return (exposure / exposure.max()) ** 2, None
+
+
+def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarray, float]:
+    """Each frame's box centre along the motion (px, mean zero), by coordinate search on the
+    joint Tikhonov residual: a 0.5 px grid over +-(L_max / 2 + OFFSET_SLACK_PX), then 0.1 px
+    around the best, frame by frame, OFFSET_PASSES times; the residual at the end."""
+    weight = jnp.asarray(ESTIMATE_WEIGHT, dtype)
+    span = float(np.max(np.asarray(lengths))) / 2 + OFFSET_SLACK_PX
+    pad = int(np.ceil(float(np.max(np.asarray(lengths))) / 2 + span)) + PAD_SLACK_PX
+    padded = deblur.pad_frames(frames, pad)
+    shape = padded.shape[1:]
+    lengths = jnp.asarray(lengths, dtype)
+
+    def score(offsets):
+        otf = deblur.box_otf(shape, lengths, direction, dtype, offsets=offsets)
+        return float(deblur.joint_residual(padded, otf, weight, pad=pad))
+
+    offsets = np.zeros(len(lengths))
+    coarse = np.arange(-span, span + 1e-9, 0.5)
+    fine = np.linspace(-0.5, 0.5, 11)
+    best = score(offsets)
+    for _ in range(OFFSET_PASSES):
+        for k in range(1, len(offsets)):  # frame 0 anchors; the mean is removed at the end
+            for grid in (coarse, offsets[k] + fine):
+                for value in grid:
+                    trial = offsets.copy()
+                    trial[k] = value
+                    if (value_score := score(trial)) < best:
+                        best, offsets = value_score, trial
+    return offsets - offsets.mean(), best
 
 
 def solve(
@@ -97,11 +138,23 @@ def solve(
         lengths, direction = estimate["blur_lengths_px"], estimate["direction_deg"]
     else:
         lengths, direction = list(model.blur_lengths_px), float(model.direction_deg)
-    otf = deblur.box_otf(shape, jnp.asarray(lengths, dtype), direction, dtype)
+    offsets_reason = "given"
+    if model.frame_offsets_px is None:
+        offsets, offsets_reason = np.zeros(len(lengths)), "registered (all boxes centred)"
+    elif model.frame_offsets_px == "estimate":
+        t0 = time.perf_counter()
+        offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
+        trace.solve_s += time.perf_counter() - t0
+        offsets_reason = "estimated by the joint residual (coordinate search, 0.1 px)"
+    else:
+        offsets = np.asarray(model.frame_offsets_px, float)
+    pad = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets)))) + PAD_SLACK_PX
+    padded = deblur.pad_frames(frames, pad)
+    otf = deblur.box_otf(padded.shape[1:], jnp.asarray(lengths, dtype), direction, dtype, offsets)
     # weighted least squares by scaling frame k and its transfer function by sqrt(w_k)
-    weights = _frame_weights(model, lengths)
+    weights, frame_noise = _frame_weights(model, lengths, frames)
     root = jnp.asarray(np.sqrt(weights), dtype)[:, None, None]
-    weighted_frames, weighted_otf = frames * root, otf * root
+    weighted_frames, weighted_otf = padded * root, otf * root
 
     noise = float(estimate_noise_mad(np.asarray(frames[int(np.argmax(lengths))])))
     if model.regularizer == "tv":
@@ -130,6 +183,8 @@ def solve(
         trace.stop_reason = "closed form (diagonal in Fourier)"
         trace.solve_s += time.perf_counter() - t0
 
+    x = x[pad:-pad, pad:-pad]
+    otf = deblur.box_otf(shape, jnp.asarray(lengths, dtype), direction, dtype, offsets)
     worst, where = deblur.shared_null(np.asarray(otf), lengths, direction)
     warnings = []
     if worst < NULL_LEVEL:
@@ -149,9 +204,17 @@ def solve(
         "lengths_source": "estimated" if estimate else "given",
         "regularizer": model.regularizer,
         "frame_weights": [float(v) for v in weights],
-        "frame_weights_reason": "equal, as asked"
-        if model.frame_weights == "equal"
-        else "(exposure_k / exposure_max)^2: brightness-normalised, read-noise-limited frames",
+        "frame_weights_reason": {
+            "equal": "equal, as asked",
+            "exposure": "(exposure_k / exposure_max)^2: brightness-normalised, "
+            "read-noise-limited frames",
+            "noise": "(sigma_min / sigma_k)^2, each frame's noise sigma_k by MAD of its "
+            "finest wavelet band",
+        }[model.frame_weights],
+        "frame_noise": frame_noise,
+        "frame_offsets_px": [float(v) for v in offsets],
+        "frame_offsets_reason": offsets_reason,
+        "boundary": f"frames padded by {pad} px (reflected); the scene is not taken to wrap",
         "weight": float(weight),
         "weight_reason": "given by recon.weight"
         if recon.weight is not None

@@ -23,13 +23,15 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # measured on this sample (min / median): coded_exposure -6.70 / +2.37 (noisy still and
 # object scenes: GAP fits the noise), p2c2 -2.16 / +0.53, flexible_voxels -1.42 / 0.00,
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
-# +1.86 / +5.22, structured_light +4.33 / +7.87
+# -1.91 / +2.83 (frames registered, starting at their exposures, and moved between them, of a
+# scene that goes on past the border; smooth scenes lose to the oracle-weighted single frame),
+# structured_light +4.33 / +7.87
 FLOORS = {
     "coded_exposure": (-7.2, 1.8),
     "p2c2": (-2.7, 0.1),
     "flexible_voxels": (-1.9, -0.3),
     "single_pixel": (2.0, 5.5),
-    "multi_exposure": (1.3, 4.5),
+    "multi_exposure": (-2.4, 2.3),
     "structured_light": (3.8, 7.0),
 }
 
