@@ -54,6 +54,21 @@ def _stop(process: subprocess.Popen) -> None:
             process.wait()
 
 
+def wait_until_healthy(url: str, process: subprocess.Popen, log: Path, timeout_s=60) -> None:
+    """Until the API at `url` answers /v1/healthz; RuntimeError (with its log) if it exits or
+    does not answer in time."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            if httpx.get(url + "/v1/healthz", timeout=2).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        if process.poll() is not None or time.monotonic() > deadline:
+            raise RuntimeError("API did not start: " + log.read_text())
+        time.sleep(0.1)
+
+
 @pytest.fixture(scope="session")
 def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningService]:
     """A real uvicorn API process and a real RQ worker process on the suite's Redis."""
@@ -81,18 +96,12 @@ def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterato
         stderr=subprocess.STDOUT,
     )
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            if httpx.get(url + "/v1/healthz", timeout=2).status_code == 200:
-                break
-        except httpx.HTTPError:
-            pass
-        if api.poll() is not None or time.monotonic() > deadline:
-            _stop(worker)
-            _stop(api)
-            raise RuntimeError("API did not start: " + (log_dir / "api.log").read_text())
-        time.sleep(0.1)
+    try:
+        wait_until_healthy(url, api, log_dir / "api.log")
+    except RuntimeError:
+        _stop(worker)
+        _stop(api)
+        raise
     try:
         yield RunningService(url, redis_url, data_dir, worker, api)
     finally:

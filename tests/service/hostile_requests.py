@@ -7,7 +7,6 @@ import contextlib
 import io
 import os
 import subprocess
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +16,7 @@ import numpy as np
 
 from jobqueue.embedded import free_port
 from recon_cli.serve import api_command
-from tests.conftest import REPO
+from tests.conftest import REPO, wait_until_healthy
 
 
 @dataclass
@@ -61,17 +60,8 @@ def api_process(
         stderr=subprocess.STDOUT,
     )
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
     try:
-        while True:
-            try:
-                if httpx.get(url + "/v1/healthz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if process.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("API did not start: " + log.read_text())
-            time.sleep(0.1)
+        wait_until_healthy(url, process, log)
         yield ApiProcess(url, process, log, data_dir)
     finally:
         process.terminate()
