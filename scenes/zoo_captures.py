@@ -7,7 +7,7 @@ Baselines (computed here in numpy, independent of the engine's solvers):
 - flexible_voxels: the better of the static (full-resolution) and the fastest interpretation;
 - coded_strobing: a conventional camera, each frame's sum divided by its open slots, held;
 - multi_exposure: the best single-frame Tikhonov deconvolution, with its best weight (oracle);
-- cs_lds: frame-by-frame minimum-norm least squares;
+- cs_lds: not in the zoo yet (its three kinds of texture are in tests/engine/test_cs_lds.py);
 - single_pixel: minimum-norm least squares;
 - structured_light: minimum-norm least squares along every ray.
 """
@@ -282,6 +282,42 @@ def structured_light(member: Member, depth: int = 32, size: int = 12, patterns: 
     )
 
 
+STROBING_HARMONICS = {"natural": 4, "shapes": 8, "smooth": 1}
+
+
+def coded_strobing(
+    member: Member, frames: int = 40, slots: int = 40, size: int = 8, slot_seconds=1 / 2000
+) -> Case:
+    """A periodic scene per zoo family: `smooth` one harmonic, `natural` four (amplitudes
+    ~ 1/h), `shapes` eight (a sharp, pulse-like waveform); the period drawn per member
+    between 2.5 and 6 ms, far faster than the 20 ms frames; random codes, half the slots
+    open."""
+    from scenes.coded_strobing import periodic_scene
+
+    rng = _rng(member, 7)
+    scene_rng = np.random.default_rng(member.seed)
+    period = float(scene_rng.uniform(2.5e-3, 6e-3))
+    n = frames * slots
+    truth = periodic_scene(
+        n, size, size, slot_seconds, period, STROBING_HARMONICS[member.family], scene_rng
+    ) * PEAK
+    code = (rng.random(n) < 0.5).astype(np.float64)
+    meas = (truth * code[:, None, None]).reshape(frames, slots, size, size).sum(1)
+    meas = zoo.add_noise(meas, member.noise, rng)
+    open_slots = np.maximum(code.reshape(frames, slots).sum(1), 1)
+    held = np.repeat(meas / open_slots[:, None, None], slots, axis=0)
+    return Case(
+        "coded_strobing",
+        member,
+        {"system": "coded_strobing", "slots_per_frame": slots, "slot_seconds": slot_seconds,
+         "period_seconds": period},
+        {"measurements": meas.astype(np.float32), "code": code.astype(np.float32)},
+        truth,
+        "a conventional camera: each frame's sum over its open slots, held",
+        held,
+    )  # fmt: skip
+
+
 MAKERS = {
     "coded_exposure": coded_exposure,
     "p2c2": p2c2,
@@ -289,6 +325,7 @@ MAKERS = {
     "single_pixel": single_pixel,
     "multi_exposure": multi_exposure,
     "structured_light": structured_light,
+    "coded_strobing": coded_strobing,
 }
 
 

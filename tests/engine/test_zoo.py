@@ -25,7 +25,7 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
 # -1.91 / +2.83 (frames registered, starting at their exposures, and moved between them, of a
 # scene that goes on past the border; smooth scenes lose to the oracle-weighted single frame),
-# structured_light +4.33 / +7.87
+# structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48
 FLOORS = {
     "coded_exposure": (-7.2, 1.8),
     "p2c2": (-2.7, 0.1),
@@ -33,6 +33,7 @@ FLOORS = {
     "single_pixel": (2.0, 5.5),
     "multi_exposure": (-2.4, 2.3),
     "structured_light": (3.8, 7.0),
+    "coded_strobing": (6.3, 10.5),
 }
 
 
