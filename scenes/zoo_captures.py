@@ -298,9 +298,12 @@ def coded_strobing(
     scene_rng = np.random.default_rng(member.seed)
     period = float(scene_rng.uniform(2.5e-3, 6e-3))
     n = frames * slots
-    truth = periodic_scene(
-        n, size, size, slot_seconds, period, STROBING_HARMONICS[member.family], scene_rng
-    ) * PEAK
+    truth = (
+        periodic_scene(
+            n, size, size, slot_seconds, period, STROBING_HARMONICS[member.family], scene_rng
+        )
+        * PEAK
+    )
     code = (rng.random(n) < 0.5).astype(np.float64)
     meas = (truth * code[:, None, None]).reshape(frames, slots, size, size).sum(1)
     meas = zoo.add_noise(meas, member.noise, rng)
