@@ -44,7 +44,7 @@ class RunningService:
         return httpx.Client(base_url=self.url, timeout=60.0)
 
 
-def _stop(process: subprocess.Popen) -> None:
+def stop_process(process: subprocess.Popen) -> None:
     if process.poll() is None:
         process.terminate()
         try:
@@ -99,11 +99,11 @@ def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterato
     try:
         wait_until_healthy(url, api, log_dir / "api.log")
     except RuntimeError:
-        _stop(worker)
-        _stop(api)
+        stop_process(worker)
+        stop_process(api)
         raise
     try:
         yield RunningService(url, redis_url, data_dir, worker, api)
     finally:
-        _stop(api)
-        _stop(worker)
+        stop_process(api)
+        stop_process(worker)

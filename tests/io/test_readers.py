@@ -112,3 +112,18 @@ def test_pickled_object_arrays_are_refused(tmp_path: Path) -> None:
     np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
     with pytest.raises(InputProblem, match="declares dtype object, which is not a real number"):
         read_array(tmp_path / "obj.npy", "mask")
+
+
+def test_a_key_names_the_array_in_npz_mat_and_hdf5_files(tmp_path: Path) -> None:
+    np.savez(tmp_path / "two.npz", meas=STACK, mask=STACK * 2)
+    savemat(tmp_path / "two.mat", {"meas": STACK, "mask": STACK * 2})
+    _write_mat73(tmp_path / "two73.mat", "meas", STACK)
+    for name in ("two.npz", "two.mat", "two73.mat"):
+        np.testing.assert_array_equal(
+            read_array(tmp_path / name, "measurements", key="meas"), STACK
+        )
+        with pytest.raises(InputProblem, match="has no array 'orig'; it holds"):
+            read_array(tmp_path / name, "measurements", key="orig")
+    np.save(tmp_path / "one.npy", STACK)
+    with pytest.raises(InputProblem, match="holds one array; leave the key out"):
+        read_array(tmp_path / "one.npy", "measurements", key="meas")

@@ -16,7 +16,7 @@ import numpy as np
 
 from jobqueue.embedded import free_port
 from recon_cli.serve import api_command
-from tests.conftest import REPO, wait_until_healthy
+from tests.conftest import REPO, stop_process, wait_until_healthy
 
 
 @dataclass
@@ -64,12 +64,7 @@ def api_process(
         wait_until_healthy(url, process, log)
         yield ApiProcess(url, process, log, data_dir)
     finally:
-        process.terminate()
-        try:
-            process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        stop_process(process)
 
 
 def npy(array: np.ndarray) -> bytes:
