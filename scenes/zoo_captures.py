@@ -7,7 +7,8 @@ Baselines (computed here in numpy, independent of the engine's solvers):
 - flexible_voxels: the better of the static (full-resolution) and the fastest interpretation;
 - coded_strobing: a conventional camera, each frame's sum divided by its open slots, held;
 - multi_exposure: the best single-frame Tikhonov deconvolution, with its best weight (oracle);
-- cs_lds: not in the zoo yet (its three kinds of texture are in tests/engine/test_cs_lds.py);
+- cs_lds: frame-by-frame minimum-norm least squares (C wavelet-sparse, piecewise constant or
+  DCT-sparse by the member's family; in the bench, not the default test run: 20 s a capture);
 - single_pixel: minimum-norm least squares;
 - structured_light: minimum-norm least squares along every ray.
 """
@@ -282,6 +283,38 @@ def structured_light(member: Member, depth: int = 32, size: int = 12, patterns: 
     )
 
 
+LDS_KINDS = {"natural": "wavelet", "shapes": "blocks", "smooth": "dct"}
+
+
+def cs_lds(member: Member, frames: int = 60, size: int = 64, compression: float = 20.0) -> Case:
+    """A dynamic texture per zoo family (its observation matrix C wavelet-sparse, piecewise
+    constant, or DCT-sparse; scenes.cs_lds) through generated +-1 matrices at 20x."""
+    from api_schemas.cs_lds import generate_matrices
+    from scenes.cs_lds import simulate_cs_lds
+
+    capture = simulate_cs_lds(
+        frames=frames, height=size, width=size, compression=compression,
+        kind=LDS_KINDS[member.family], seed=member.seed % (1 << 20),
+        noise_rms=member.noise,
+    )  # fmt: skip
+    gen = capture["generator"]
+    z = capture["measurements"].astype(np.float64)
+    phi_c, phi_i = generate_matrices(gen, frames, z.shape[1], (size, size))
+    naive = np.empty((frames, size * size))
+    for t in range(frames):
+        phi = np.concatenate([phi_c, phi_i[t]]).astype(np.float64)
+        naive[t] = phi.T @ np.linalg.solve(phi @ phi.T, z[t])
+    return Case(
+        "cs_lds",
+        member,
+        {"system": "cs_lds", "frame_shape": [size, size], "matrices_generator": gen.model_dump()},
+        {"measurements": capture["measurements"]},
+        capture["ground_truth"].astype(np.float64),
+        "frame-by-frame minimum-norm least squares",
+        naive.reshape(frames, size, size),
+    )
+
+
 STROBING_HARMONICS = {"natural": 4, "shapes": 8, "smooth": 1}
 
 
@@ -329,6 +362,7 @@ MAKERS = {
     "multi_exposure": multi_exposure,
     "structured_light": structured_light,
     "coded_strobing": coded_strobing,
+    "cs_lds": cs_lds,
 }
 
 
