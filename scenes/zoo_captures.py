@@ -164,6 +164,18 @@ def single_pixel(member: Member, size: int = 32, ratio: float = 0.16) -> Case:
     )  # fmt: skip
 
 
+def _box_otf(shape, lengths, direction_deg: float, offsets) -> np.ndarray:
+    """(K, H, W) transfer functions of boxes of the given lengths along the direction, each
+    centred at its offset (px along the motion); numpy, as engine.deblur.box_otf."""
+    fy = np.fft.fftfreq(shape[0])[:, None]
+    fx = np.fft.fftfreq(shape[1])[None, :]
+    theta = np.deg2rad(direction_deg)
+    along = (fx * np.cos(theta) - fy * np.sin(theta))[None]
+    lengths = np.asarray(lengths, float)[:, None, None]
+    offsets = np.asarray(offsets, float)[:, None, None]
+    return np.sinc(lengths * along) * np.exp(-2j * np.pi * offsets * along)
+
+
 def motion_blurred(
     image: np.ndarray, lengths, direction_deg: float, offsets, crop: int
 ) -> np.ndarray:
@@ -171,14 +183,7 @@ def motion_blurred(
     shifted by its offset (px, along the motion), then cropped by `crop` on every side: the
     scene goes on past the frame's border (nothing wraps around)."""
     h, w = image.shape
-    fy = np.fft.fftfreq(h)[:, None]
-    fx = np.fft.fftfreq(w)[None, :]
-    theta = np.deg2rad(direction_deg)
-    along = fx * np.cos(theta) - fy * np.sin(theta)
-    lengths, offsets = np.asarray(lengths, float), np.asarray(offsets, float)
-    otf = np.sinc(lengths[:, None, None] * along[None]) * np.exp(
-        -2j * np.pi * offsets[:, None, None] * along[None]
-    )
+    otf = _box_otf(image.shape, lengths, direction_deg, offsets)
     frames = np.real(np.fft.ifft2(np.fft.fft2(image)[None] * otf))
     return frames[:, crop : h - crop, crop : w - crop]
 
@@ -186,15 +191,11 @@ def motion_blurred(
 def _single_frame_baseline(frames, lengths, direction_deg, offsets, truth):
     """The best single-frame Tikhonov deconvolution (its true box and offset, the best weight
     chosen with the ground truth): what one frame gives at best."""
-    h, w = truth.shape
-    fy = np.fft.fftfreq(h)[:, None]
-    fx = np.fft.fftfreq(w)[None, :]
-    theta = np.deg2rad(direction_deg)
-    along = fx * np.cos(theta) - fy * np.sin(theta)
+    fy = np.fft.fftfreq(truth.shape[0])[:, None]
+    fx = np.fft.fftfreq(truth.shape[1])[None, :]
     grad = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
     best, best_score = None, -np.inf
-    for k, length in enumerate(lengths):
-        otf = np.sinc(length * along) * np.exp(-2j * np.pi * offsets[k] * along)
+    for k, otf in enumerate(_box_otf(truth.shape, lengths, direction_deg, offsets)):
         spectrum = np.fft.fft2(frames[k])
         for weight in np.geomspace(1e-4, 1.0, 13):
             estimate = np.real(
