@@ -32,6 +32,12 @@ class CodedStrobingModel(Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "code")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("FHW", "F"),
+        "code": ("T",),
+        "ground_truth": ("THW", "T"),
+    }
 
     @model_validator(mode="after")
     def _check_period(self) -> CodedStrobingModel:

@@ -62,6 +62,13 @@ class CsLdsModel(Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements",)
     optional_roles: ClassVar[tuple[str, ...]] = ("phi_common", "phi_innovation", "ground_truth")
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("TM",),
+        "phi_common": ("MN",),
+        "phi_innovation": ("TMN",),
+        "ground_truth": ("THW",),
+    }
 
     @model_validator(mode="after")
     def _check_shape(self) -> CsLdsModel:

@@ -67,7 +67,10 @@ def check_inputs(spec: JobSpec, inputs: dict[str, np.ndarray]) -> tuple[int, ...
     check_role_names(spec, list(inputs))
     for role, array in inputs.items():
         check_array(role, array)
-    shape = spec.model.result_shape({r: tuple(a.shape) for r, a in inputs.items()})
+    try:
+        shape = spec.model.result_shape({r: tuple(a.shape) for r, a in inputs.items()})
+    except InputProblem as exc:
+        raise _with_axes_hint(spec, exc, list(inputs)) from None
     check_values = getattr(spec.model, "check_values", None)
     if check_values is not None:  # checks on the values themselves (a binary code, ...)
         check_values(inputs)
@@ -83,3 +86,22 @@ def check_result_size(shape: tuple[int, ...], max_elements: int) -> None:
             f"the result would be {list(shape)}, {count} values, over the limit of "
             f"{max_elements}; ask for a smaller image, volume or video."
         )
+
+
+def _with_axes_hint(spec: JobSpec, exc: InputProblem, roles: list[str]) -> InputProblem:
+    """A shape that does not fit may be one stored in another axis order (a MATLAB file's
+    (H, W, T)): say how to tell us, for every role sent whose order the spec did not name."""
+    unnamed = [
+        r
+        for r in roles
+        if r in spec.model.role_axes and (spec.inputs.get(r) is None or not spec.inputs[r].axes)
+    ]
+    if exc.role is None or not unnamed:  # not a role's shape at fault
+        return exc
+    orders = ", ".join(f"{r} {' or '.join(spec.model.role_axes[r])}" for r in unnamed)
+    return InputProblem(
+        f"{exc.detail} If a file stores its array in another axis order, name that order with "
+        f"the spec's inputs.ROLE.axes (recon run / submit: --axes ROLE=LETTERS); canonical: "
+        f"{orders}.",
+        role=exc.role,
+    )

@@ -48,6 +48,11 @@ class MultiExposureModel(Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements",)
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("KHW",),
+        "ground_truth": ("HW",),
+    }
 
     @model_validator(mode="after")
     def _check(self) -> MultiExposureModel:

@@ -106,6 +106,12 @@ class SinglePixelModel(Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements",)
     optional_roles: ClassVar[tuple[str, ...]] = ("patterns", "ground_truth")
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("M",),
+        "patterns": ("MHW",),
+        "ground_truth": ("HW", "FHW"),
+    }
 
     def result_shape(self, shapes: dict[str, Shape]) -> Shape:
         meas = tuple(shapes["measurements"])

@@ -12,6 +12,7 @@ from pydantic import Field, ValidationError, model_validator
 from api_schemas.coded_strobing import CodedStrobingModel
 from api_schemas.cs_lds import CsLdsModel
 from api_schemas.errors import InputProblem
+from api_schemas.layout import InputLayout, canonical_order
 from api_schemas.model_base import Shape
 from api_schemas.model_base import Strict as _Strict
 from api_schemas.model_base import check_truth as _check_truth
@@ -33,6 +34,12 @@ class CodedExposureModel(_Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("KHW", "HW"),
+        "mask": ("THW",),
+        "ground_truth": ("THW",),
+    }
 
     def result_shape(self, shapes: dict[str, Shape]) -> Shape:
         """Check the roles' shapes against each other and return the result's shape."""
@@ -77,6 +84,11 @@ class FlexibleVoxelsModel(_Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements",)
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("FHW", "HW"),
+        "ground_truth": ("THW",),
+    }
 
     @model_validator(mode="after")
     def _check_order(self) -> FlexibleVoxelsModel:
@@ -129,6 +141,12 @@ class P2C2Model(_Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("KHW", "HW"),
+        "mask": ("THW",),
+        "ground_truth": ("THW",),
+    }
 
     def result_shape(self, shapes: dict[str, Shape]) -> Shape:
         mask = tuple(shapes["mask"])
@@ -216,6 +234,12 @@ class ReconOptions(_Strict):
 
 class JobSpec(_Strict):
     model: SensingModel
+    inputs: dict[str, InputLayout] = Field(
+        default_factory=dict,
+        description="Per input role, the array to read in a file that holds several (key) "
+        'and its stored axis order (axes), e.g. {"measurements": {"key": "meas", '
+        '"axes": "HWK"}}.',
+    )
     recon: ReconOptions = Field(default_factory=ReconOptions)
     outputs: list[OutputKind] = Field(
         default_factory=lambda: [OutputKind.npy, OutputKind.tiff, OutputKind.preview]
@@ -228,12 +252,28 @@ class JobSpec(_Strict):
     def all_roles(self) -> tuple[str, ...]:
         return self.model.required_roles + self.model.optional_roles
 
+    @model_validator(mode="after")
+    def _check_inputs(self) -> JobSpec:
+        known = self.all_roles()
+        for role, layout in self.inputs.items():
+            if role not in known:
+                raise ValueError(
+                    f"inputs names role {role!r}, which system {self.system!r} does not have; "
+                    f"its roles are: {', '.join(known)}"
+                )
+            if layout.axes is not None:
+                try:
+                    canonical_order(self.model.role_axes[role], role, layout.axes)
+                except InputProblem as exc:
+                    raise ValueError(exc.detail.rstrip(".")) from None
+        return self
+
 
 def _first_error_sentence(err: ValidationError) -> str:
     first = err.errors()[0]
-    where = ".".join(str(p) for p in first["loc"]) or "spec"
+    where = ".".join(str(p) for p in first["loc"])
     message = first["msg"].removeprefix("Value error, ")
-    return f"spec field '{where}': {message}."
+    return f"spec field '{where}': {message}." if where else f"spec: {message}."
 
 
 def _refuse_constant(name: str) -> None:

@@ -53,6 +53,12 @@ class StructuredLightModel(Strict):
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "patterns")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
+    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
+        "measurements": ("MHW", "TMHW"),
+        "patterns": ("MD",),
+        "ground_truth": ("DHW", "TDHW"),
+    }
 
     def result_shape(self, shapes: dict[str, Shape]) -> Shape:
         meas = tuple(shapes["measurements"])

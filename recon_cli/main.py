@@ -11,13 +11,38 @@ from pathlib import Path
 DEFAULT_URL = os.environ.get("RECON_URL", "http://127.0.0.1:8000")
 
 
-def _parse_inputs(pairs: list[str]) -> dict[str, Path]:
+def _split_key(value: str) -> tuple[Path, str | None]:
+    """PATH or PATH:KEY; a path that exists as given keeps any colon in its name."""
+    if Path(value).exists():
+        return Path(value), None
+    head, sep, key = value.rpartition(":")
+    if sep and head and key and Path(head).exists():
+        return Path(head), key
+    return Path(value), None
+
+
+def _parse_inputs(pairs: list[str], axes: list[str], spec: object) -> dict[str, Path]:
+    """The files of --input ROLE=PATH[:KEY]; each KEY and each --axes ROLE=LETTERS goes into
+    the spec's `inputs` (a dict as read from JSON), as the spec itself would say them."""
     inputs = {}
+    layout: dict[str, dict[str, str]] = {}
     for pair in pairs:
-        role, sep, path = pair.partition("=")
-        if not sep or not role or not path:
-            raise SystemExit(f"--input takes ROLE=PATH, got {pair!r}")
-        inputs[role] = Path(path)
+        role, sep, value = pair.partition("=")
+        if not sep or not role or not value:
+            raise SystemExit(f"--input takes ROLE=PATH or ROLE=PATH:KEY, got {pair!r}")
+        inputs[role], key = _split_key(value)
+        if key is not None:
+            layout.setdefault(role, {})["key"] = key
+    for pair in axes:
+        role, sep, letters = pair.partition("=")
+        if not sep or not role or not letters:
+            raise SystemExit(f"--axes takes ROLE=LETTERS (e.g. mask=HWT), got {pair!r}")
+        layout.setdefault(role, {})["axes"] = letters
+    if layout and isinstance(spec, dict):
+        given = spec.setdefault("inputs", {})
+        for role, fields in layout.items():
+            if isinstance(given, dict):
+                given.setdefault(role, {}).update(fields)
     return inputs
 
 
@@ -26,10 +51,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     from workers.pipeline import run_files
 
     try:
-        spec = parse_spec(Path(args.spec).read_text())
+        from api_schemas import load_json
         from api_schemas.inputs import check_role_names
 
-        inputs = _parse_inputs(args.input)
+        raw = load_json(Path(args.spec).read_bytes())
+        inputs = _parse_inputs(args.input, args.axes, raw)
+        spec = parse_spec(raw)
         check_role_names(spec, list(inputs))
         report = run_files(spec, inputs, Path(args.out))
     except InputProblem as exc:
@@ -82,9 +109,10 @@ def _matching(args: argparse.Namespace, client) -> list[dict]:
 
 
 def cmd_submit(args: argparse.Namespace) -> int:
+    spec = json.loads(Path(args.spec).read_text())
     status = _client(args).submit(
-        json.loads(Path(args.spec).read_text()),
-        _parse_inputs(args.input),
+        spec,
+        _parse_inputs(args.input, args.axes, spec),
         tags=args.tag or None,
         idempotency_key=args.idempotency_key,
     )
@@ -181,13 +209,30 @@ def _env_int(name: str) -> int | None:
     return int(value) if value else None
 
 
+def _add_input_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--input",
+        action="append",
+        default=[],
+        metavar="ROLE=PATH[:KEY]",
+        help="a role's file; KEY names the array in a .mat/.npz/.h5 (spec: inputs.ROLE.key)",
+    )
+    p.add_argument(
+        "--axes",
+        action="append",
+        default=[],
+        metavar="ROLE=LETTERS",
+        help="the stored axis order of ROLE's array, e.g. mask=HWT (spec: inputs.ROLE.axes)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="recon", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="reconstruct in this process; write a job's outputs to --out")
     p.add_argument("spec", help="job spec JSON file")
-    p.add_argument("--input", action="append", default=[], metavar="ROLE=PATH")
+    _add_input_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR")
     p.set_defaults(func=cmd_run)
 
@@ -235,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--url", default=DEFAULT_URL, help="service URL (default: $RECON_URL)")
         if name == "submit":
             p.add_argument("spec")
-            p.add_argument("--input", action="append", default=[], metavar="ROLE=PATH")
+            _add_input_arguments(p)
             p.add_argument("--tag", action="append", default=[], help="a tag for the job")
             p.add_argument("--idempotency-key", help="a retried submit returns the first job")
         elif name in ("status", "fetch", "cancel"):

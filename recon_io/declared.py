@@ -30,7 +30,8 @@ def pick_name(names: Iterable[str], role: str, what: str, key: str | None = None
         return names[0]
     raise InputProblem(
         f"{role}: the {what} holds {len(names)} arrays ({', '.join(names) or 'none'}); "
-        f"name the one to use {role!r} or send a file with a single array.",
+        f"name the one to use as {role} with the spec's inputs.{role}.key (recon run / submit: "
+        f"--input {role}=PATH:KEY) or send a file with a single array.",
         role=role,
     )
 

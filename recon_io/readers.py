@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from api_schemas import InputProblem
+from api_schemas import InputProblem, JobSpec
+from api_schemas.layout import to_canonical
 from recon_io.declared import DEFAULT_MAX_ELEMENTS, check_declared
 from recon_io.hdf5_reader import read_hdf5
 from recon_io.mat5_reader import read_mat5
@@ -43,7 +44,7 @@ _OIIO_DTYPES = {
     "double": np.float64,
 }
 
-__all__ = ["DEFAULT_MAX_ELEMENTS", "read_array", "sniff_format"]
+__all__ = ["DEFAULT_MAX_ELEMENTS", "read_array", "read_inputs", "sniff_format"]
 
 
 def sniff_format(head: bytes) -> str | None:
@@ -178,3 +179,18 @@ def read_array(
         ) from None
     check_declared(role, array.shape, array.dtype, max_elements, "array")
     return array
+
+
+def read_inputs(
+    spec: JobSpec, paths: dict[str, Path], max_elements: int = DEFAULT_MAX_ELEMENTS
+) -> dict[str, np.ndarray]:
+    """Every role's array as the spec's `inputs` says it is stored (which key, which axis
+    order), moved to the role's canonical order."""
+    arrays = {}
+    for role, path in paths.items():
+        layout = spec.inputs.get(role)
+        array = read_array(path, role, max_elements, key=layout.key if layout else None)
+        if layout is not None and layout.axes is not None:
+            array = to_canonical(array, role, layout.axes, spec.model.role_axes[role])
+        arrays[role] = array
+    return arrays

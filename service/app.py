@@ -463,7 +463,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         body = load_json(await _capped_body(request), "the body")
         if not isinstance(body, dict) or "spec" not in body:
             raise Problem(422, 'the body needs a "spec": the new job spec.')
-        spec = parse_spec(body["spec"])
+        spec = _with_stored_layout(parse_spec(body["spec"]), body["spec"], job_id)
         _check_device(spec)
         tags = check_tags(body["tags"]) if "tags" in body else source.get("tags", [])
         paths = store.input_paths(job_id)
@@ -483,6 +483,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise _storage_problem(exc) from None
         job = _enqueue_or_forget(new_id, spec, record["created_at"])
         return _accepted(store.load_record(new_id), job)
+
+    def _with_stored_layout(spec: JobSpec, raw: dict, job_id: str) -> JobSpec:
+        """The stored inputs were read with the first job's `inputs` (key, axes) and are kept
+        in canonical order: a reprocess says the same layout or none (then it inherits it)."""
+        stored = parse_spec(store.load_spec(job_id)).inputs
+        if "inputs" not in raw:
+            return spec.model_copy(update={"inputs": stored})
+        if spec.inputs != stored:
+            raise InputProblem(
+                f"spec.inputs differs from job {job_id}'s; its stored inputs were read with "
+                "that job's keys and axis orders and are kept in canonical order, so a "
+                "reprocess leaves inputs out (it is inherited) or repeats it."
+            )
+        return spec
 
     async def _capped_body(request: Request) -> bytes:
         """The body, read only up to the spec limit (a 20 MB body is cut off, not parsed)."""

@@ -13,7 +13,7 @@ from starlette.datastructures import UploadFile
 
 from api_schemas import InputProblem, JobSpec, load_json
 from api_schemas.inputs import check_inputs, check_result_size, check_role_names
-from recon_io import read_array
+from recon_io import read_inputs
 
 # The bodies these routes read themselves, described for clients and for the schema fuzzing.
 SUBMIT_BODY = {
@@ -84,9 +84,8 @@ def check_tags(tags: object) -> list[str]:
 
 def validate_uploads(spec: JobSpec, uploads: dict[str, Path], max_elements: int) -> dict:
     check_role_names(spec, list(uploads))
-    arrays: dict[str, np.ndarray] = {
-        role: read_array(path, role, max_elements=max_elements) for role, path in uploads.items()
-    }
+    # the spec's `inputs` (key, axes) applied here: the stored arrays are canonical
+    arrays: dict[str, np.ndarray] = read_inputs(spec, uploads, max_elements=max_elements)
     check_result_size(check_inputs(spec, arrays), max_elements)
     return arrays
 

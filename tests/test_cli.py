@@ -125,3 +125,83 @@ def test_recon_run_refuses_an_hdf5_input_that_points_outside_itself(tmp_path: Pa
     assert done.returncode == 2
     assert "external storage is refused" in done.stderr
     assert not (tmp_path / "out" / "result.npy").exists()
+
+
+def _run_json(spec: dict, args: list[str], out: Path) -> dict:
+    spec_path = out.parent / f"{out.name}.spec.json"
+    spec_path.write_text(json.dumps(spec))
+    done = _recon("run", str(spec_path), *args, "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_run_reads_a_mat_file_as_stored_by_key_and_axes(tmp_path: Path) -> None:
+    """One .mat, MATLAB's (H, W, T), three arrays: --input ROLE=PATH:KEY and --axes give the
+    same result as the arrays converted by hand."""
+    from scipy.io import savemat
+
+    capture = simulate_coded_exposure(snapshots=2, frames_per_snapshot=8, height=32, width=32)
+    savemat(tmp_path / "lab.mat", {k[:4]: np.moveaxis(a, 0, -1) for k, a in capture.items()})
+    canonical = []
+    for role, array in capture.items():
+        np.save(tmp_path / f"{role}.npy", array)
+        canonical += ["--input", f"{role}={tmp_path / f'{role}.npy'}"]
+    spec = {"model": {"system": "coded_exposure"}, "recon": {"prior": "tv", "data_scale": 255}}
+    expected = _run_json(spec, canonical, tmp_path / "canonical")
+    mat = tmp_path / "lab.mat"
+    as_stored = [
+        *("--input", f"measurements={mat}:meas", "--axes", "measurements=HWK"),
+        *("--input", f"mask={mat}:mask", "--axes", "mask=HWT"),
+        *("--input", f"ground_truth={mat}:grou", "--axes", "ground_truth=HWT"),
+    ]
+    got = _run_json(spec, as_stored, tmp_path / "stored")
+    assert got["metrics"]["psnr"] == expected["metrics"]["psnr"] > 20
+    np.testing.assert_array_equal(
+        np.load(tmp_path / "stored" / "result.npy"), np.load(tmp_path / "canonical" / "result.npy")
+    )
+    # the same said in the spec instead of on the command line
+    in_spec = {
+        **spec,
+        "inputs": {"measurements": {"key": "meas", "axes": "HWK"}, "mask": {"axes": "HWT"}},
+    }
+    got = _run_json(
+        in_spec, ["--input", f"measurements={mat}", "--input", f"mask={mat}"], tmp_path / "spec"
+    )
+    assert got["residual"] == expected["residual"]
+
+    done = _recon(
+        "run", str(tmp_path / "stored.spec.json"), "--input", f"measurements={mat}:nope",
+        "--input", f"mask={mat}", "--out", str(tmp_path / "bad"),
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert (
+        "measurements: the .mat file has no array 'nope'; it holds grou, mask, meas." in done.stderr
+    )
+    assert not (tmp_path / "bad").exists()
+
+
+def test_the_sci_files_as_shipped_run_with_only_input_and_axes(tmp_path: Path) -> None:
+    from bench.sci_data import load_scene, sci_data_dir
+
+    shipped = sci_data_dir() / "drop40_cacti.mat"
+    if not shipped.is_file():
+        import pytest
+
+        pytest.skip(f"SCI reference data not found at {sci_data_dir()}")
+    spec = {"model": {"system": "coded_exposure"}, "recon": {"prior": "tv", "data_scale": 255}}
+    got = _run_json(
+        spec,
+        [
+            *("--input", f"measurements={shipped}:meas", "--axes", "measurements=HWK"),
+            *("--input", f"mask={shipped}:mask", "--axes", "mask=HWT"),
+            *("--input", f"ground_truth={shipped}:orig", "--axes", "ground_truth=HWT"),
+        ],
+        tmp_path / "shipped",
+    )
+    scene = load_scene("drop40")  # the bench's own conversion (scipy loadmat, moveaxis)
+    args = []
+    for role, key in [("measurements", "meas"), ("mask", "mask"), ("ground_truth", "orig")]:
+        np.save(tmp_path / f"{role}.npy", scene[key])
+        args += ["--input", f"{role}={tmp_path / f'{role}.npy'}"]
+    converted = _run_json(spec, args, tmp_path / "converted")
+    assert got["metrics"]["psnr"] == converted["metrics"]["psnr"] > 33

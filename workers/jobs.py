@@ -120,6 +120,7 @@ def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
             store.outputs_dir(job_id),
             progress=meta.progress,
             stage=meta.stage,
+            stored=True,
         )
         store.publish_outputs(job_id)
     except JobCanceled:

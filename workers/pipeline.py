@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from api_schemas import JobSpec, Report
-from recon_io import read_array, write_outputs
+from recon_io import read_array, read_inputs, write_outputs
 from recon_io.writers import write_extras, write_report
 
 
@@ -20,11 +20,17 @@ def run_files(
     out_dir: Path,
     progress: Callable[[float], None] | None = None,
     stage: Callable[[str], None] | None = None,
+    stored: bool = False,
 ) -> Report:
+    """stored: the inputs are the service's stored arrays, already read with the spec's
+    `inputs` (key, axes) and moved to canonical order when they were uploaded."""
     stage = stage or (lambda _name: None)
     t_start = time.perf_counter()
     stage("load")
-    arrays = {role: read_array(path, role) for role, path in input_paths.items()}
+    if stored:
+        arrays = {role: read_array(path, role) for role, path in input_paths.items()}
+    else:
+        arrays = read_inputs(spec, input_paths)
     t_loaded = time.perf_counter()
 
     stage("solve")

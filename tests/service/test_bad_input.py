@@ -45,6 +45,15 @@ def _nan_measurements() -> np.ndarray:
     return meas
 
 
+def _mat(**arrays: np.ndarray) -> bytes:
+    from scipy.io import savemat
+
+    buf = io.BytesIO()
+    savemat(buf, arrays)
+    return buf.getvalue()
+
+
+LAB_MAT = _mat(meas=np.moveaxis(CAPTURE["measurements"], 0, -1), mask=CAPTURE["mask"])
 GOOD_MASK = _part("mask", _npy(CAPTURE["mask"]))
 GOOD_MEAS = _part("measurements", _npy(CAPTURE["measurements"]))
 
@@ -246,6 +255,50 @@ CASES = {
         "of patterns).",
         "patterns",
     ),
+    "a key the file does not hold": (
+        {
+            "spec": json.dumps(
+                {"model": {"system": "coded_exposure"}, "inputs": {"measurements": {"key": "y"}}}
+            )
+        },
+        [_part("measurements", LAB_MAT), GOOD_MASK],
+        "measurements: the .mat file has no array 'y'; it holds mask, meas.",
+        "measurements",
+    ),
+    "a .mat of several arrays and no key": (
+        {"spec": SPEC},
+        [_part("measurements", LAB_MAT), GOOD_MASK],
+        "measurements: the .mat file holds 2 arrays (mask, meas); name the one to use as "
+        "measurements with the spec's inputs.measurements.key (recon run / submit: --input "
+        "measurements=PATH:KEY) or send a file with a single array.",
+        "measurements",
+    ),
+    "axes that are not the role's letters": (
+        {
+            "spec": json.dumps(
+                {
+                    "model": {"system": "coded_exposure"},
+                    "inputs": {"measurements": {"key": "meas", "axes": "HWT"}},
+                }
+            )
+        },
+        [_part("measurements", LAB_MAT), GOOD_MASK],
+        "spec: inputs.measurements.axes 'HWT' is not an order of measurements's axes; its "
+        "canonical letters are KHW or HW (K snapshot, H rows, W columns): give each once, in "
+        "the order the file stores them.",
+        None,
+    ),
+    "axes of another rank than the array": (
+        {
+            "spec": json.dumps(
+                {"model": {"system": "coded_exposure"}, "inputs": {"measurements": {"axes": "KHW"}}}
+            )
+        },
+        [_part("measurements", _npy(CAPTURE["measurements"][0])), GOOD_MASK],
+        "inputs.measurements.axes 'KHW' names 3 axes, but the measurements array has 2 (shape "
+        "[8, 8]).",
+        "measurements",
+    ),
     "wrong dtype": (
         {"spec": SPEC},
         [GOOD_MEAS, _part("mask", _npy(CAPTURE["mask"].astype(np.complex64)))],
@@ -270,8 +323,11 @@ def test_bad_input_is_422_before_queueing(service: RunningService, case: str) ->
     assert body["title"] == "Invalid input"
     assert body["status"] == 422
     assert body["instance"] == "/v1/jobs"
+    # a role's shape at fault also says how to name a stored axis order (tests/io/test_input_layout)
+    sentence, hint, _ = body["detail"].partition(" If a file stores its array in another axis")
+    assert not hint or role is not None
     if detail is not None:
-        assert body["detail"] == detail
+        assert sentence == detail
     else:
         assert "every value must be finite" in body["detail"]
     assert body.get("role") == role

@@ -96,3 +96,44 @@ def test_batch_wait_reprocess_and_report(service: RunningService, tmp_path: Path
     markdown = _recon("report", "--url", service.url, "--tag", "batch-1")
     assert markdown.stdout.startswith("| id | system | state |")
     assert len(markdown.stdout.splitlines()) == 4  # header, rule, two jobs
+
+
+def test_a_lab_mat_file_through_submit_and_reprocess(
+    service: RunningService, tmp_path: Path
+) -> None:
+    """`recon submit --input ROLE=PATH:KEY --axes ROLE=LETTERS`: the service reads the lab's
+    (H, W, T) arrays by key, stores them canonical; a reprocess inherits the layout."""
+    from scipy.io import savemat
+
+    capture = simulate_coded_exposure(snapshots=1, frames_per_snapshot=4, height=24, width=24)
+    mat = tmp_path / "lab.mat"
+    savemat(
+        mat,
+        {
+            k: np.moveaxis(capture[r], 0, -1)
+            for k, r in [("meas", "measurements"), ("mask", "mask")]
+        },
+    )
+    spec = {"model": {"system": "coded_exposure"}, "recon": {"prior": "tv"}, "outputs": ["npy"]}
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    submitted = _recon(
+        "submit", "--url", service.url, str(tmp_path / "spec.json"),
+        "--input", f"measurements={mat}:meas", "--axes", "measurements=HWK",
+        "--input", f"mask={mat}:mask", "--axes", "mask=HWT",
+    )  # fmt: skip
+    assert submitted.returncode == 0, submitted.stderr
+    job_id = json.loads(submitted.stdout)["id"]
+    assert _recon("wait", "--url", service.url, job_id).returncode == 0
+    stored = service.data_dir / "jobs" / job_id / "inputs"
+    np.testing.assert_array_equal(np.load(stored / "mask.npy"), capture["mask"])
+    with service.client() as client:
+        assert client.get(f"/v1/jobs/{job_id}").json()["state"] == "COMPLETE"
+        again = client.post(f"/v1/jobs/{job_id}/reprocess", json={"spec": spec})
+        assert again.status_code == 202, again.text
+        other = {**spec, "inputs": {"mask": {"axes": "THW"}}}
+        refused = client.post(f"/v1/jobs/{job_id}/reprocess", json={"spec": other})
+    assert refused.status_code == 422
+    assert refused.json()["detail"].startswith(f"spec.inputs differs from job {job_id}'s;")
+    assert _recon("wait", "--url", service.url, again.json()["id"]).returncode == 0
+    second = json.loads((service.data_dir / "jobs" / again.json()["id"] / "spec.json").read_text())
+    assert second["inputs"]["mask"] == {"key": "mask", "axes": "HWT"}

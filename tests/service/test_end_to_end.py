@@ -147,7 +147,7 @@ def test_unknown_job_and_output_are_404_problems(service: RunningService, comple
 def test_schema_is_served(service: RunningService) -> None:
     with service.client() as client:
         schema = client.get("/v1/schema").json()
-    assert set(schema["properties"]) == {"model", "recon", "outputs"}
+    assert set(schema["properties"]) == {"model", "inputs", "recon", "outputs"}
     assert "coded_exposure" in json.dumps(schema)
 
 
