@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from api_schemas.errors import InputProblem
@@ -24,3 +25,20 @@ def check_truth(shapes: dict[str, Shape], result: Shape, layout: str) -> Shape:
             role="ground_truth",
         )
     return result
+
+
+def check_mask_values(mask: np.ndarray) -> None:
+    """A coded-exposure mask is a transmission per sub-frame and pixel: 0/1, or calibrated
+    floats (a real CACTI mask measured through the optics reaches about 2), used exactly as
+    given; never negative, and not all zero."""
+    mask = np.asarray(mask)
+    if mask.min() < 0:
+        index = np.unravel_index(int(np.argmin(mask)), mask.shape)
+        raise InputProblem(
+            f"mask has {float(mask[index]):g} at index {[int(i) for i in index]}; a mask is the "
+            "light each pixel lets through in each sub-frame and cannot be negative (send 0/1 "
+            "or calibrated transmissions >= 0).",
+            role="mask",
+        )
+    if not mask.any():
+        raise InputProblem("mask is all zero: no light reaches the sensor.", role="mask")

@@ -7,13 +7,14 @@ import math
 from enum import StrEnum
 from typing import Annotated, Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from api_schemas.coded_strobing import CodedStrobingModel
 from api_schemas.cs_lds import CsLdsModel
 from api_schemas.errors import InputProblem
 from api_schemas.layout import InputLayout, canonical_order
-from api_schemas.model_base import Shape
+from api_schemas.model_base import Shape, check_mask_values
 from api_schemas.model_base import Strict as _Strict
 from api_schemas.model_base import check_truth as _check_truth
 from api_schemas.multi_exposure import MultiExposureModel
@@ -67,6 +68,9 @@ class CodedExposureModel(_Strict):
             )
         result = (meas[0] * mask[0], mask[1], mask[2])
         return _check_truth(shapes, result, "(K*T, H, W)")
+
+    def check_values(self, inputs: dict[str, np.ndarray]) -> None:
+        check_mask_values(inputs["mask"])
 
 
 class FlexibleVoxelsModel(_Strict):
@@ -171,6 +175,9 @@ class P2C2Model(_Strict):
             )
         result = (meas[0] * mask[0], mask[1], mask[2])
         return _check_truth(shapes, result, "(K*T, H, W)")
+
+    def check_values(self, inputs: dict[str, np.ndarray]) -> None:
+        check_mask_values(inputs["mask"])
 
 
 SensingModel = Annotated[

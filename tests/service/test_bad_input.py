@@ -299,6 +299,13 @@ CASES = {
         "[8, 8]).",
         "measurements",
     ),
+    "a negative mask value": (
+        {"spec": SPEC},
+        [GOOD_MEAS, _part("mask", _npy(np.where(np.eye(8) > 0, -1.5, CAPTURE["mask"])))],
+        "mask has -1.5 at index [0, 0, 0]; a mask is the light each pixel lets through in each "
+        "sub-frame and cannot be negative (send 0/1 or calibrated transmissions >= 0).",
+        "mask",
+    ),
     "wrong dtype": (
         {"spec": SPEC},
         [GOOD_MEAS, _part("mask", _npy(CAPTURE["mask"].astype(np.complex64)))],
