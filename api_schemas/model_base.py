@@ -42,3 +42,27 @@ def check_mask_values(mask: np.ndarray) -> None:
         )
     if not mask.any():
         raise InputProblem("mask is all zero: no light reaches the sensor.", role="mask")
+
+
+def check_bad_pixels(inputs: dict[str, np.ndarray]) -> None:
+    """bad_pixels: (h, w) of the sensor (the measurements' frames), True / 1 where a pixel is
+    hot or dead; those measurements leave the data term."""
+    bad = inputs.get("bad_pixels")
+    if bad is None:
+        return
+    frame = tuple(np.shape(inputs["measurements"])[-2:])
+    if bad.shape != frame:
+        raise InputProblem(
+            f"bad_pixels has shape {list(bad.shape)} but the sensor's frames are "
+            f"{list(frame)}; send one flag per sensor pixel.",
+            role="bad_pixels",
+        )
+    if bad.dtype != bool and not np.isin(bad, (0, 1)).all():
+        raise InputProblem(
+            "bad_pixels must be boolean or 0/1 (1: a hot or dead pixel to leave out).",
+            role="bad_pixels",
+        )
+    if np.asarray(bad, bool).all():
+        raise InputProblem(
+            "bad_pixels marks every pixel bad: nothing is left to use.", role="bad_pixels"
+        )

@@ -14,7 +14,7 @@ from api_schemas.coded_strobing import CodedStrobingModel
 from api_schemas.cs_lds import CsLdsModel
 from api_schemas.errors import InputProblem
 from api_schemas.layout import InputLayout, canonical_order
-from api_schemas.model_base import Shape, check_mask_values
+from api_schemas.model_base import Shape, check_bad_pixels, check_mask_values
 from api_schemas.model_base import Strict as _Strict
 from api_schemas.model_base import check_truth as _check_truth
 from api_schemas.multi_exposure import MultiExposureModel
@@ -34,12 +34,13 @@ class CodedExposureModel(_Strict):
     system: Literal["coded_exposure"] = "coded_exposure"
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
-    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
     # each role's canonical axis order, one per accepted rank (api_schemas.layout)
     role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
         "measurements": ("KHW", "HW"),
         "mask": ("THW",),
         "ground_truth": ("THW",),
+        "bad_pixels": ("HW",),
     }
 
     def result_shape(self, shapes: dict[str, Shape]) -> Shape:
@@ -71,6 +72,7 @@ class CodedExposureModel(_Strict):
 
     def check_values(self, inputs: dict[str, np.ndarray]) -> None:
         check_mask_values(inputs["mask"])
+        check_bad_pixels(inputs)
 
 
 class FlexibleVoxelsModel(_Strict):
@@ -144,12 +146,13 @@ class P2C2Model(_Strict):
     flow_iterations: Annotated[int, Field(ge=0, le=10)] = 2
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
-    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
+    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
     # each role's canonical axis order, one per accepted rank (api_schemas.layout)
     role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
         "measurements": ("KHW", "HW"),
         "mask": ("THW",),
         "ground_truth": ("THW",),
+        "bad_pixels": ("HW",),
     }
 
     def result_shape(self, shapes: dict[str, Shape]) -> Shape:
@@ -178,6 +181,7 @@ class P2C2Model(_Strict):
 
     def check_values(self, inputs: dict[str, np.ndarray]) -> None:
         check_mask_values(inputs["mask"])
+        check_bad_pixels(inputs)
 
 
 SensingModel = Annotated[
@@ -201,6 +205,9 @@ SYSTEMS: dict[str, type[_Strict]] = {
     "single_pixel": SinglePixelModel,
     "structured_light": StructuredLightModel,
 }
+
+
+SATURATION_SYSTEMS = ("coded_exposure", "p2c2")  # honour recon.saturation_level, bad_pixels
 
 
 class ReconOptions(_Strict):
@@ -232,6 +239,13 @@ class ReconOptions(_Strict):
         description="Standard deviation of the measurement noise, in the measurements' units. "
         "With it (and no weight), the weight is chosen by the discrepancy principle.",
     )
+    saturation_level: Annotated[float, Field(gt=0)] | Literal["auto"] | None = Field(
+        default="auto",
+        description="coded_exposure and p2c2: measurements at or above this value (input "
+        "units) are clipped and leave the data term; 'auto': a level is found when at least "
+        "0.1 % of the measurements sit within 0.5 % of the largest; null: off. The report "
+        "gives model.saturated_pixels.",
+    )
     data_scale: Annotated[float, Field(gt=0)] | None = Field(
         default=None,
         description="The input value that maps to 1.0 inside the engine (255 for 8-bit "
@@ -258,6 +272,16 @@ class JobSpec(_Strict):
 
     def all_roles(self) -> tuple[str, ...]:
         return self.model.required_roles + self.model.optional_roles
+
+    @model_validator(mode="after")
+    def _check_options(self) -> JobSpec:
+        level = self.recon.saturation_level
+        if level not in ("auto", None) and self.system not in SATURATION_SYSTEMS:
+            raise ValueError(
+                f"recon.saturation_level is for {' and '.join(SATURATION_SYSTEMS)}; system "
+                f"{self.system!r} does not model clipping, so leave it out"
+            )
+        return self
 
     @model_validator(mode="after")
     def _check_inputs(self) -> JobSpec:

@@ -108,6 +108,29 @@ def _operator(kind: tuple, mask: jax.Array, snapshots: int):
     return CodedExposure(mask, snapshots=snapshots)
 
 
+def data_terms(terms, y: jax.Array) -> jax.Array:
+    """Each measurement's data term, y's shape and dtype: 1 linear (A x = y), -1 clipped (only
+    A x >= y: the sensor saturated at y), 0 left out (a bad pixel). None: all linear."""
+    if terms is None:
+        return jnp.ones_like(y)
+    return jnp.broadcast_to(jnp.asarray(terms, y.dtype), y.shape)
+
+
+def gap_push(y, yb, y1, terms, accelerate: bool):
+    """GAP's step in measurement space under the data terms: the residual (for the report),
+    the accelerated accumulator, and what A^T (. / A A^T) moves x by. A clipped measurement
+    pushes only up, and only while A x is below the clip level (never accumulated: that would
+    push past it)."""
+    r = y - yb
+    linear = terms > 0
+    one_sided = jnp.where(terms < 0, jnp.maximum(r, 0.0), 0.0)
+    residual = jnp.where(linear, r, one_sided)
+    if accelerate:
+        y1 = y1 + jnp.where(linear, r, 0.0)
+        return residual, y1, jnp.where(linear, y1 - yb, one_sided)
+    return residual, y1, residual
+
+
 def gram_diagonal(op) -> jax.Array:
     """diag(A A^T) for the operators whose A A^T is diagonal (coded exposure, P2C2)."""
     return op.forward(op.adjoint(jnp.ones(op.out_shape, op.dtype)))
@@ -122,15 +145,11 @@ def _gap_step(accelerate: bool, denoiser: str | None, inner: int, kind: tuple):
 
     def step(state, data):
         x, y1 = state
-        mask, y, gram, weight, y_norm, extra = data
+        mask, y, gram, weight, y_norm, extra, terms = data
         op = _operator(kind, mask, y.shape[0])
         yb = op.forward(x)
-        residual = y - yb
-        if accelerate:
-            y1 = y1 + residual
-            x = x + op.adjoint((y1 - yb) / gram)
-        else:
-            x = x + op.adjoint(residual / gram)
+        residual, y1, push = gap_push(y, yb, y1, terms, accelerate)
+        x = x + op.adjoint(push / gram)
         if denoiser is not None:
             x = _denoise(denoiser, inner, x, weight, mask.shape[0], extra)
         return (x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
@@ -152,10 +171,13 @@ def gap_denoise(
     kind: tuple = ("coded_exposure",),
     extra=(),
     x0=None,
+    terms=None,
 ) -> tuple[jax.Array, Trace]:
     """GAP with a plug-in denoiser from DENOISERS (`inner`: its inner iterations), for an
     operator `kind` whose A A^T is diagonal: ("coded_exposure",) or ("p2c2", s). `extra` is
-    data the denoiser needs (the flow for tv_per_frame_motion)."""
+    data the denoiser needs (the flow for tv_per_frame_motion). `terms` (see
+    data_terms): which measurements are linear, clipped or left out; GAP projects onto what
+    they say and the prior fills the rest."""
     if denoiser not in DENOISERS:
         raise ValueError(f"unknown GAP denoiser {denoiser!r}; known: {', '.join(DENOISERS)}")
     op = _operator(kind, mask, y.shape[0])
@@ -163,9 +185,11 @@ def gap_denoise(
     # Pixels no sub-frame ever sees carry no data; dividing by 1 leaves them to the prior.
     gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
     step = _gap_step(accelerate, denoiser if weight > 0 else None, inner, kind)
-    y_norm = jnp.linalg.norm(y)
+    terms = data_terms(terms, y)
+    y_norm = jnp.linalg.norm(y * (terms != 0))
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
-    data = (op.mask, y, gram, jnp.asarray(weight if weight > 0 else 1.0, y.dtype), y_norm, extra)
+    weight = jnp.asarray(weight if weight > 0 else 1.0, y.dtype)
+    data = (op.mask, y, gram, weight, y_norm, extra, terms)
     (x, _), trace = run_iterations(
         "gap_accelerated" if accelerate else "gap",
         step,

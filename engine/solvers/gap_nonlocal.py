@@ -18,7 +18,7 @@ import numpy as np
 
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
-from engine.solvers.gap import _operator, gram_diagonal
+from engine.solvers.gap import _operator, data_terms, gap_push, gram_diagonal
 
 DEFAULT_CONFIG = NonlocalConfig()
 
@@ -56,12 +56,11 @@ def _compiled_matcher(x: jax.Array, frames: int, config: NonlocalConfig):
 def _step(config: NonlocalConfig, kind: tuple, pinned: bool):
     def step(state, data):
         x, y1, k = state
-        mask, y, gram, sigmas, y_norm, groups, counts, static, value = data
+        mask, y, gram, sigmas, y_norm, groups, counts, terms, static, value = data
         op = _operator(kind, mask, y.shape[0])
         yb = op.forward(x)
-        residual = y - yb
-        y1 = y1 + residual
-        x = x + op.adjoint((y1 - yb) / gram)
+        residual, y1, push = gap_push(y, yb, y1, terms, accelerate=True)
+        x = x + op.adjoint(push / gram)
         if pinned:  # static pixels: see gap._denoise, tv_per_frame_static
             x = jnp.where(static, value, x)
         sigma = sigmas[jnp.minimum(k, sigmas.shape[0] - 1)]
@@ -94,6 +93,7 @@ def gap_nonlocal_lowrank(
     progress: ProgressCallback | None = None,
     kind: tuple = ("coded_exposure",),
     static: tuple | None = None,
+    terms=None,
 ) -> tuple[jax.Array, Trace]:
     """Accelerated GAP from x0 (a GAP-TV result) with group low-rank shrinkage; the noise
     level runs geometrically from sigma_start to sigma_end over all iterations (internal
@@ -101,7 +101,8 @@ def gap_nonlocal_lowrank(
     op = _operator(kind, mask, y.shape[0])
     gram = gram_diagonal(op)
     gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
-    y_norm = jnp.linalg.norm(y)
+    terms = data_terms(terms, y)  # as gap_denoise: linear, clipped or left out
+    y_norm = jnp.linalg.norm(y * (terms != 0))
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
     frames = mask.shape[0]
     pinned = static is not None
@@ -122,7 +123,17 @@ def gap_nonlocal_lowrank(
         t0 = time.perf_counter()
         groups, counts = jax.block_until_ready(matcher(x))
         match_s = time.perf_counter() - t0
-        data = (op.mask, y, gram, jnp.asarray(sigmas, y.dtype), y_norm, groups, counts, *static)
+        data = (
+            op.mask,
+            y,
+            gram,
+            jnp.asarray(sigmas, y.dtype),
+            y_norm,
+            groups,
+            counts,
+            terms,
+            *static,
+        )
         (x, y1, _), part = run_iterations(
             trace.solver,
             step,

@@ -23,7 +23,8 @@ import numpy as np
 from api_schemas import InputProblem, JobSpec
 from engine.auto import discrepancy_weight
 from engine.flow import consistent_flow
-from engine.operators import CodedExposure
+from engine.measurement_validity import data_terms_of, excluded_warnings
+from engine.operators import CodedExposure, Diagonal
 from engine.priors.nonlocal_lowrank import NonlocalConfig
 from engine.solvers import gap_denoise, pdhg
 from engine.solvers.driver import ProgressCallback, Trace
@@ -70,7 +71,7 @@ STATIC_TOLERANCE = 0.01  # of full scale: snapshots agreeing this well on a pixe
 STATIC_RADIUS = 2
 
 
-def static_pixels(y: jnp.ndarray, code_sum: np.ndarray, sigma: float | None):
+def static_pixels(y: jnp.ndarray, code_sum: np.ndarray, sigma: float | None, valid=None):
     """Pixels whose coded values are explained by one constant over all K*T sub-frames.
 
     With the same mask in every snapshot, a static pixel's y_k / sum_t mask_t is the same for
@@ -84,6 +85,8 @@ def static_pixels(y: jnp.ndarray, code_sum: np.ndarray, sigma: float | None):
         return np.zeros(code_sum.shape, bool), level[0], tolerance
     spread = level.max(axis=0) - level.min(axis=0)
     agree = (spread <= tolerance) & (code_sum > 0)
+    if valid is not None:  # a clipped or bad measurement says nothing about constancy
+        agree &= (np.asarray(valid) == 1).all(axis=0)
     # A moving pixel's sums can agree by chance; static regions are contiguous, so a pixel is
     # static only if its whole 5x5 neighbourhood agrees (this removed every false static pixel
     # on the simulated scene, which the bare test called static at 3.5% of the frame).
@@ -100,7 +103,7 @@ def _stage(progress, start: float, end: float):
     return lambda fraction: progress(start + (end - start) * fraction)
 
 
-def _gap(spec: JobSpec, op, y, progress, sigma=None) -> tuple[jnp.ndarray, Trace, dict]:
+def _gap(spec: JobSpec, op, y, progress, sigma=None, valid=None) -> tuple[jnp.ndarray, Trace, dict]:
     recon = spec.recon
     prior = "tv" if recon.prior == "auto" else recon.prior
     quality = recon.prior in ("auto", "nonlocal_lowrank")
@@ -109,7 +112,7 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None) -> tuple[jnp.ndarray, Trace
     extra, static_report = (), {}
     if recon.prior == "auto":
         code_sum = np.asarray(jnp.sum(op.mask, axis=0))
-        static, value, tolerance = static_pixels(y, code_sum, sigma)
+        static, value, tolerance = static_pixels(y, code_sum, sigma, valid)
         fraction = float(np.mean(static))
         if y.shape[0] >= 2:
             static_reason = (
@@ -136,15 +139,16 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None) -> tuple[jnp.ndarray, Trace
         time_budget_s=recon.time_budget_s,
         progress=_stage(progress, 0.0, GAP_TV_SHARE) if quality else progress,
         extra=extra,
+        terms=valid,
     )
     motion_report = {}
     if prior == "tv_motion":
-        x, trace, motion_report = _motion_rounds(op, y, x, trace, weight, inner, recon)
+        x, trace, motion_report = _motion_rounds(op, y, x, trace, weight, inner, recon, valid)
     quality_report: dict = {}
     if quality:
         static = extra if denoiser == "tv_per_frame_static" else None
         x, trace, quality_report = _nonlocal_rounds(
-            op, y, x, trace, recon, static, _stage(progress, GAP_TV_SHARE, 1.0)
+            op, y, x, trace, recon, static, _stage(progress, GAP_TV_SHARE, 1.0), valid
         )
     if recon.prior == "auto":
         prior_reason = quality_report.pop("auto_reason")
@@ -177,7 +181,7 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None) -> tuple[jnp.ndarray, Trace
     return x, trace, model
 
 
-def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon):
+def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, valid=None):
     """GAP-TV again from x, its denoiser now TV then averaging along forward/backward-
     consistent flow between neighbouring frames (brightness constancy), MOTION_ROUNDS times."""
     rounds = []
@@ -194,6 +198,7 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon):
             max_iter=recon.max_iter or GAP_ITERATIONS,
             extra=motion,
             x0=x,
+            terms=valid,
         )
         trace.iterations += more.iterations
         trace.compile_s += more.compile_s
@@ -212,7 +217,7 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon):
     return x, trace, report
 
 
-def _nonlocal_rounds(op, y, x, trace: Trace, recon, static, progress):
+def _nonlocal_rounds(op, y, x, trace: Trace, recon, static, progress, valid=None):
     """The quality mode after GAP-TV: GAP rounds with the non-local low-rank denoiser.
 
     Under `auto` with a time budget, the rounds get what GAP-TV left of it, and are skipped
@@ -246,6 +251,7 @@ def _nonlocal_rounds(op, y, x, trace: Trace, recon, static, progress):
         time_budget_s=left,
         progress=progress,
         static=static,
+        terms=valid,
     )
     trace.iterations += gap_tv_trace.iterations
     trace.compile_s += gap_tv_trace.compile_s
@@ -275,8 +281,14 @@ def _nonlocal_rounds(op, y, x, trace: Trace, recon, static, progress):
     )
 
 
-def _pdhg(spec: JobSpec, op, y, sigma: float | None, progress) -> tuple[jnp.ndarray, Trace, dict]:
+def _pdhg(
+    spec: JobSpec, op, y, sigma: float | None, progress, valid=None
+) -> tuple[jnp.ndarray, Trace, dict]:
     recon = spec.recon
+    if valid is not None:  # the data term over the linear measurements only (PDHG has no bound)
+        linear = jnp.asarray(valid == 1, y.dtype)
+        op = Diagonal(linear) @ op
+        y = y * linear
     iterations = recon.max_iter or PDHG_ITERATIONS
 
     def run(weight: float, report_progress=None):
@@ -321,7 +333,7 @@ def _pdhg(spec: JobSpec, op, y, sigma: float | None, progress) -> tuple[jnp.ndar
         solve_for,
         lambda x: float(jnp.linalg.norm(op.forward(x) - y)),
         sigma,
-        int(np.prod(y.shape)),
+        int(np.prod(y.shape)) if valid is None else int(np.count_nonzero(valid == 1)),
         *PDHG_WEIGHT_RANGE,
     )
     trace = traces[-1]
@@ -355,23 +367,27 @@ def solve(
     code_sum = np.sum(mask, axis=0)
     observed = code_sum > 0
     unobserved = int(np.count_nonzero(~observed))
+    terms, validity = data_terms_of(recon.saturation_level, meas, arrays.get("bad_pixels"))
+    linear = terms == 1
     level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
-    scale, scale_reason = data_scale(recon.data_scale, level, np.broadcast_to(observed, meas.shape))
+    scale, scale_reason = data_scale(recon.data_scale, level, observed[None] & linear)
     op = CodedExposure(jnp.asarray(mask), snapshots=meas.shape[0])
     y = jnp.asarray(meas / np.asarray(scale, dtype))
+    valid = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
 
     sigma = None if recon.noise_sigma is None else recon.noise_sigma / scale
     use_pdhg = recon.solver == "pdhg" or (recon.solver == "auto" and bool(sigma))
     if use_pdhg:
-        x, trace, chosen = _pdhg(spec, op, y, sigma, progress)
+        x, trace, chosen = _pdhg(spec, op, y, sigma, progress, valid)
     else:
-        x, trace, chosen = _gap(spec, op, y, progress, sigma)
+        x, trace, chosen = _gap(spec, op, y, progress, sigma, valid)
 
-    y_norm = float(jnp.linalg.norm(y))
-    r_norm = float(jnp.linalg.norm(op.forward(x) - y))
+    weights = jnp.asarray(linear, y.dtype)  # the residual over the linear measurements
+    y_norm = float(jnp.linalg.norm(y * weights))
+    r_norm = float(jnp.linalg.norm((op.forward(x) - y) * weights))
     residual = r_norm / y_norm if y_norm > 0 else r_norm
 
-    warnings = []
+    warnings = excluded_warnings(validity)
     if unobserved:
         warnings.append(
             f"{unobserved} of {height * width} pixels are zero in every sub-frame of the mask; "
@@ -387,6 +403,7 @@ def solve(
         "data_scale_reason": scale_reason,
         "noise_sigma": recon.noise_sigma,
         "unobserved_pixels": unobserved,
+        **validity,
     }
     x_out = np.asarray(x) * np.asarray(scale, dtype)
     return SystemOutcome(x=x_out, trace=trace, residual=residual, model=model, warnings=warnings)

@@ -27,6 +27,7 @@ import numpy as np
 
 from api_schemas import JobSpec
 from engine.flow import CONSISTENCY_PX, consistent_flow
+from engine.measurement_validity import data_terms_of, excluded_warnings
 from engine.operators.p2c2 import P2C2
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap import gap_denoise
@@ -71,9 +72,12 @@ def solve(
 
     code_sum = np.asarray(op.forward(jnp.ones(op.in_shape, dtype)))  # per low-res pixel
     observed = code_sum > 0
+    terms, validity = data_terms_of(recon.saturation_level, meas, arrays.get("bad_pixels"))
+    linear = terms == 1
     level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
-    scale, scale_reason = data_scale(recon.data_scale, level, observed)
+    scale, scale_reason = data_scale(recon.data_scale, level, observed & linear)
     y = jnp.asarray(meas / np.asarray(scale, dtype))
+    valid = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
     weight = TV_WEIGHT if recon.weight is None else recon.weight
     iterations = recon.max_iter or GAP_ITERATIONS
     kind = ("p2c2", s)
@@ -82,7 +86,7 @@ def solve(
     start = jnp.asarray(upsampled_level(level, s, t) / np.asarray(scale, dtype), dtype)
     first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
     x, trace = gap_denoise(
-        op.mask, y, "tv_3d", first_weight, TV_INNER, iterations, kind=kind, x0=start
+        op.mask, y, "tv_3d", first_weight, TV_INNER, iterations, kind=kind, x0=start, terms=valid
     )
     total.absorb(trace)
     rounds = []
@@ -103,6 +107,7 @@ def solve(
             kind=kind,
             extra=motion,
             x0=x,
+            terms=valid,
         )
         total.absorb(trace)
         rounds.append({"trusted_flow_fraction": float(jnp.mean(ok))})
@@ -113,8 +118,9 @@ def solve(
     )
     if progress is not None:
         progress(1.0)
-    y_norm = float(jnp.linalg.norm(y))
-    r_norm = float(jnp.linalg.norm(op.forward(x) - y))
+    weights = jnp.asarray(linear, y.dtype)  # the residual over the linear measurements
+    y_norm = float(jnp.linalg.norm(y * weights))
+    r_norm = float(jnp.linalg.norm((op.forward(x) - y) * weights))
     model = {
         "system": "p2c2",
         "spatial_factor": s,
@@ -131,8 +137,13 @@ def solve(
         "flow_rounds": rounds,
         "data_scale": scale,
         "data_scale_reason": scale_reason,
+        **validity,
     }
     x_out = np.asarray(x).reshape(k * t, h, w) * np.asarray(scale, dtype)
     return SystemOutcome(
-        x=x_out, trace=total, residual=r_norm / y_norm if y_norm else r_norm, model=model
+        x=x_out,
+        trace=total,
+        residual=r_norm / y_norm if y_norm else r_norm,
+        model=model,
+        warnings=excluded_warnings(validity),
     )
