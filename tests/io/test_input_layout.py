@@ -82,7 +82,7 @@ def test_axes_that_name_another_rank_are_refused(tmp_path: Path) -> None:
         (
             {"code": {"key": "c"}},
             "spec: inputs names role 'code', which system 'coded_exposure' does not have; its "
-            "roles are: measurements, mask, ground_truth.",
+            "roles are: measurements, mask, ground_truth, bad_pixels.",
         ),
         ({"mask": {"axes": "hwt"}}, "spec field 'inputs.mask.axes': String should match"),
         ({"mask": {"colour": 1}}, "spec field 'inputs.mask.colour': Extra inputs are not"),

@@ -101,7 +101,7 @@ CASES = {
         {"spec": SPEC},
         [GOOD_MEAS, GOOD_MASK, _part("codes", _npy(CAPTURE["mask"]))],
         "unknown input role 'codes' for system 'coded_exposure'; its roles are: measurements, "
-        "mask, ground_truth.",
+        "mask, ground_truth, bad_pixels.",
         "codes",
     ),
     "spec not json": (
