@@ -28,10 +28,28 @@ class OutputKind(StrEnum):
     preview = "preview"
 
 
+MAX_MASK_OFFSET_PX = 64.0
+
+
 class CodedExposureModel(_Strict):
     """Pixel-wise coded exposure (Hitomi et al.; CACTI): y_k = sum_t mask_t * x_{kT+t}."""
 
     system: Literal["coded_exposure"] = "coded_exposure"
+    mask_offset: (
+        tuple[
+            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
+            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
+        ]
+        | Literal["estimate"]
+        | None
+    ) = Field(
+        default=None,
+        description="Mask drift between calibration and capture: null (the mask as given), "
+        "[dy, dx] in pixels (the given mask shifted by (dy, dx) like numpy.roll, sub-pixel "
+        "by bilinear interpolation), or 'estimate' (searched within +-3 px by the data residual "
+        "of a short GAP-TV, then refined to sub-pixel; the report gives the offset and the "
+        "score grid).",
+    )
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
@@ -144,6 +162,21 @@ class P2C2Model(_Strict):
     system: Literal["p2c2"] = "p2c2"
     spatial_factor: Annotated[int, Field(ge=1, le=16)] = 2
     flow_iterations: Annotated[int, Field(ge=0, le=10)] = 2
+    mask_offset: (
+        tuple[
+            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
+            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
+        ]
+        | Literal["estimate"]
+        | None
+    ) = Field(
+        default=None,
+        description="Mask drift between calibration and capture: null (the mask as given), "
+        "[dy, dx] in pixels (the given mask shifted by (dy, dx) like numpy.roll, sub-pixel "
+        "by bilinear interpolation), or 'estimate' (searched within +-3 px by the data residual "
+        "of a short GAP-TV, then refined to sub-pixel; the report gives the offset and the "
+        "score grid).",
+    )
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")

@@ -136,6 +136,21 @@ def gram_diagonal(op) -> jax.Array:
     return op.forward(op.adjoint(jnp.ones(op.out_shape, op.dtype)))
 
 
+# A pixel that (nearly) no sub-frame sees: a calibrated mask's leak or a sub-pixel shifted
+# code can leave sum_t mask_t^2 a thousandth of the usual, and dividing by it multiplies the
+# noise a thousandfold (a 0.001 px shift of a 0/1 mask lost 12 dB on a noisy zoo scene).
+# Below this fraction of the mean it is floored: the projection is then damped there, not
+# exact, and the prior carries the pixel (a 0/1 mask's least-seen pixel is 1/4 of the mean).
+GRAM_FLOOR = 0.01
+
+
+def projection_gram(op) -> jax.Array:
+    """diag(A A^T), floored at GRAM_FLOOR of its mean (pixels never seen: 1, the prior's)."""
+    gram = gram_diagonal(op)
+    floor = GRAM_FLOOR * jnp.mean(gram)
+    return jnp.where(gram > 0, jnp.maximum(gram, floor), jnp.ones_like(gram))
+
+
 @functools.cache
 def _gap_step(accelerate: bool, denoiser: str | None, inner: int, kind: tuple):
     """One GAP iteration then the denoiser (None: no denoiser, weight 0).
@@ -181,9 +196,7 @@ def gap_denoise(
     if denoiser not in DENOISERS:
         raise ValueError(f"unknown GAP denoiser {denoiser!r}; known: {', '.join(DENOISERS)}")
     op = _operator(kind, mask, y.shape[0])
-    gram = gram_diagonal(op)
-    # Pixels no sub-frame ever sees carry no data; dividing by 1 leaves them to the prior.
-    gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
+    gram = projection_gram(op)
     step = _gap_step(accelerate, denoiser if weight > 0 else None, inner, kind)
     terms = data_terms(terms, y)
     y_norm = jnp.linalg.norm(y * (terms != 0))

@@ -18,7 +18,7 @@ import numpy as np
 
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
-from engine.solvers.gap import _operator, data_terms, gap_push, gram_diagonal
+from engine.solvers.gap import _operator, data_terms, gap_push, projection_gram
 
 DEFAULT_CONFIG = NonlocalConfig()
 
@@ -99,8 +99,7 @@ def gap_nonlocal_lowrank(
     level runs geometrically from sigma_start to sigma_end over all iterations (internal
     [0, 1] scale). static = (mask (H, W), value (H, W)) pins pixels known to be constant."""
     op = _operator(kind, mask, y.shape[0])
-    gram = gram_diagonal(op)
-    gram = jnp.where(gram > 0, gram, jnp.ones_like(gram))
+    gram = projection_gram(op)
     terms = data_terms(terms, y)  # as gap_denoise: linear, clipped or left out
     y_norm = jnp.linalg.norm(y * (terms != 0))
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))

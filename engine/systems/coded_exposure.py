@@ -23,6 +23,7 @@ import numpy as np
 from api_schemas import InputProblem, JobSpec
 from engine.auto import discrepancy_weight
 from engine.flow import consistent_flow
+from engine.mask_drift import resolve_mask_offset
 from engine.measurement_validity import data_terms_of, excluded_warnings
 from engine.operators import CodedExposure, Diagonal
 from engine.priors.nonlocal_lowrank import NonlocalConfig
@@ -364,16 +365,27 @@ def solve(
     frames, height, width = mask.shape
     recon = spec.recon
 
-    code_sum = np.sum(mask, axis=0)
-    observed = code_sum > 0
-    unobserved = int(np.count_nonzero(~observed))
     terms, validity = data_terms_of(recon.saturation_level, meas, arrays.get("bad_pixels"))
     linear = terms == 1
+    code_sum = np.sum(mask, axis=0)
+    observed = code_sum > 0
     level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
     scale, scale_reason = data_scale(recon.data_scale, level, observed[None] & linear)
-    op = CodedExposure(jnp.asarray(mask), snapshots=meas.shape[0])
     y = jnp.asarray(meas / np.asarray(scale, dtype))
     valid = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
+    if spec.model.mask_offset is not None:  # the scale again, from the mask as used
+        mask, drift = resolve_mask_offset(
+            spec.model.mask_offset, mask, np.asarray(y), ("coded_exposure",), terms
+        )
+        code_sum = np.sum(mask, axis=0)
+        observed = code_sum > 0
+        level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
+        scale, scale_reason = data_scale(recon.data_scale, level, observed[None] & linear)
+        y = jnp.asarray(meas / np.asarray(scale, dtype))
+    else:
+        drift = {"mask_offset": None, "mask_offset_reason": "null: the mask as given"}
+    unobserved = int(np.count_nonzero(~observed))
+    op = CodedExposure(jnp.asarray(mask), snapshots=meas.shape[0])
 
     sigma = None if recon.noise_sigma is None else recon.noise_sigma / scale
     use_pdhg = recon.solver == "pdhg" or (recon.solver == "auto" and bool(sigma))
@@ -403,6 +415,7 @@ def solve(
         "data_scale_reason": scale_reason,
         "noise_sigma": recon.noise_sigma,
         "unobserved_pixels": unobserved,
+        **drift,
         **validity,
     }
     x_out = np.asarray(x) * np.asarray(scale, dtype)

@@ -27,6 +27,7 @@ import numpy as np
 
 from api_schemas import JobSpec
 from engine.flow import CONSISTENCY_PX, consistent_flow
+from engine.mask_drift import resolve_mask_offset
 from engine.measurement_validity import data_terms_of, excluded_warnings
 from engine.operators.p2c2 import P2C2
 from engine.solvers.driver import ProgressCallback, Trace
@@ -78,6 +79,10 @@ def solve(
     scale, scale_reason = data_scale(recon.data_scale, level, observed & linear)
     y = jnp.asarray(meas / np.asarray(scale, dtype))
     valid = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
+    mask, drift = resolve_mask_offset(
+        model_spec.mask_offset, mask, np.asarray(y), ("p2c2", s), terms
+    )
+    op = P2C2(jnp.asarray(mask), snapshots=k, factor=s)
     weight = TV_WEIGHT if recon.weight is None else recon.weight
     iterations = recon.max_iter or GAP_ITERATIONS
     kind = ("p2c2", s)
@@ -137,6 +142,7 @@ def solve(
         "flow_rounds": rounds,
         "data_scale": scale,
         "data_scale_reason": scale_reason,
+        **drift,
         **validity,
     }
     x_out = np.asarray(x).reshape(k * t, h, w) * np.asarray(scale, dtype)
