@@ -267,10 +267,13 @@ class ReconOptions(_Strict):
         description="Regularisation weight on the internal [0, 1] data scale; null: the "
         "system's published default.",
     )
-    noise_sigma: Annotated[float, Field(ge=0)] | None = Field(
+    noise_sigma: Annotated[float, Field(ge=0)] | Literal["estimate"] | None = Field(
         default=None,
-        description="Standard deviation of the measurement noise, in the measurements' units. "
-        "With it (and no weight), the weight is chosen by the discrepancy principle.",
+        description="Standard deviation of the measurement noise, in the measurements' units, "
+        "or 'estimate' (coded_exposure: from the capture, by local fits of the code; the "
+        "report says how). coded_exposure's quality mode then weighs the data against its "
+        "denoiser's level instead of fitting the noise; PDHG picks its weight by the "
+        "discrepancy principle.",
     )
     saturation_level: Annotated[float, Field(gt=0)] | Literal["auto"] | None = Field(
         default="auto",
@@ -308,6 +311,11 @@ class JobSpec(_Strict):
 
     @model_validator(mode="after")
     def _check_options(self) -> JobSpec:
+        if self.recon.noise_sigma == "estimate" and self.system != "coded_exposure":
+            raise ValueError(
+                f"recon.noise_sigma 'estimate' is for coded_exposure; for {self.system!r} give "
+                "the noise level as a number (in the measurements' units) or leave it out"
+            )
         level = self.recon.saturation_level
         if level not in ("auto", None) and self.system not in SATURATION_SYSTEMS:
             raise ValueError(

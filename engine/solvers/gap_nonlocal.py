@@ -53,17 +53,25 @@ def _compiled_matcher(x: jax.Array, frames: int, config: NonlocalConfig):
 
 
 @functools.cache
-def _step(config: NonlocalConfig, kind: tuple, pinned: bool):
+def _step(config: NonlocalConfig, kind: tuple, pinned: bool, noisy: bool):
     def step(state, data):
         x, y1, k = state
-        mask, y, gram, sigmas, y_norm, groups, counts, terms, static, value = data
+        mask, y, gram, sigmas, y_norm, groups, counts, terms, static, value, noise2 = data
         op = _operator(kind, mask, y.shape[0])
         yb = op.forward(x)
-        residual, y1, push = gap_push(y, yb, y1, terms, accelerate=True)
-        x = x + op.adjoint(push / gram)
+        sigma = sigmas[jnp.minimum(k, sigmas.shape[0] - 1)]
+        if noisy:
+            # Noisy data are not projected onto exactly: the MAP step between the data (noise
+            # variance noise2) and the denoiser's estimate (its level sigma) is
+            # x + A^T (y - A x) / (A A^T + noise2 / sigma^2), so the data weigh less as the
+            # prior grows sure; no accumulation (that is what fits the noise).
+            residual, y1, push = gap_push(y, yb, y1, terms, accelerate=False)
+            x = x + op.adjoint(push / (gram + noise2 / sigma**2))
+        else:
+            residual, y1, push = gap_push(y, yb, y1, terms, accelerate=True)
+            x = x + op.adjoint(push / gram)
         if pinned:  # static pixels: see gap._denoise, tv_per_frame_static
             x = jnp.where(static, value, x)
-        sigma = sigmas[jnp.minimum(k, sigmas.shape[0] - 1)]
         blocks = jax.lax.map(
             lambda a: lowrank_denoise(a[0], a[1], a[2], sigma, config),
             (_blocks(x, mask.shape[0]), groups, counts),
@@ -94,6 +102,7 @@ def gap_nonlocal_lowrank(
     kind: tuple = ("coded_exposure",),
     static: tuple | None = None,
     terms=None,
+    noise_sigma: float | None = None,
 ) -> tuple[jax.Array, Trace]:
     """Accelerated GAP from x0 (a GAP-TV result) with group low-rank shrinkage; the noise
     level runs geometrically from sigma_start to sigma_end over all iterations (internal
@@ -107,7 +116,8 @@ def gap_nonlocal_lowrank(
     pinned = static is not None
     if static is None:
         static = (jnp.zeros(y.shape[-2:], bool), jnp.zeros(y.shape[-2:], y.dtype))
-    step = _step(config, kind, pinned)
+    step = _step(config, kind, pinned, bool(noise_sigma))
+    noise2 = jnp.asarray((noise_sigma or 0.0) ** 2, y.dtype)
 
     trace = Trace(solver="gap_accelerated_nonlocal_lowrank")
     x, y1 = jnp.asarray(x0, y.dtype), jnp.zeros_like(y)
@@ -132,6 +142,7 @@ def gap_nonlocal_lowrank(
             counts,
             terms,
             *static,
+            noise2,
         )
         (x, y1, _), part = run_iterations(
             trace.solver,

@@ -173,13 +173,13 @@ def test_tolerance_stops_early(capture) -> None:
     assert "tol" in result.report.solver.stop_reason
 
 
-def test_noise_level_given_picks_pdhg_with_the_discrepancy_weight() -> None:
+def test_noise_level_given_to_the_fast_mode_picks_pdhg_with_the_discrepancy_weight() -> None:
     capture = simulate_coded_exposure(
         snapshots=1, frames_per_snapshot=8, height=32, width=32, seed=4, noise_rms=0.05
     )
     truth_meas = (capture["ground_truth"].reshape(1, 8, 32, 32) * capture["mask"][None]).sum(1)
     sigma = float(np.std(capture["measurements"] - truth_meas))
-    result = engine.reconstruct(_spec(data_scale=255.0, noise_sigma=sigma), capture)
+    result = engine.reconstruct(_spec(data_scale=255.0, noise_sigma=sigma, prior="tv"), capture)
     model = result.report.model
     assert model["solver"] == "pdhg"
     assert "discrepancy principle" in model["weight_reason"]
