@@ -35,6 +35,12 @@ class CodedExposureModel(_Strict):
     """Pixel-wise coded exposure (Hitomi et al.; CACTI): y_k = sum_t mask_t * x_{kT+t}."""
 
     system: Literal["coded_exposure"] = "coded_exposure"
+    bayer: Literal["RGGB", "GRBG", "GBRG", "BGGR"] | None = Field(
+        default=None,
+        description="A colour sensor: its 2x2 filter pattern read row by row from pixel (0, 0). "
+        "The measurements are then the raw mosaic and the result (K*T, H, W, 3) linear RGB, "
+        "reconstructed at full resolution with TV on luminance and (more strongly) chroma.",
+    )
     mask_offset: (
         tuple[
             Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
@@ -57,7 +63,7 @@ class CodedExposureModel(_Strict):
     role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
         "measurements": ("KHW", "HW"),
         "mask": ("THW",),
-        "ground_truth": ("THW",),
+        "ground_truth": ("THW", "THWC"),
         "bad_pixels": ("HW",),
     }
 
@@ -86,7 +92,15 @@ class CodedExposureModel(_Strict):
                 role="measurements",
             )
         result = (meas[0] * mask[0], mask[1], mask[2])
-        return _check_truth(shapes, result, "(K*T, H, W)")
+        if self.bayer is None:
+            return _check_truth(shapes, result, "(K*T, H, W)")
+        if mask[1] % 2 or mask[2] % 2:
+            raise InputProblem(
+                f"a Bayer mosaic has whole 2x2 cells; frames {mask[1]}x{mask[2]} are not even "
+                "on both sides: crop a row or column.",
+                role="measurements",
+            )
+        return _check_truth(shapes, (*result, 3), "(K*T, H, W, 3), linear RGB")
 
     def check_values(self, inputs: dict[str, np.ndarray]) -> None:
         check_mask_values(inputs["mask"])
@@ -311,6 +325,13 @@ class JobSpec(_Strict):
 
     @model_validator(mode="after")
     def _check_options(self) -> JobSpec:
+        if getattr(self.model, "bayer", None) is not None:
+            recon = self.recon
+            if recon.prior not in ("auto", "tv") or recon.solver == "pdhg" or recon.noise_sigma:
+                raise ValueError(
+                    "a Bayer capture is reconstructed by GAP with colour-coupled TV: leave "
+                    "recon.prior at auto or tv, recon.solver at auto or gap, and noise_sigma out"
+                )
         if self.recon.noise_sigma == "estimate" and self.system != "coded_exposure":
             raise ValueError(
                 f"recon.noise_sigma 'estimate' is for coded_exposure; for {self.system!r} give "

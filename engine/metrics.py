@@ -25,9 +25,12 @@ def ssim_per_frame(x: np.ndarray, truth: np.ndarray, data_range: float) -> np.nd
     )
 
 
-def compare(x: np.ndarray, truth: np.ndarray) -> Metrics:
+def compare(x: np.ndarray, truth: np.ndarray, channels_last: bool = False) -> Metrics:
     """PSNR per frame (the last two axes; a 1-D series is one 1 x N frame) and SSIM where the
-    frames are at least 7 x 7 (scikit-image's window), else null."""
+    frames are at least 7 x 7 (scikit-image's window), else null. channels_last: a colour
+    video (..., H, W, C), scored per frame and channel."""
+    if channels_last:
+        x, truth = np.moveaxis(x, -1, -3), np.moveaxis(truth, -1, -3)
     if truth.ndim < 2:
         x, truth = x.reshape(1, -1), truth.reshape(1, -1)
     peak = float(np.max(np.abs(truth)))

@@ -52,7 +52,8 @@ def reconstruct(
     t_metrics = time.perf_counter()
     metrics = None
     if "ground_truth" in inputs:
-        metrics = compare(outcome.x, inputs["ground_truth"].astype(np.float64))
+        colour = getattr(spec.model, "bayer", None) is not None
+        metrics = compare(outcome.x, inputs["ground_truth"].astype(np.float64), colour)
     t_metrics = time.perf_counter() - t_metrics
     trace = outcome.trace
     report = Report(

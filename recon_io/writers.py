@@ -42,14 +42,18 @@ def _write_npy(path: Path, array: np.ndarray) -> None:
         np.save(f, array.astype(np.float32))
 
 
-def _write_image_stack(path: Path, pages: np.ndarray, fmt: str) -> None:
+def _write_image_stack(path: Path, pages: np.ndarray, fmt: str, channels: int = 1) -> None:
+    """Pages of one channel (..., H, W), or of `channels` (..., H, W, C)."""
     import OpenImageIO as oiio
 
     if pages.ndim == 1:  # a time series (a photodiode's): one page, one row
         pages = pages[None]
-    pages = pages.reshape(-1, *pages.shape[-2:])
-    height, width = pages.shape[1:]
-    spec = oiio.ImageSpec(width, height, 1, fmt)
+    if channels == 1:
+        pages = pages.reshape(-1, *pages.shape[-2:], 1)
+    else:
+        pages = pages.reshape(-1, *pages.shape[-3:])
+    height, width = pages.shape[1:3]
+    spec = oiio.ImageSpec(width, height, channels, fmt)
     out = oiio.ImageOutput.create(str(path))
     if out is None:
         raise OSError(f"OpenImageIO cannot write {path.suffix}: {oiio.geterror()}")
@@ -58,21 +62,34 @@ def _write_image_stack(path: Path, pages: np.ndarray, fmt: str) -> None:
     for i, page in enumerate(pages):
         if i > 0 and not out.open(str(path), spec, "AppendSubimage"):
             raise OSError(out.geterror())
-        if not out.write_image(np.ascontiguousarray(page[..., None])):
+        if not out.write_image(np.ascontiguousarray(page)):
             raise OSError(out.geterror())
     out.close()
 
 
-def _write_tiff(path: Path, array: np.ndarray) -> None:
-    _write_image_stack(path, array.astype(np.float32), "float")
+def _write_tiff(path: Path, array: np.ndarray, colour: bool = False) -> None:
+    _write_image_stack(path, array.astype(np.float32), "float", 3 if colour else 1)
 
 
-def tile_frames(array: np.ndarray, max_frames: int = 16) -> np.ndarray:
-    """Frames side by side in a near-square grid, scaled to 0..255 by the 0.5/99.5 percentiles."""
+def tile_frames(array: np.ndarray, max_frames: int = 16, colour: bool = False) -> np.ndarray:
+    """Frames side by side in a near-square grid, scaled to 0..255 by the 0.5/99.5 percentiles
+    (colour: (..., H, W, 3) frames, one scaling for all three channels)."""
+    if colour:
+        scale = _range(array)
+        return np.stack([_tile(array[..., c], max_frames, scale) for c in range(3)], axis=-1)
+    return _tile(array, max_frames, _range(array))
+
+
+def _range(array: np.ndarray) -> tuple[float, float]:
+    lo, hi = np.percentile(array.astype(np.float64), [0.5, 99.5])
+    return float(lo), float(hi)
+
+
+def _tile(array: np.ndarray, max_frames: int, scale: tuple[float, float]) -> np.ndarray:
     frames = array.reshape(-1, *array.shape[-2:]).astype(np.float64)
     if len(frames) > max_frames:
         frames = frames[np.linspace(0, len(frames) - 1, max_frames).round().astype(int)]
-    lo, hi = np.percentile(frames, [0.5, 99.5])
+    lo, hi = scale
     scaled = np.clip((frames - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
     cols = math.ceil(math.sqrt(len(frames)))
     rows = math.ceil(len(frames) / cols)
@@ -107,7 +124,10 @@ def plot_series(series: np.ndarray, height: int = 240, width: int = 640) -> np.n
     return (canvas * 255).round().astype(np.uint8)
 
 
-def _write_preview(path: Path, array: np.ndarray) -> None:
+def _write_preview(path: Path, array: np.ndarray, colour: bool = False) -> None:
+    if colour:
+        _write_image_stack(path, tile_frames(array, colour=True)[None], "uint8", 3)
+        return
     picture = plot_series(array) if array.ndim == 1 else tile_frames(array)
     _write_image_stack(path, picture[None], "uint8")
 
@@ -134,14 +154,15 @@ def write_report(out_dir: Path, report: Report) -> Path:
 
 
 def write_outputs(
-    out_dir: str | Path, array: np.ndarray, outputs: Iterable[OutputKind]
+    out_dir: str | Path, array: np.ndarray, outputs: Iterable[OutputKind], colour: bool = False
 ) -> list[str]:
-    """Write the requested array outputs; report.json is written separately, last."""
+    """Write the requested array outputs; report.json is written separately, last. colour: the
+    array is (..., H, W, 3) linear RGB (RGB TIFF pages, a colour preview)."""
     out_dir = Path(out_dir)
     writers = {
         OutputKind.npy: _write_npy,
-        OutputKind.tiff: _write_tiff,
-        OutputKind.preview: _write_preview,
+        OutputKind.tiff: lambda p, a: _write_tiff(p, a, colour),
+        OutputKind.preview: lambda p, a: _write_preview(p, a, colour),
     }
     names = []
     for kind in dict.fromkeys(outputs):

@@ -41,7 +41,8 @@ def run_files(
     t_solved = time.perf_counter()
 
     stage("write")
-    write_outputs(out_dir, result.array, spec.outputs)
+    colour = getattr(spec.model, "bayer", None) is not None
+    write_outputs(out_dir, result.array, spec.outputs, colour)
     write_extras(out_dir, result.extras)
     t_written = time.perf_counter()
 

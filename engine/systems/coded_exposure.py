@@ -31,6 +31,7 @@ from engine.priors.nonlocal_lowrank import NonlocalConfig
 from engine.solvers import gap_denoise, pdhg
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
+from engine.systems.coded_exposure_colour import Prepared, solve_colour
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT = 0.3
@@ -401,6 +402,12 @@ def solve(
     else:
         drift = {"mask_offset": None, "mask_offset_reason": "null: the mask as given"}
     unobserved = int(np.count_nonzero(~observed))
+    if spec.model.bayer is not None:
+        prepared = Prepared(
+            meas, mask, y, scale, scale_reason, valid,
+            {**drift, **validity, "unobserved_pixels": unobserved},
+        )  # fmt: skip
+        return solve_colour(spec, prepared, progress)
     op = CodedExposure(jnp.asarray(mask), snapshots=meas.shape[0])
 
     if recon.noise_sigma == "estimate":

@@ -137,3 +137,37 @@ def test_a_lab_mat_file_through_submit_and_reprocess(
     assert _recon("wait", "--url", service.url, again.json()["id"]).returncode == 0
     second = json.loads((service.data_dir / "jobs" / again.json()["id"] / "spec.json").read_text())
     assert second["inputs"]["mask"] == {"key": "mask", "axes": "HWT"}
+
+
+def test_a_colour_capture_end_to_end_gives_a_colour_preview(
+    service: RunningService, tmp_path: Path
+) -> None:
+    """A Bayer mosaic through `recon submit`, `wait`, `fetch`: RGB result, RGB TIFF pages and a
+    colour preview.png come back."""
+    import OpenImageIO as oiio
+
+    from scenes.colour import colour_video, mosaic_capture
+
+    capture = mosaic_capture(colour_video(2, 4, 32) * 255, "GRBG", 2)
+    inputs = []
+    for role in ("measurements", "mask"):
+        np.save(tmp_path / f"{role}.npy", capture[role])
+        inputs += ["--input", f"{role}={tmp_path / f'{role}.npy'}"]
+    (tmp_path / "spec.json").write_text(
+        json.dumps({"model": {"system": "coded_exposure", "bayer": "GRBG"}})
+    )
+    submitted = _recon("submit", "--url", service.url, str(tmp_path / "spec.json"), *inputs)
+    assert submitted.returncode == 0, submitted.stderr
+    job_id = json.loads(submitted.stdout)["id"]
+    assert _recon("wait", "--url", service.url, job_id).returncode == 0
+    fetched = _recon("fetch", "--url", service.url, job_id, "--out", str(tmp_path / "out"))
+    assert fetched.returncode == 0, fetched.stderr
+    assert np.load(tmp_path / "out" / "result.npy").shape == (4, 32, 32, 3)
+    preview = oiio.ImageInput.open(str(tmp_path / "out" / "preview.png"))
+    assert preview.spec().nchannels == 3
+    pixels = preview.read_image()
+    preview.close()
+    assert np.ptp(pixels[..., 0] - pixels[..., 2]) > 0.05  # the colours differ: not grey
+    tif = oiio.ImageInput.open(str(tmp_path / "out" / "result.tif"))
+    assert tif.spec().nchannels == 3 and tif.spec().height == 32
+    tif.close()

@@ -1,0 +1,95 @@
+"""coded_exposure with `model.bayer`: a colour sensor's raw mosaic -> (K*T, H, W, 3) linear RGB,
+reconstructed at full resolution by GAP with colour-coupled TV (engine.colour)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from api_schemas import JobSpec
+from engine.colour import CHROMA_WEIGHT_FACTOR, colour_mask
+from engine.measurement_validity import excluded_warnings
+from engine.operators import CodedExposure
+from engine.solvers import gap_denoise
+from engine.solvers.driver import ProgressCallback
+from engine.systems.common import SystemOutcome
+
+# Fitted on colour scenes seeds 0-5 (scenes.colour, 64 x 64, 0.5-2 px per sub-frame, all four
+# patterns) from per-frame or 3-D TV, luminance weight {0.05 .. 0.6}, chroma factor {1 .. 10},
+# {60, 120, 200} iterations; checked on seeds 10-15 with 0-1 % noise (tests/engine/test_colour.py).
+DENOISER = "tv_colour_3d"  # 3-D TV: +1.8 dB median over per-frame TV's +0.9
+TV_WEIGHT = 0.2
+TV_INNER = 10
+GAP_ITERATIONS = 60
+
+
+@dataclass
+class Prepared:
+    """What coded_exposure.solve has read from the capture before it forks for colour."""
+
+    meas: np.ndarray  # (K, H, W) raw mosaic, input units
+    mask: np.ndarray  # (T, H, W), drift applied
+    y: jnp.ndarray  # meas on the internal scale
+    scale: float
+    scale_reason: str
+    terms: jnp.ndarray | None
+    model: dict  # drift, validity and other report fields
+
+
+def solve_colour(
+    spec: JobSpec, prepared: Prepared, progress: ProgressCallback | None
+) -> SystemOutcome:
+    recon, pattern = spec.recon, spec.model.bayer
+    k = prepared.meas.shape[0]
+    frames, h, w = prepared.mask.shape
+    expanded = jnp.asarray(colour_mask(prepared.mask, pattern))
+    weight = TV_WEIGHT if recon.weight is None else recon.weight
+    x, trace = gap_denoise(
+        expanded,
+        prepared.y,
+        DENOISER,
+        weight,
+        TV_INNER,
+        max_iter=recon.max_iter or GAP_ITERATIONS,
+        tol=recon.tol,
+        time_budget_s=recon.time_budget_s,
+        progress=progress,
+        terms=prepared.terms,
+    )
+    op = CodedExposure(expanded, snapshots=k)
+    linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
+    y_norm = float(jnp.linalg.norm(prepared.y * linear))
+    r_norm = float(jnp.linalg.norm((op.forward(x) - prepared.y) * linear))
+    video = np.asarray(x).reshape(k * frames, 3, h, w).transpose(0, 2, 3, 1)
+    model = {
+        "system": "coded_exposure",
+        "bayer": pattern,
+        "snapshots": k,
+        "frames_per_snapshot": frames,
+        "frame_shape": [h, w],
+        "prior": DENOISER,
+        "prior_reason": (
+            "a Bayer capture: each pixel measures one colour, so the other two come from the "
+            "prior; 3-D TV (rows, columns, sub-frames) on an orthonormal luminance / chroma "
+            f"basis, the chroma {CHROMA_WEIGHT_FACTOR:g}x the weight, couples the colours at "
+            "full resolution"
+        ),
+        "solver": "gap_accelerated",
+        "solver_reason": "GAP: A A^T stays diagonal with one colour per pixel",
+        "weight": float(weight),
+        "weight_reason": "given by recon.weight"
+        if recon.weight is not None
+        else f"{TV_WEIGHT:g} on the internal [0, 1] scale (luminance), fitted on colour zoo scenes",
+        "data_scale": prepared.scale,
+        "data_scale_reason": prepared.scale_reason,
+        **prepared.model,
+    }
+    return SystemOutcome(
+        x=video * np.asarray(prepared.scale, video.dtype),
+        trace=trace,
+        residual=r_norm / y_norm if y_norm > 0 else r_norm,
+        model=model,
+        warnings=excluded_warnings(prepared.model),
+    )

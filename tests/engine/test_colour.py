@@ -1,0 +1,66 @@
+"""Colour coded exposure (issue 16 item 6): a Bayer mosaic reconstructed at full resolution with
+colour-coupled 3-D TV, against the published pipeline (each Bayer plane its own quarter-
+resolution GAP-TV, then bilinear demosaicking). Colour scenes seeds 10-15 (moving crops of
+scikit-image's colour photographs, 0.5-2 px per sub-frame, all four patterns, 0 and 1 % noise);
+the constants were fitted on seeds 0-5."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import InputProblem, parse_spec
+from engine.colour import PATTERNS, bilinear_demosaic, colour_mask, colour_of_pixels
+from scenes.colour import colour_video, mosaic_capture, per_plane_baseline
+from scenes.zoo_captures import psnr
+
+SEEDS = range(10, 16)
+ORDER = ["RGGB", "GRBG", "GBRG", "BGGR"]
+
+
+def _member(seed: int):
+    pattern = ORDER[seed % 4]
+    video = colour_video(seed, 8, 64, speed=[0.5, 1, 2][seed % 3], direction_deg=40 * seed)
+    return pattern, mosaic_capture(video * 255, pattern, seed, noise=[0.0, 0.01][seed % 2])
+
+
+def test_full_resolution_colour_beats_per_plane_gap_tv_and_demosaicking() -> None:
+    gains = {}
+    for seed in SEEDS:
+        pattern, capture = _member(seed)
+        spec = parse_spec({"model": {"system": "coded_exposure", "bayer": pattern}})
+        result = engine.reconstruct(spec, capture)
+        assert result.array.shape == (8, 64, 64, 3)
+        truth = capture["ground_truth"]
+        gains[seed] = psnr(result.array, truth) - psnr(per_plane_baseline(capture, pattern), truth)
+        assert result.report.metrics.ssim is not None  # scored per frame and channel
+    # measured: +1.0 to +4.9 dB, median +1.67
+    assert min(gains.values()) >= 0.5 and np.median(list(gains.values())) >= 1.0, gains
+
+
+@pytest.mark.parametrize("pattern", sorted(PATTERNS))
+def test_the_pattern_is_read_row_by_row_from_pixel_0_0(pattern: str) -> None:
+    colours = colour_of_pixels(pattern, 4, 4)
+    letters = "".join("RGB"[c] for c in colours[:2, :2].ravel())
+    assert letters == pattern
+    mask = np.ones((2, 4, 4), np.float32)
+    expanded = colour_mask(mask, pattern)  # index 3t + c
+    np.testing.assert_array_equal(expanded.reshape(2, 3, 4, 4).sum(1), mask)
+    red = np.zeros((4, 4, 3))
+    red[..., 0] = 1.0
+    demosaiced = bilinear_demosaic(np.where(colours == 0, 1.0, 0.0), pattern)
+    np.testing.assert_allclose(demosaiced, red)  # a flat red scene comes back flat red
+
+
+def test_colour_options_are_refused_where_not_modelled() -> None:
+    with pytest.raises(InputProblem, match="a Bayer capture is reconstructed by GAP"):
+        parse_spec(
+            {"model": {"system": "coded_exposure", "bayer": "RGGB"}, "recon": {"prior": "tv_3d"}}
+        )
+    with pytest.raises(InputProblem, match="Extra inputs are not permitted"):
+        parse_spec({"model": {"system": "p2c2", "bayer": "RGGB"}})
+    spec = parse_spec({"model": {"system": "coded_exposure", "bayer": "RGGB"}})
+    odd = {"measurements": np.ones((1, 7, 8), np.float32), "mask": np.ones((2, 7, 8), np.float32)}
+    with pytest.raises(InputProblem, match="a Bayer mosaic has whole 2x2 cells"):
+        engine.reconstruct(spec, odd)
