@@ -16,6 +16,7 @@ BENCHMARKS = {
     "structured_light": "bench.structured_light",
     "service_load": "bench.service_load",
     "zoo": "bench.zoo",
+    "real_captures": "bench.real_captures",
 }
 
 

@@ -1,6 +1,6 @@
 """Colour coded exposure (issue 16 item 6): a Bayer mosaic reconstructed at full resolution with
 colour-coupled 3-D TV, against the published pipeline (each Bayer plane its own quarter-
-resolution GAP-TV, then bilinear demosaicking). Colour scenes seeds 10-15 (moving crops of
+resolution GAP-TV, then bilinear demosaicking). Colour scenes seeds 10-14 (moving crops of
 scikit-image's colour photographs, 0.5-2 px per sub-frame, all four patterns, 0 and 1 % noise);
 the constants were fitted on seeds 0-5."""
 
@@ -15,7 +15,7 @@ from engine.colour import PATTERNS, bilinear_demosaic, colour_mask, colour_of_pi
 from scenes.colour import colour_video, mosaic_capture, per_plane_baseline
 from scenes.zoo_captures import psnr
 
-SEEDS = range(10, 16)
+SEEDS = range(10, 15)
 ORDER = ["RGGB", "GRBG", "GBRG", "BGGR"]
 
 
@@ -35,7 +35,7 @@ def test_full_resolution_colour_beats_per_plane_gap_tv_and_demosaicking() -> Non
         truth = capture["ground_truth"]
         gains[seed] = psnr(result.array, truth) - psnr(per_plane_baseline(capture, pattern), truth)
         assert result.report.metrics.ssim is not None  # scored per frame and channel
-    # measured: +1.0 to +4.9 dB, median +1.67
+    # measured: +1.0 to +2.0 dB, median +1.42 (seed 15, the bench's sixth: +4.9)
     assert min(gains.values()) >= 0.5 and np.median(list(gains.values())) >= 1.0, gains
 
 

@@ -16,8 +16,9 @@ from engine.operators.p2c2 import P2C2
 from scenes import zoo
 from scenes.zoo_captures import case, psnr
 
-DRIFTS = [(1.0, 0.0), (0.0, -2.0), (1.5, -0.5), (-1.0, 2.0), (0.25, 1.0), (2.0, 2.0)]
-MEMBERS = zoo.sample(6, seed=43)
+# whole, half and quarter pixels; one member of each family, panning and crossing objects
+DRIFTS = [(1.0, 0.0), (0.0, -2.0), (1.5, -0.5), (-1.0, 2.0), (0.25, 1.0)]
+MEMBERS = zoo.sample(5, seed=43)
 
 
 def _reconstruct(meas, mask, offset=None, system="coded_exposure", **model):

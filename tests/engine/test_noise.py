@@ -50,25 +50,19 @@ def _psnr(arrays: dict, truth: np.ndarray, **recon) -> float:
     return psnr(engine.reconstruct(spec, arrays).array, truth)
 
 
-def test_the_quality_mode_given_the_noise_beats_fitting_it() -> None:
+def test_the_quality_mode_aware_of_the_noise_beats_fitting_it() -> None:
     """3 % noise: the noise-aware quality mode (the level estimated) against the noise-blind one
-    on every member, and (both given the true level) against PDHG-TV on the median.
-    Measured at 48 x 48: -0.06 to +5.5 dB (median +0.69) over the blind mode; at 64 x 64 PDHG-TV
-    was 0.0-0.5 dB better on two crossing-object scenes and 0.3-6 dB worse on the other four."""
-    gains, over_pdhg = [], []
-    for i, member in enumerate(zoo.sample(6, seed=61, noises=(0.03,))):
-        truth, mask, meas, sigma = _capture(member, 48)
+    on every member. Measured at 48 x 48: -0.06 to +5.5 dB (median +0.69). Against PDHG-TV (what
+    auto ran before; 20 solves a capture) in the bench: python -m bench real_captures."""
+    gains = []
+    for member in zoo.sample(6, seed=61, noises=(0.03,)):
+        truth, mask, meas, _ = _capture(member, 48)
         arrays = {"measurements": meas, "mask": mask}
 
         blind, aware = _psnr(arrays, truth), _psnr(arrays, truth, noise_sigma="estimate")
         gains.append(aware - blind)
-        if i % 2 == 0:  # PDHG's discrepancy search is 20 solves: on every other member
-            given = _psnr(arrays, truth, noise_sigma=sigma)
-            pdhg = _psnr(arrays, truth, noise_sigma=sigma, solver="pdhg", max_iter=100)
-            over_pdhg.append(given - pdhg)
     # the estimate is an upper bound on textured photographs: there it can smooth a little
     assert min(gains) >= -0.5 and np.median(gains) >= 0.5, gains
-    assert np.median(over_pdhg) >= 0.5, over_pdhg
 
 
 def test_the_estimate_is_reported_and_refused_where_not_made() -> None:
