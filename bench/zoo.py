@@ -2,7 +2,8 @@
 (scenes.zoo_captures) on each member, min / median / max, and the time.
 
 `python -m bench zoo` (18 members a system; --quick: 6) writes bench/results/zoo.md, .csv,
-.png; `python -m bench.zoo --members N --systems a,b` runs a chosen part.
+.png; `python -m bench.zoo --members N --systems a,b` runs a chosen part, written to
+zoo_a_b.md / .csv / .png so that it never replaces the whole zoo's table.
 """
 
 from __future__ import annotations
@@ -65,14 +66,16 @@ def run(members: int, seed: int, systems: list[str]) -> None:
                 f"{row['seconds']:6.2f}s",
                 flush=True,
             )
-    write(rows, members, seed)
+    # a part of the systems goes to its own files: it must not replace the whole zoo's table
+    name = "zoo" if set(systems) == set(MAKERS) else "zoo_" + "_".join(systems)
+    write(rows, members, seed, name)
 
 
-def write(rows: list[dict], members: int, seed: int) -> None:
+def write(rows: list[dict], members: int, seed: int, name: str = "zoo") -> None:
     import csv
 
     RESULTS.mkdir(exist_ok=True)
-    with (RESULTS / "zoo.csv").open("w", newline="") as f:
+    with (RESULTS / f"{name}.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -98,11 +101,11 @@ def write(rows: list[dict], members: int, seed: int) -> None:
             f"{np.median(gains):+.2f} | {gains.max():+.2f} | "
             f"{np.median([r['seconds'] for r in sel]):.2f} |"
         )
-    (RESULTS / "zoo.md").write_text("\n".join(lines) + "\n")
-    _plot(rows, systems)
+    (RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")
+    _plot(rows, systems, name)
 
 
-def _plot(rows: list[dict], systems: list[str]) -> None:
+def _plot(rows: list[dict], systems: list[str], name: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -118,7 +121,7 @@ def _plot(rows: list[dict], systems: list[str]) -> None:
     ax.set_ylabel("gain over the naive baseline (dB)")
     ax.set_title("Every system over the scene zoo: min / median / max and each member")
     fig.tight_layout()
-    fig.savefig(RESULTS / "zoo.png", dpi=120)
+    fig.savefig(RESULTS / f"{name}.png", dpi=120)
     plt.close(fig)
 
 
