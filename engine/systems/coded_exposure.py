@@ -74,7 +74,7 @@ STATIC_TOLERANCE = 0.01  # of full scale: snapshots agreeing this well on a pixe
 STATIC_RADIUS = 2
 
 
-def static_pixels(y: jnp.ndarray, code_sum: np.ndarray, sigma: float | None, valid=None):
+def static_pixels(y: jnp.ndarray, code_sum: np.ndarray, sigma: float | None, data_terms=None):
     """Pixels whose coded values are explained by one constant over all K*T sub-frames.
 
     With the same mask in every snapshot, a static pixel's y_k / sum_t mask_t is the same for
@@ -88,8 +88,8 @@ def static_pixels(y: jnp.ndarray, code_sum: np.ndarray, sigma: float | None, val
         return np.zeros(code_sum.shape, bool), level[0], tolerance
     spread = level.max(axis=0) - level.min(axis=0)
     agree = (spread <= tolerance) & (code_sum > 0)
-    if valid is not None:  # a clipped or bad measurement says nothing about constancy
-        agree &= (np.asarray(valid) == 1).all(axis=0)
+    if data_terms is not None:  # a clipped or bad measurement says nothing about constancy
+        agree &= (np.asarray(data_terms) == 1).all(axis=0)
     # A moving pixel's sums can agree by chance; static regions are contiguous, so a pixel is
     # static only if its whole 5x5 neighbourhood agrees (this removed every false static pixel
     # on the simulated scene, which the bare test called static at 3.5% of the frame).
@@ -106,7 +106,9 @@ def _stage(progress, start: float, end: float):
     return lambda fraction: progress(start + (end - start) * fraction)
 
 
-def _gap(spec: JobSpec, op, y, progress, sigma=None, valid=None) -> tuple[jnp.ndarray, Trace, dict]:
+def _gap(
+    spec: JobSpec, op, y, progress, sigma=None, data_terms=None
+) -> tuple[jnp.ndarray, Trace, dict]:
     recon = spec.recon
     prior = "tv" if recon.prior == "auto" else recon.prior
     quality = recon.prior in ("auto", "nonlocal_lowrank")
@@ -115,7 +117,7 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None, valid=None) -> tuple[jnp.nd
     extra, static_report = (), {}
     if recon.prior == "auto":
         code_sum = np.asarray(jnp.sum(op.mask, axis=0))
-        static, value, tolerance = static_pixels(y, code_sum, sigma, valid)
+        static, value, tolerance = static_pixels(y, code_sum, sigma, data_terms)
         fraction = float(np.mean(static))
         if y.shape[0] >= 2:
             static_reason = (
@@ -142,11 +144,11 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None, valid=None) -> tuple[jnp.nd
         time_budget_s=recon.time_budget_s,
         progress=_stage(progress, 0.0, GAP_TV_SHARE) if quality else progress,
         extra=extra,
-        terms=valid,
+        terms=data_terms,
     )
     motion_report = {}
     if prior == "tv_motion":
-        x, trace, motion_report = _motion_rounds(op, y, x, trace, weight, inner, recon, valid)
+        x, trace, motion_report = _motion_rounds(op, y, x, trace, weight, inner, recon, data_terms)
     quality_report: dict = {}
     if quality:
         static = extra if denoiser == "tv_per_frame_static" else None
@@ -158,7 +160,7 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None, valid=None) -> tuple[jnp.nd
             recon,
             static,
             _stage(progress, GAP_TV_SHARE, 1.0),
-            valid,
+            data_terms,
             sigma,
         )
     if recon.prior == "auto":
@@ -198,7 +200,7 @@ def _gap(spec: JobSpec, op, y, progress, sigma=None, valid=None) -> tuple[jnp.nd
     return x, trace, model
 
 
-def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, valid=None):
+def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, data_terms=None):
     """GAP-TV again from x, its denoiser now TV then averaging along forward/backward-
     consistent flow between neighbouring frames (brightness constancy), MOTION_ROUNDS times."""
     rounds = []
@@ -215,7 +217,7 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, val
             max_iter=recon.max_iter or GAP_ITERATIONS,
             extra=motion,
             x0=x,
-            terms=valid,
+            terms=data_terms,
         )
         trace.iterations += more.iterations
         trace.compile_s += more.compile_s
@@ -234,7 +236,9 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, val
     return x, trace, report
 
 
-def _nonlocal_rounds(op, y, x, trace: Trace, recon, static, progress, valid=None, noise_sigma=None):
+def _nonlocal_rounds(
+    op, y, x, trace: Trace, recon, static, progress, data_terms=None, noise_sigma=None
+):
     """The quality mode after GAP-TV: GAP rounds with the non-local low-rank denoiser.
 
     Under `auto` with a time budget, the rounds get what GAP-TV left of it, and are skipped
@@ -268,7 +272,7 @@ def _nonlocal_rounds(op, y, x, trace: Trace, recon, static, progress, valid=None
         time_budget_s=left,
         progress=progress,
         static=static,
-        terms=valid,
+        terms=data_terms,
         noise_sigma=noise_sigma,
     )
     trace.iterations += gap_tv_trace.iterations
@@ -300,11 +304,13 @@ def _nonlocal_rounds(op, y, x, trace: Trace, recon, static, progress, valid=None
 
 
 def _pdhg(
-    spec: JobSpec, op, y, sigma: float | None, progress, valid=None
+    spec: JobSpec, op, y, sigma: float | None, progress, data_terms=None
 ) -> tuple[jnp.ndarray, Trace, dict]:
     recon = spec.recon
-    if valid is not None:  # the data term over the linear measurements only (PDHG has no bound)
-        linear = jnp.asarray(valid == 1, y.dtype)
+    if (
+        data_terms is not None
+    ):  # the data term over the linear measurements only (PDHG has no bound)
+        linear = jnp.asarray(data_terms == 1, y.dtype)
         op = Diagonal(linear) @ op
         y = y * linear
     iterations = recon.max_iter or PDHG_ITERATIONS
@@ -351,7 +357,7 @@ def _pdhg(
         solve_for,
         lambda x: float(jnp.linalg.norm(op.forward(x) - y)),
         sigma,
-        int(np.prod(y.shape)) if valid is None else int(np.count_nonzero(valid == 1)),
+        int(np.prod(y.shape)) if data_terms is None else int(np.count_nonzero(data_terms == 1)),
         *PDHG_WEIGHT_RANGE,
     )
     trace = traces[-1]
@@ -389,7 +395,7 @@ def solve(
     level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
     scale, scale_reason = data_scale(recon.data_scale, level, observed[None] & linear)
     y = jnp.asarray(meas / np.asarray(scale, dtype))
-    valid = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
+    data_terms = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
     if spec.model.mask_offset is not None:  # the scale again, from the mask as used
         mask, drift = resolve_mask_offset(
             spec.model.mask_offset, mask, np.asarray(y), ("coded_exposure",), terms
@@ -404,7 +410,7 @@ def solve(
     unobserved = int(np.count_nonzero(~observed))
     if spec.model.bayer is not None:
         prepared = Prepared(
-            meas, mask, y, scale, scale_reason, valid,
+            meas, mask, y, scale, scale_reason, data_terms,
             {**drift, **validity, "unobserved_pixels": unobserved},
         )  # fmt: skip
         return solve_colour(spec, prepared, progress)
@@ -430,9 +436,9 @@ def solve(
         recon.solver == "auto" and bool(sigma) and not quality_asked
     )
     if use_pdhg:
-        x, trace, chosen = _pdhg(spec, op, y, sigma, progress, valid)
+        x, trace, chosen = _pdhg(spec, op, y, sigma, progress, data_terms)
     else:
-        x, trace, chosen = _gap(spec, op, y, progress, sigma, valid)
+        x, trace, chosen = _gap(spec, op, y, progress, sigma, data_terms)
 
     weights = jnp.asarray(linear, y.dtype)  # the residual over the linear measurements
     y_norm = float(jnp.linalg.norm(y * weights))

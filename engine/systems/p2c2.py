@@ -78,7 +78,7 @@ def solve(
     level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
     scale, scale_reason = data_scale(recon.data_scale, level, observed & linear)
     y = jnp.asarray(meas / np.asarray(scale, dtype))
-    valid = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
+    data_terms = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
     mask, drift = resolve_mask_offset(
         model_spec.mask_offset, mask, np.asarray(y), ("p2c2", s), terms
     )
@@ -91,7 +91,15 @@ def solve(
     start = jnp.asarray(upsampled_level(level, s, t) / np.asarray(scale, dtype), dtype)
     first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
     x, trace = gap_denoise(
-        op.mask, y, "tv_3d", first_weight, TV_INNER, iterations, kind=kind, x0=start, terms=valid
+        op.mask,
+        y,
+        "tv_3d",
+        first_weight,
+        TV_INNER,
+        iterations,
+        kind=kind,
+        x0=start,
+        terms=data_terms,
     )
     total.absorb(trace)
     rounds = []
@@ -112,7 +120,7 @@ def solve(
             kind=kind,
             extra=motion,
             x0=x,
-            terms=valid,
+            terms=data_terms,
         )
         total.absorb(trace)
         rounds.append({"trusted_flow_fraction": float(jnp.mean(ok))})
