@@ -41,8 +41,13 @@ def run_case(system: str, member: zoo.Member, **recon) -> dict:
     }
 
 
+RECORDED_SYSTEMS = ["coded_exposure", "p2c2", "flexible_voxels"]  # video in, video out
+
+
 def main(quick: bool = False) -> None:
     run(members=6 if quick else 18, seed=100, systems=list(MAKERS))
+    if zoo.recorded_available():
+        run(3 if quick else 9, 100, RECORDED_SYSTEMS, families=("recorded",))
 
 
 def cli(argv: list[str] | None = None) -> None:
@@ -50,14 +55,20 @@ def cli(argv: list[str] | None = None) -> None:
     parser.add_argument("--members", type=int, default=18)
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--systems", default=",".join(MAKERS))
+    parser.add_argument(
+        "--recorded", action="store_true", help="the recorded SCI videos instead of the zoo"
+    )
     args = parser.parse_args(argv)
-    run(args.members, args.seed, args.systems.split(","))
+    families = ("recorded",) if args.recorded else zoo.FAMILIES
+    run(args.members, args.seed, args.systems.split(","), families)
 
 
-def run(members: int, seed: int, systems: list[str]) -> None:
+def run(
+    members: int, seed: int, systems: list[str], families: tuple[str, ...] = zoo.FAMILIES
+) -> None:
     rows = []
     for system in systems:
-        for member in zoo.sample(members, seed=seed):
+        for member in zoo.sample(members, seed=seed, families=families):
             row = run_case(system, member)
             rows.append(row)
             print(
@@ -68,6 +79,8 @@ def run(members: int, seed: int, systems: list[str]) -> None:
             )
     # a part of the systems goes to its own files: it must not replace the whole zoo's table
     name = "zoo" if set(systems) == set(MAKERS) else "zoo_" + "_".join(systems)
+    if families == ("recorded",):
+        name = "zoo_recorded"
     write(rows, members, seed, name)
 
 
@@ -80,9 +93,13 @@ def write(rows: list[dict], members: int, seed: int, name: str = "zoo") -> None:
         writer.writeheader()
         writer.writerows(rows)
     systems = list(dict.fromkeys(r["system"] for r in rows))
+    what = (
+        "The video systems over the recorded SCI videos (crops in their own motion, 0-2 % noise)"
+        if name == "zoo_recorded"
+        else "Every system over the scene zoo"
+    )
     lines = [
-        f"# Every system over the scene zoo ({members} members each, sample seed {seed}; "
-        "`python -m bench zoo`)",
+        f"# {what} ({members} members each, sample seed {seed}; `python -m bench zoo`)",
         "",
         "Gain = PSNR(ours) - PSNR(naive baseline) on each member; time per capture on this "
         "machine (first member includes compilation).",

@@ -4,7 +4,9 @@ is checked on captures it was not tuned on.
 A member is (family, motion, speed, direction, noise, seed). Families:
 - `natural`: crops of scikit-image's bundled photographs (textures, text, objects), grey,
 - `shapes`: piecewise-constant rectangles and discs,
-- `smooth`: a few low-frequency waves and blobs.
+- `smooth`: a few low-frequency waves and blobs,
+- `recorded` (asked for by name, where the data are present): crops of the SCI benchmark
+  videos (../shared/data/sci) in their own recorded motion, for the video systems.
 Motions: `translate` (the whole view pans), `object` (a disc of one family crosses a still
 background of another), `static`; speeds in px per frame, sub-pixel included, any direction.
 Noise is Gaussian, a fraction (0 to 2 %) of the capture's rms, added by each capture maker.
@@ -36,6 +38,8 @@ class Member:
     seed: int
 
     def label(self) -> str:
+        if self.family == "recorded":  # its own motion: speed and direction do not apply
+            return f"recorded/n{self.noise:g}/s{self.seed}"
         return (
             f"{self.family}/{self.motion}/v{self.speed:g}@{self.direction_deg:g}"
             f"/n{self.noise:g}/s{self.seed}"
@@ -98,10 +102,36 @@ def image(family: str, h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     return IMAGE_MAKERS[family](h, w, rng)
 
 
+RECORDED_SCENES = ("drop40", "runner40", "traffic48")
+
+
+def recorded_available() -> bool:
+    """The SCI benchmark videos (../shared/data/sci or $RECON_SCI_DATA) are on this machine."""
+    from bench.sci_data import sci_data_dir
+
+    return all((sci_data_dir() / f"{s}_cacti.mat").is_file() for s in RECORDED_SCENES)
+
+
+def recorded_video(member: Member, frames: int, h: int, w: int) -> np.ndarray:
+    """(frames, H, W) in [0, 1]: a crop of one recorded SCI video, in its own motion (the
+    member's motion, speed and direction do not apply), from a drawn start frame and place."""
+    from bench.sci_data import load_scene
+
+    rng = np.random.default_rng(member.seed)
+    orig = load_scene(RECORDED_SCENES[rng.integers(len(RECORDED_SCENES))])["orig"]
+    start = rng.integers(0, orig.shape[0] - frames + 1)
+    y = rng.integers(0, orig.shape[1] - h + 1)
+    x = rng.integers(0, orig.shape[2] - w + 1)
+    crop = orig[start : start + frames, y : y + h, x : x + w].astype(np.float64) / 255.0
+    return 0.05 + 0.9 * crop
+
+
 def video(member: Member, frames: int, h: int, w: int) -> np.ndarray:
     """(frames, H, W) in [0, 1]."""
     from scipy.ndimage import shift
 
+    if member.family == "recorded":
+        return recorded_video(member, frames, h, w)
     rng = np.random.default_rng(member.seed)
     angle = np.deg2rad(member.direction_deg)
     vy, vx = member.speed * np.sin(angle), member.speed * np.cos(angle)
@@ -146,14 +176,17 @@ def sample(
     motions: tuple[str, ...] = MOTIONS,
     speeds: tuple[float, ...] = (0.4, 1.0, 2.0),
     noises: tuple[float, ...] = (0.0, 0.01, 0.02),
+    families: tuple[str, ...] = FAMILIES,
 ) -> list[Member]:
     """`count` members that cycle through every family and motion, with drawn speeds,
-    directions, noise levels and seeds (the same `seed`, the same sample)."""
+    directions, noise levels and seeds (the same `seed`, the same sample). families may also
+    name `recorded` (crops of the SCI benchmark videos in their own motion: video systems only,
+    where recorded_available())."""
     rng = np.random.default_rng(seed)
     members = []
     for i in range(count):
-        family = FAMILIES[i % len(FAMILIES)]
-        motion = motions[(i // len(FAMILIES)) % len(motions)]
+        family = families[i % len(families)]
+        motion = motions[(i // len(families)) % len(motions)]
         members.append(
             Member(
                 family=family,
