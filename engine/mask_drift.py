@@ -2,10 +2,12 @@
 capture, and one pixel off costs most of the reconstruction. `model.mask_offset` shifts the
 given mask (like numpy.roll, sub-pixel by bilinear interpolation) or estimates the shift.
 
-The estimate scores each candidate offset by the data residual of a short GAP-TV on a central
-crop: with the right mask the TV-smooth estimate explains the measurements; with a shifted one
-the code no longer lines up with the scene and the residual rises. A +-SEARCH_PX integer grid,
-then per axis the vertex of the V through the best score and its neighbours.
+The estimate scores each candidate offset by a short GAP-TV on a central crop: how well it
+predicts held-out measurements from the others (p2c2: its data residual). With the right mask
+the TV-smooth estimate explains the measurements; with a shifted one the code no longer lines
+up with the scene. A +-SEARCH_PX whole-pixel grid, the vertex of the V through its best point
+and neighbours, then a golden-section search on each axis to 0.01 px; a whole-pixel offset is
+kept unless the fraction scores clearly better.
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ SEARCH_PX = 3  # the issue's drift range: a pixel or two, with a margin
 # the search refines to a hundredth of a pixel, first within +-0.5 px, then within +-0.1 px.
 REFINE_HALF_WIDTHS = (0.5, 0.1)
 REFINE_TOLERANCE_PX = 0.01
-SCORE_ITERATIONS = 20  # from {5, 8, 12, 20, 40} on zoo seed 41 (6 members); fewer iterations do not
-# settle, more fit any mask
+# from {5, 8, 12, 20, 40} on zoo seed 41 (6 members) and Drop: with fewer the TV estimate has
+# not settled; checked on zoo seed 43, the second public mask and p2c2
+SCORE_ITERATIONS = 20
 SCORE_TV_WEIGHT = 0.3  # the published GAP-TV weight on the [0, 1] scale
 SCORE_CROP_PX = 128  # the central crop scored (the cost does not grow with the frame)
 SCORE_SNAPSHOTS = 2
