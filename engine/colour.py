@@ -3,7 +3,7 @@
 The raw mosaic y(p) = sum_t mask_t(p) x_t(p, c(p)), c(p) the colour of pixel p's filter, is a
 coded exposure of 3T sub-frames whose mask for colour c is mask_t * [c(p) == c]: A A^T stays
 diagonal, so GAP applies at full resolution. Each pixel measures one colour; the other two come
-from the prior, which couples the colours: TV per frame on an orthonormal opponent basis (a
+from the prior, which couples the colours: 3-D TV on an orthonormal opponent basis (a
 luminance and two chroma channels, the chroma weighted more, since colour varies more slowly
 than brightness), so an edge seen in one colour shapes all three.
 """
@@ -13,8 +13,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-from engine.priors.tv import tv_denoise_per_frame
 
 # row by row from pixel (0, 0): the 2 x 2 pattern's colours (0 R, 1 G, 2 B)
 PATTERNS = {
@@ -48,22 +46,10 @@ def colour_mask(mask: np.ndarray, pattern: str) -> np.ndarray:
     return (mask[:, None] * planes[None]).reshape(3 * t, h, w)
 
 
-def tv_colour(x: jax.Array, weight: jax.Array, inner: int) -> jax.Array:
-    """x (..., 3T', H, W) laid out as (sub-frame, colour): TV per frame on the opponent
-    channels, the chroma with CHROMA_WEIGHT_FACTOR times the weight."""
-    shape = x.shape
-    rgb = x.reshape(-1, 3, *shape[-2:])
-    basis = jnp.asarray(OPPONENT, x.dtype)
-    opp = jnp.einsum("oc,nchw->nohw", basis, rgb)
-    lum = tv_denoise_per_frame(opp[:, :1], weight, inner)
-    chroma = tv_denoise_per_frame(opp[:, 1:], weight * CHROMA_WEIGHT_FACTOR, inner)
-    opp = jnp.concatenate([lum, chroma], axis=1)
-    return jnp.einsum("oc,nohw->nchw", basis, opp).reshape(shape)
-
-
 def tv_colour_3d(x: jax.Array, weight: jax.Array, inner: int, frames: int) -> jax.Array:
-    """As tv_colour, with 3-D TV over each snapshot's (T, H, W) block per opponent channel:
-    a pixel's missing colours are also drawn from the neighbouring sub-frames."""
+    """x (..., 3T, H, W) laid out as (sub-frame, colour): 3-D TV over each snapshot's (T, H, W)
+    block per opponent channel, the chroma with CHROMA_WEIGHT_FACTOR times the weight; a pixel's
+    missing colours are drawn from its neighbours in space and in the sub-frames around it."""
     from engine.priors.total_variation import TotalVariation
 
     shape = x.shape

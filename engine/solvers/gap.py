@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.colour import tv_colour, tv_colour_3d
+from engine.colour import tv_colour_3d
 from engine.flow import warp
 from engine.operators.coded_exposure import CodedExposure
 from engine.operators.p2c2 import P2C2, BrightnessConstancy
@@ -31,7 +31,6 @@ def _iterate(state):
 
 DENOISERS = (
     "tv_per_frame",
-    "tv_colour",
     "tv_colour_3d",
     "tv_per_frame_static",
     "tv_per_frame_motion",
@@ -78,9 +77,7 @@ def _denoise(
     """The plug-in denoiser; 3-D priors act on each snapshot's (T, H, W) block."""
     if name == "tv_per_frame":
         return tv_denoise_per_frame(x, weight, inner)
-    if name == "tv_colour":  # (sub-frame, colour) stacks of a Bayer capture: engine.colour
-        return tv_colour(x, weight, inner)
-    if name == "tv_colour_3d":
+    if name == "tv_colour_3d":  # (sub-frame, colour) stacks of a Bayer capture: engine.colour
         return tv_colour_3d(x, weight, inner, frames // 3)
     if name == "tv_per_frame_static":
         # static pixels (extra = (static (H, W) bool, value (H, W))) are modelled once: pinned
