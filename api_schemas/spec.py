@@ -29,6 +29,17 @@ class OutputKind(StrEnum):
 
 
 MAX_MASK_OFFSET_PX = 64.0
+_OFFSET_PX = Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)]
+# coded_exposure and p2c2 share it
+MaskOffset = Annotated[
+    tuple[_OFFSET_PX, _OFFSET_PX] | Literal["estimate"] | None,
+    Field(
+        description="Mask drift between calibration and capture: null (the mask as given), "
+        "[dy, dx] in pixels (the given mask shifted by (dy, dx) like numpy.roll, sub-pixel "
+        "by bilinear interpolation), or 'estimate' (whole pixels within +-3 px scored by a short "
+        "GAP-TV, then refined to 0.01 px; the report gives the offset and the score grid)."
+    ),
+]
 
 
 class CodedExposureModel(_Strict):
@@ -39,23 +50,9 @@ class CodedExposureModel(_Strict):
         default=None,
         description="A colour sensor: its 2x2 filter pattern read row by row from pixel (0, 0). "
         "The measurements are then the raw mosaic and the result (K*T, H, W, 3) linear RGB, "
-        "reconstructed at full resolution with TV on luminance and (more strongly) chroma.",
+        "reconstructed at full resolution with 3-D TV on luminance and (more strongly) chroma.",
     )
-    mask_offset: (
-        tuple[
-            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
-            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
-        ]
-        | Literal["estimate"]
-        | None
-    ) = Field(
-        default=None,
-        description="Mask drift between calibration and capture: null (the mask as given), "
-        "[dy, dx] in pixels (the given mask shifted by (dy, dx) like numpy.roll, sub-pixel "
-        "by bilinear interpolation), or 'estimate' (searched within +-3 px by the data residual "
-        "of a short GAP-TV, then refined to sub-pixel; the report gives the offset and the "
-        "score grid).",
-    )
+    mask_offset: MaskOffset = None
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
@@ -176,21 +173,7 @@ class P2C2Model(_Strict):
     system: Literal["p2c2"] = "p2c2"
     spatial_factor: Annotated[int, Field(ge=1, le=16)] = 2
     flow_iterations: Annotated[int, Field(ge=0, le=10)] = 2
-    mask_offset: (
-        tuple[
-            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
-            Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)],
-        ]
-        | Literal["estimate"]
-        | None
-    ) = Field(
-        default=None,
-        description="Mask drift between calibration and capture: null (the mask as given), "
-        "[dy, dx] in pixels (the given mask shifted by (dy, dx) like numpy.roll, sub-pixel "
-        "by bilinear interpolation), or 'estimate' (searched within +-3 px by the data residual "
-        "of a short GAP-TV, then refined to sub-pixel; the report gives the offset and the "
-        "score grid).",
-    )
+    mask_offset: MaskOffset = None
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
