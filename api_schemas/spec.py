@@ -41,17 +41,24 @@ MaskOffset = Annotated[
     ),
 ]
 
+# coded_exposure and p2c2 share it
+Bayer = Annotated[
+    Literal["RGGB", "GRBG", "GBRG", "BGGR"] | None,
+    Field(
+        description="A colour sensor: its 2x2 filter pattern read row by row from sensor pixel "
+        "(0, 0). The measurements are then the raw mosaic and the result (K*T, H, W, 3) linear "
+        "RGB, reconstructed at full resolution with 3-D TV on luminance and (more strongly) "
+        "chroma. For p2c2 the filters sit on the coarse sensor's pixels, so each one colours a "
+        "spatial_factor x spatial_factor block of the mask."
+    ),
+]
+
 
 class CodedExposureModel(_Strict):
     """Pixel-wise coded exposure (Hitomi et al.; CACTI): y_k = sum_t mask_t * x_{kT+t}."""
 
     system: Literal["coded_exposure"] = "coded_exposure"
-    bayer: Literal["RGGB", "GRBG", "GBRG", "BGGR"] | None = Field(
-        default=None,
-        description="A colour sensor: its 2x2 filter pattern read row by row from pixel (0, 0). "
-        "The measurements are then the raw mosaic and the result (K*T, H, W, 3) linear RGB, "
-        "reconstructed at full resolution with 3-D TV on luminance and (more strongly) chroma.",
-    )
+    bayer: Bayer = None
     mask_offset: MaskOffset = None
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
@@ -91,13 +98,7 @@ class CodedExposureModel(_Strict):
         result = (meas[0] * mask[0], mask[1], mask[2])
         if self.bayer is None:
             return _check_truth(shapes, result, "(K*T, H, W)")
-        if mask[1] % 2 or mask[2] % 2:
-            raise InputProblem(
-                f"a Bayer mosaic has whole 2x2 cells; frames {mask[1]}x{mask[2]} are not even "
-                "on both sides: crop a row or column.",
-                role="measurements",
-            )
-        return _check_truth(shapes, (*result, 3), "(K*T, H, W, 3), linear RGB")
+        return _bayer_result(shapes, result, (mask[1], mask[2]))
 
     def check_values(self, inputs: dict[str, np.ndarray]) -> None:
         check_mask_values(inputs["mask"])
@@ -174,6 +175,7 @@ class P2C2Model(_Strict):
     spatial_factor: Annotated[int, Field(ge=1, le=16)] = 2
     flow_iterations: Annotated[int, Field(ge=0, le=10)] = 2
     mask_offset: MaskOffset = None
+    bayer: Bayer = None
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
     optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
@@ -181,7 +183,7 @@ class P2C2Model(_Strict):
     role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
         "measurements": ("KHW", "HW"),
         "mask": ("THW",),
-        "ground_truth": ("THW",),
+        "ground_truth": ("THW", "THWC"),
         "bad_pixels": ("HW",),
     }
 
@@ -207,11 +209,24 @@ class P2C2Model(_Strict):
                 role="measurements",
             )
         result = (meas[0] * mask[0], mask[1], mask[2])
-        return _check_truth(shapes, result, "(K*T, H, W)")
+        if self.bayer is None:
+            return _check_truth(shapes, result, "(K*T, H, W)")
+        return _bayer_result(shapes, result, expected)
 
     def check_values(self, inputs: dict[str, np.ndarray]) -> None:
         check_mask_values(inputs["mask"])
         check_bad_pixels(inputs)
+
+
+def _bayer_result(shapes: dict[str, Shape], result: Shape, sensor: tuple[int, int]) -> Shape:
+    """A colour capture's result shape, once the sensor's frames hold whole 2x2 cells."""
+    if sensor[0] % 2 or sensor[1] % 2:
+        raise InputProblem(
+            f"a Bayer mosaic has whole 2x2 cells; the sensor's frames {sensor[0]}x{sensor[1]} "
+            "are not even on both sides: crop a row or column.",
+            role="measurements",
+        )
+    return _check_truth(shapes, (*result, 3), "(K*T, H, W, 3), linear RGB")
 
 
 SensingModel = Annotated[

@@ -32,16 +32,19 @@ OPPONENT = np.array(
 CHROMA_WEIGHT_FACTOR = 2.0  # chroma TV weight / luminance TV weight (see coded_exposure_colour)
 
 
-def colour_of_pixels(pattern: str, height: int, width: int) -> np.ndarray:
-    """(H, W) int: each sensor pixel's filter colour."""
+def colour_of_pixels(pattern: str, height: int, width: int, block: int = 1) -> np.ndarray:
+    """(H, W) int: the filter colour each pixel is seen through. block > 1: a coarse sensor
+    (p2c2) whose every pixel sums a block x block patch, so its filter colours the whole patch."""
     tile = np.asarray(PATTERNS[pattern])
-    return np.tile(tile, (height // 2, width // 2))
+    if block > 1:
+        tile = np.repeat(np.repeat(tile, block, axis=0), block, axis=1)
+    return np.tile(tile, (height // tile.shape[0], width // tile.shape[1]))
 
 
-def colour_mask(mask: np.ndarray, pattern: str) -> np.ndarray:
+def colour_mask(mask: np.ndarray, pattern: str, block: int = 1) -> np.ndarray:
     """(T, H, W) shutter code -> (3T, H, W): sub-frame t, colour c at index 3t + c."""
     t, h, w = mask.shape
-    colours = colour_of_pixels(pattern, h, w)
+    colours = colour_of_pixels(pattern, h, w, block)
     planes = np.stack([(colours == c) for c in range(3)], axis=0).astype(mask.dtype)
     return (mask[:, None] * planes[None]).reshape(3 * t, h, w)
 
@@ -81,3 +84,25 @@ def bilinear_demosaic(mosaic: np.ndarray, pattern: str) -> np.ndarray:
         for i, frame in enumerate(sampled):
             out[i, ..., c] = convolve(frame, kernel, mode="mirror")
     return out.reshape(*mosaic.shape, 3)
+
+
+def block_demosaic(mosaic: np.ndarray, pattern: str, block: int) -> np.ndarray:
+    """(T, H, W) frames whose every block x block patch holds its coarse pixel's colour ->
+    (T, H, W, 3): each colour's missing patches filled by normalised convolution with a tent
+    two patches wide (at block 1, bilinear demosaicking)."""
+    from scipy.ndimage import convolve1d
+
+    h, w = mosaic.shape[-2:]
+    colours = colour_of_pixels(pattern, h, w, block)
+    reach = 2 * block
+    tent = 1.0 - np.abs(np.arange(-reach + 1, reach)) / reach
+
+    def smooth(a: np.ndarray) -> np.ndarray:
+        return convolve1d(convolve1d(a, tent, axis=-1, mode="mirror"), tent, axis=-2, mode="mirror")
+
+    out = np.empty((*mosaic.shape, 3))
+    for c in range(3):
+        known = colours == c
+        filled = smooth(np.where(known, mosaic, 0.0)) / smooth(known.astype(np.float64))
+        out[..., c] = np.where(known, mosaic, filled)
+    return out

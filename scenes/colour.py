@@ -7,7 +7,7 @@ from functools import cache
 
 import numpy as np
 
-from engine.colour import bilinear_demosaic, colour_of_pixels
+from engine.colour import bilinear_demosaic, block_demosaic, colour_of_pixels
 
 COLOUR_IMAGES = ("astronaut", "chelsea", "coffee", "rocket", "immunohistochemistry")
 
@@ -44,16 +44,18 @@ def colour_video(
 
 
 def mosaic_capture(
-    video: np.ndarray, pattern: str, seed: int, noise: float = 0.0
+    video: np.ndarray, pattern: str, seed: int, noise: float = 0.0, factor: int = 1
 ) -> dict[str, np.ndarray]:
-    """One coded snapshot of a (T, H, W, 3) video through a Bayer filter `pattern` and a random
-    0/1 shutter code: the raw mosaic (1, H, W), the mask (T, H, W), the truth."""
+    """One coded snapshot of a (T, H, W, 3) video through a random 0/1 shutter code and a Bayer
+    filter `pattern` on a sensor `factor` times coarser (1: coded_exposure; > 1: p2c2, each
+    sensor pixel summing a factor x factor block): the raw mosaic (1, H/f, W/f), the mask
+    (T, H, W), the truth."""
     rng = np.random.default_rng([seed, 7])
     t, h, w, _ = video.shape
     mask = (rng.random((t, h, w)) < 0.5).astype(np.float32)
-    colours = colour_of_pixels(pattern, h, w)
+    colours = colour_of_pixels(pattern, h, w, factor)
     seen = np.take_along_axis(video, colours[None, :, :, None], axis=-1)[..., 0]  # (T, H, W)
-    meas = (mask * seen).sum(0)
+    meas = (mask * seen).sum(0).reshape(h // factor, factor, w // factor, factor).sum((1, 3))
     if noise > 0:
         meas = meas + rng.normal(0, noise * np.sqrt(np.mean(meas**2)), meas.shape)
     return {
@@ -82,3 +84,28 @@ def per_plane_baseline(capture: dict[str, np.ndarray], pattern: str) -> np.ndarr
             }
             mosaic[:, dy::2, dx::2] = engine.reconstruct(spec, plane).array
     return bilinear_demosaic(mosaic, pattern)
+
+
+def per_plane_p2c2_baseline(
+    capture: dict[str, np.ndarray], pattern: str, factor: int
+) -> np.ndarray:
+    """The same published pipeline for a colour p2c2: each of the four planes of the coarse
+    sensor as its own mono p2c2 (our default pipeline) of the patches it sees, the patches put
+    back per sub-frame, then block_demosaic. (T, H, W, 3)."""
+    import engine
+    from api_schemas import parse_spec
+
+    meas, mask = capture["measurements"], capture["mask"]
+    t, h, w = mask.shape
+    spec = parse_spec({"model": {"system": "p2c2", "spatial_factor": factor}})
+    mosaic = np.zeros((t, h, w))
+    for dy in (0, 1):
+        for dx in (0, 1):
+            rows = np.arange(h).reshape(-1, factor)[dy::2].ravel()
+            cols = np.arange(w).reshape(-1, factor)[dx::2].ravel()
+            plane = {
+                "measurements": meas[:, dy::2, dx::2],
+                "mask": mask[:, rows][:, :, cols],
+            }
+            mosaic[np.ix_(range(t), rows, cols)] = engine.reconstruct(spec, plane).array
+    return block_demosaic(mosaic, pattern, factor)

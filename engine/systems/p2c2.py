@@ -20,6 +20,8 @@ to step 1. The issue's goal (+2 dB over upsampling) is reached only on translati
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import jax
 import jax.numpy as jnp
@@ -55,40 +57,137 @@ def upsampled_level(level: np.ndarray, factor: int, frames: int) -> np.ndarray:
     return np.repeat(up[:, None], frames, axis=1)
 
 
-def solve(
-    spec: JobSpec,
-    arrays: dict[str, np.ndarray],
-    dtype: np.dtype,
-    progress: ProgressCallback | None = None,
-) -> SystemOutcome:
+def refine_along_flow(
+    mask: jax.Array,
+    y: jax.Array,
+    x: jax.Array,
+    denoiser: str,
+    weight: float,
+    iterations: int,
+    kind: tuple,
+    terms: jax.Array | None,
+    flow_iterations: int,
+    progress: ProgressCallback | None,
+    total: Trace,
+    sequence_of: Callable[[jax.Array], jax.Array],
+) -> tuple[jax.Array, list[dict]]:
+    """Steps 2-3: flow on sequence_of(x) (an (N, H, W) video), then GAP again with a
+    brightness-constancy denoiser along the trusted flow; `flow_iterations` times."""
+    rounds = []
+    for round_index in range(flow_iterations):
+        if progress is not None:
+            progress((round_index + 1) / (flow_iterations + 1))
+        t0 = time.perf_counter()
+        u, v, ok, *_ = consistent_flow(sequence_of(x), FLOW_ALPHA)
+        motion = jax.block_until_ready((u, v, ok, jnp.asarray(CONSTANCY_STRENGTH, y.dtype)))
+        total.solve_s += time.perf_counter() - t0  # the flow is part of the solve
+        x, trace = gap_denoise(
+            mask,
+            y,
+            denoiser,
+            weight,
+            TV_INNER,
+            iterations,
+            kind=kind,
+            extra=motion,
+            x0=x,
+            terms=terms,
+        )
+        total.absorb(trace)
+        rounds.append({"trusted_flow_fraction": float(jnp.mean(ok))})
+    return x, rounds
+
+
+def linear_residual(op: P2C2, x: jax.Array, y: jax.Array, linear: np.ndarray) -> float:
+    """||A x - y|| / ||y|| over the linear measurements (clipped and bad ones left out)."""
+    weights = jnp.asarray(linear, y.dtype)
+    y_norm = float(jnp.linalg.norm(y * weights))
+    r_norm = float(jnp.linalg.norm((op.forward(x) - y) * weights))
+    return r_norm / y_norm if y_norm else r_norm
+
+
+@dataclass
+class Capture:
+    """What solve reads from a p2c2 capture before it reconstructs: the measurements on the
+    internal scale, each one's data term, the mask as used (drift applied)."""
+
+    mask: np.ndarray  # (T, H, W)
+    level: np.ndarray  # (K, h, w): measurement / binned code sum, input units
+    y: jax.Array  # (K, h, w) measurements / scale
+    terms: np.ndarray  # (K, h, w) int8 (engine.measurement_validity)
+    scale: float
+    fields: dict  # for the report: data scale, drift, validity
+
+    @property
+    def data_terms(self) -> jax.Array | None:
+        return None if (self.terms == 1).all() else jnp.asarray(self.terms)
+
+    def plane(self, dy: int, dx: int, factor: int) -> Capture:
+        """The part of the capture that the coarse pixels (dy::2, dx::2) see: one Bayer plane's
+        sensor pixels and the mask patches they sum."""
+        rows = np.arange(self.mask.shape[1]).reshape(-1, factor)[dy::2].ravel()
+        cols = np.arange(self.mask.shape[2]).reshape(-1, factor)[dx::2].ravel()
+        return replace(
+            self,
+            mask=self.mask[:, rows][:, :, cols],
+            level=self.level[:, dy::2, dx::2],
+            y=self.y[:, dy::2, dx::2],
+            terms=self.terms[:, dy::2, dx::2],
+        )
+
+
+def read_capture(spec: JobSpec, arrays: dict[str, np.ndarray], dtype: np.dtype) -> Capture:
     model_spec, recon = spec.model, spec.recon
     s = model_spec.spatial_factor
     mask = arrays["mask"].astype(dtype)
     meas = arrays["measurements"].astype(dtype)
     if meas.ndim == 2:
         meas = meas[None]
-    k = meas.shape[0]
-    t, h, w = mask.shape
-    op = P2C2(jnp.asarray(mask), snapshots=k, factor=s)
-
+    op = P2C2(jnp.asarray(mask), snapshots=meas.shape[0], factor=s)
     code_sum = np.asarray(op.forward(jnp.ones(op.in_shape, dtype)))  # per low-res pixel
     observed = code_sum > 0
     terms, validity = data_terms_of(recon.saturation_level, meas, arrays.get("bad_pixels"))
-    linear = terms == 1
     level = np.where(observed, meas / np.where(observed, code_sum, 1), 0)
-    scale, scale_reason = data_scale(recon.data_scale, level, observed & linear)
+    scale, scale_reason = data_scale(recon.data_scale, level, observed & (terms == 1))
     y = jnp.asarray(meas / np.asarray(scale, dtype))
-    data_terms = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
     mask, drift = resolve_mask_offset(
         model_spec.mask_offset, mask, np.asarray(y), ("p2c2", s), terms
     )
-    op = P2C2(jnp.asarray(mask), snapshots=k, factor=s)
-    weight = TV_WEIGHT if recon.weight is None else recon.weight
+    fields = {"data_scale": scale, "data_scale_reason": scale_reason, **drift, **validity}
+    return Capture(mask, level, y, terms, scale, fields)
+
+
+def solve(
+    spec: JobSpec,
+    arrays: dict[str, np.ndarray],
+    dtype: np.dtype,
+    progress: ProgressCallback | None = None,
+) -> SystemOutcome:
+    capture = read_capture(spec, arrays, dtype)
+    if spec.model.bayer is not None:
+        from engine.systems.p2c2_colour import solve_colour
+
+        return solve_colour(spec, capture, progress)
+    return reconstruct_mono(spec, capture, progress)
+
+
+def reconstruct_mono(
+    spec: JobSpec, capture: Capture, progress: ProgressCallback | None
+) -> SystemOutcome:
+    model_spec, recon = spec.model, spec.recon
+    s = model_spec.spatial_factor
+    y, data_terms = capture.y, capture.data_terms
+    k = y.shape[0]
+    t, h, w = capture.mask.shape
+    dtype = capture.mask.dtype
+    op = P2C2(jnp.asarray(capture.mask), snapshots=k, factor=s)
     iterations = recon.max_iter or GAP_ITERATIONS
+    weight = TV_WEIGHT if recon.weight is None else recon.weight
     kind = ("p2c2", s)
 
     total = Trace(solver="p2c2_gap_tv3d_then_flow")
-    start = jnp.asarray(upsampled_level(level, s, t) / np.asarray(scale, dtype), dtype)
+    start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
+    start = jnp.asarray(start, dtype)
     first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
     x, trace = gap_denoise(
         op.mask,
@@ -102,28 +201,20 @@ def solve(
         terms=data_terms,
     )
     total.absorb(trace)
-    rounds = []
-    for round_index in range(model_spec.flow_iterations):
-        if progress is not None:
-            progress((round_index + 1) / (model_spec.flow_iterations + 1))
-        t0 = time.perf_counter()
-        u, v, ok, *_ = consistent_flow(x.reshape(k * t, h, w), FLOW_ALPHA)
-        motion = jax.block_until_ready((u, v, ok, jnp.asarray(CONSTANCY_STRENGTH, y.dtype)))
-        total.solve_s += time.perf_counter() - t0  # the flow is part of the solve
-        x, trace = gap_denoise(
-            op.mask,
-            y,
-            "tv_per_frame_constancy",
-            weight,
-            TV_INNER,
-            iterations,
-            kind=kind,
-            extra=motion,
-            x0=x,
-            terms=data_terms,
-        )
-        total.absorb(trace)
-        rounds.append({"trusted_flow_fraction": float(jnp.mean(ok))})
+    x, rounds = refine_along_flow(
+        op.mask,
+        y,
+        x,
+        "tv_per_frame_constancy",
+        weight,
+        iterations,
+        kind,
+        data_terms,
+        model_spec.flow_iterations,
+        progress,
+        total,
+        lambda z: z.reshape(k * t, h, w),
+    )
     total.stop_reason = (
         f"GAP-TV (3-D) from the upsampled level, then {model_spec.flow_iterations} "
         "brightness-constancy GAP runs "
@@ -131,9 +222,6 @@ def solve(
     )
     if progress is not None:
         progress(1.0)
-    weights = jnp.asarray(linear, y.dtype)  # the residual over the linear measurements
-    y_norm = float(jnp.linalg.norm(y * weights))
-    r_norm = float(jnp.linalg.norm((op.forward(x) - y) * weights))
     model = {
         "system": "p2c2",
         "spatial_factor": s,
@@ -148,16 +236,13 @@ def solve(
         "weight": float(weight),
         "flow": f"pyramidal Horn-Schunck, forward/backward consistency < {CONSISTENCY_PX} px",
         "flow_rounds": rounds,
-        "data_scale": scale,
-        "data_scale_reason": scale_reason,
-        **drift,
-        **validity,
+        **capture.fields,
     }
-    x_out = np.asarray(x).reshape(k * t, h, w) * np.asarray(scale, dtype)
+    x_out = np.asarray(x).reshape(k * t, h, w) * np.asarray(capture.scale, dtype)
     return SystemOutcome(
         x=x_out,
         trace=total,
-        residual=r_norm / y_norm if y_norm else r_norm,
+        residual=linear_residual(op, x, y, capture.terms == 1),
         model=model,
-        warnings=excluded_warnings(validity),
+        warnings=excluded_warnings(capture.fields),
     )

@@ -11,8 +11,19 @@ import pytest
 
 import engine
 from api_schemas import InputProblem, parse_spec
-from engine.colour import PATTERNS, bilinear_demosaic, colour_mask, colour_of_pixels
-from scenes.colour import colour_video, mosaic_capture, per_plane_baseline
+from engine.colour import (
+    PATTERNS,
+    bilinear_demosaic,
+    block_demosaic,
+    colour_mask,
+    colour_of_pixels,
+)
+from scenes.colour import (
+    colour_video,
+    mosaic_capture,
+    per_plane_baseline,
+    per_plane_p2c2_baseline,
+)
 from scenes.zoo_captures import psnr
 
 SEEDS = range(10, 15)
@@ -58,9 +69,50 @@ def test_colour_options_are_refused_where_not_modelled() -> None:
         parse_spec(
             {"model": {"system": "coded_exposure", "bayer": "RGGB"}, "recon": {"prior": "tv_3d"}}
         )
+    with pytest.raises(InputProblem, match="a Bayer capture is reconstructed by GAP"):
+        parse_spec({"model": {"system": "p2c2", "bayer": "RGGB"}, "recon": {"prior": "dct_3d"}})
     with pytest.raises(InputProblem, match="Extra inputs are not permitted"):
-        parse_spec({"model": {"system": "p2c2", "bayer": "RGGB"}})
+        parse_spec({"model": {"system": "flexible_voxels", "bayer": "RGGB"}})
+    p2c2 = parse_spec({"model": {"system": "p2c2", "bayer": "RGGB", "spatial_factor": 2}})
+    odd_sensor = {"measurements": np.ones((1, 3, 4)), "mask": np.ones((2, 6, 8), np.float32)}
+    with pytest.raises(InputProblem, match="the sensor's frames 3x4 are not even"):
+        engine.reconstruct(p2c2, odd_sensor)
     spec = parse_spec({"model": {"system": "coded_exposure", "bayer": "RGGB"}})
     odd = {"measurements": np.ones((1, 7, 8), np.float32), "mask": np.ones((2, 7, 8), np.float32)}
     with pytest.raises(InputProblem, match="a Bayer mosaic has whole 2x2 cells"):
         engine.reconstruct(spec, odd)
+
+
+@pytest.mark.parametrize("pattern", sorted(PATTERNS))
+def test_a_coarse_sensor_pixel_colours_its_whole_block(pattern: str) -> None:
+    fine = colour_of_pixels(pattern, 12, 12, block=3)
+    np.testing.assert_array_equal(fine[::3, ::3], colour_of_pixels(pattern, 4, 4))
+    np.testing.assert_array_equal(fine, np.kron(colour_of_pixels(pattern, 4, 4), np.ones((3, 3))))
+    flat_green = np.where(fine == 1, 0.5, 0.0)[None]
+    expected = np.zeros((1, 12, 12, 3))
+    expected[..., 1] = 0.5
+    np.testing.assert_allclose(block_demosaic(flat_green, pattern, 3), expected)
+    # at block 1 the fill is bilinear demosaicking
+    mosaic = np.random.default_rng(0).random((1, 8, 8))
+    np.testing.assert_allclose(
+        block_demosaic(mosaic, pattern, 1)[:, 2:-2, 2:-2],
+        bilinear_demosaic(mosaic, pattern)[:, 2:-2, 2:-2],
+    )
+
+
+def test_colour_p2c2_at_least_matches_the_per_plane_pipeline_and_adds_where_colours_agree() -> None:
+    # issue 16 item 6 for p2c2: a coarse Bayer sensor (s = 2), colour seeds 12-15, 48 x 48;
+    # measured +0.33, +0.05, +0.03, +1.29 dB over per-plane p2c2 + block demosaicking
+    gains = {}
+    for seed in range(12, 16):
+        pattern = ORDER[seed % 4]
+        video = colour_video(seed, 8, 48, speed=[0.5, 1, 2][seed % 3], direction_deg=40 * seed)
+        capture = mosaic_capture(video * 255, pattern, seed, [0.0, 0.01][seed % 2], factor=2)
+        spec = parse_spec({"model": {"system": "p2c2", "bayer": pattern, "spatial_factor": 2}})
+        result = engine.reconstruct(spec, capture)
+        assert result.array.shape == (8, 48, 48, 3)
+        assert result.report.model["bayer"] == pattern and len(result.report.model["planes"]) == 4
+        truth = capture["ground_truth"]
+        baseline = per_plane_p2c2_baseline(capture, pattern, 2)
+        gains[seed] = psnr(result.array, truth) - psnr(baseline, truth)
+    assert min(gains.values()) >= 0.0 and np.mean(list(gains.values())) >= 0.3, gains
