@@ -69,12 +69,12 @@ def test_tv_recovers_the_image(generator, ratio, bound, precision) -> None:
 
 
 def test_uploaded_patterns_match_the_generator() -> None:
-    capture = simulate_single_pixel(ratio=0.25, generator="rademacher")
+    capture = simulate_single_pixel(32, 32, ratio=0.25, generator="rademacher")
     gen = capture.pop("patterns_generator")
     m = capture["measurements"].shape[0]
     rng = np.random.default_rng(gen["seed"])
-    patterns = (rng.integers(0, 2, size=(m, 64, 64)) * 2 - 1).astype(np.float32)
-    base = {"system": "single_pixel", "image_shape": [64, 64]}
+    patterns = (rng.integers(0, 2, size=(m, 32, 32)) * 2 - 1).astype(np.float32)
+    base = {"system": "single_pixel", "image_shape": [32, 32]}
     a = engine.reconstruct({"model": {**base, "patterns_generator": gen}}, capture)
     b = engine.reconstruct({"model": base}, {**capture, "patterns": patterns})
     np.testing.assert_allclose(a.array, b.array, atol=1e-3 * 255)
@@ -199,8 +199,10 @@ def test_previews_are_the_block_means_exactly() -> None:
     np.testing.assert_allclose(previews(op, raw), means, atol=1e-12)
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_cs_muvi_video_beats_frame_by_frame(precision) -> None:
+def test_cs_muvi_video_beats_frame_by_frame() -> None:
+    # float32 only: float64 runs the same flow recovery on the smaller video below (this one
+    # takes minutes on 2 cores)
+    precision = "float32"
     # 64x64x16, 256 dual-scale measurements per frame (6.25%), previews 16x16
     capture = simulate_single_pixel_video(64, 64, frames=16, per_frame=256, block=4)
     gen = capture.pop("patterns_generator")
@@ -223,7 +225,8 @@ def test_cs_muvi_video_beats_frame_by_frame(precision) -> None:
     assert flow.metrics.psnr > alone.metrics.psnr + 3.0  # measured 29.75 against 25.82
 
 
-def test_cs_muvi_with_the_wavelet_prior_couples_the_flow_quadratically() -> None:
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_cs_muvi_with_the_wavelet_prior_couples_the_flow_quadratically(precision: str) -> None:
     capture = simulate_single_pixel_video(32, 32, frames=6, per_frame=128, block=4)
     gen = capture.pop("patterns_generator")
     model = {"system": "single_pixel", "image_shape": [32, 32], "frames": 6, "prior": "wavelet"}
@@ -231,9 +234,10 @@ def test_cs_muvi_with_the_wavelet_prior_couples_the_flow_quadratically() -> None
     for video in ("flow", "independent"):
         spec = {
             "model": {**model, "patterns_generator": gen, "video": video},
-            "recon": {"data_scale": 255.0},
+            "recon": {"data_scale": 255.0, "precision": precision},
         }
         result = engine.reconstruct(spec, capture)
+        assert result.array.dtype == np.dtype(precision)
         psnr[video] = result.report.metrics.psnr
         if video == "flow":
             assert result.report.model["video"]["coupling"].startswith("quadratic")
