@@ -3,7 +3,8 @@
 - noise: at 1 % and 3 % noise, the quality mode blind to it, the quality mode given the level
   (the MAP step against the denoiser's level) and with it estimated, and PDHG-TV with the
   discrepancy-principle weight (what `auto` ran before);
-- colour: full-resolution colour-coupled GAP against per-plane GAP-TV + bilinear demosaicking.
+- colour: full-resolution colour-coupled GAP against per-plane GAP-TV + bilinear demosaicking,
+  and colour p2c2 against per-plane p2c2 + block demosaicking.
 
 `python -m bench real_captures` writes bench/results/real_captures.md (--quick: fewer members).
 """
@@ -55,25 +56,43 @@ def noise_rows(members: int, size: int = 64) -> list[dict]:
     return rows
 
 
-def colour_rows(members: int, size: int = 64) -> list[dict]:
+def colour_rows(members: int, size: int = 64, factor: int = 1) -> list[dict]:
+    """factor 1: Bayer coded exposure; factor s > 1: a colour p2c2 (the coarse sensor's
+    filters over s x s patches) against per-plane p2c2 + block demosaicking."""
     import engine
     from api_schemas import parse_spec
-    from scenes.colour import colour_video, mosaic_capture, per_plane_baseline
+    from scenes.colour import (
+        colour_video,
+        mosaic_capture,
+        per_plane_baseline,
+        per_plane_p2c2_baseline,
+    )
     from scenes.zoo_captures import psnr
 
+    if factor == 1:
+        model, baseline_name = {"system": "coded_exposure"}, "per-plane GAP-TV + demosaic"
+    else:
+        model = {"system": "p2c2", "spatial_factor": factor}
+        baseline_name = "per-plane p2c2 + block demosaic"
     rows = []
     for seed in range(10, 10 + members):
         pattern = ["RGGB", "GRBG", "GBRG", "BGGR"][seed % 4]
         video = colour_video(seed, 8, size, speed=[0.5, 1, 2][seed % 3], direction_deg=40 * seed)
-        capture = mosaic_capture(video * 255, pattern, seed, noise=[0.0, 0.01][seed % 2])
+        noise = [0.0, 0.01][seed % 2]
+        capture = mosaic_capture(video * 255, pattern, seed, noise=noise, factor=factor)
         truth = capture["ground_truth"]
-        base, base_s = _timed(lambda c=capture, p=pattern: per_plane_baseline(c, p))
-        spec = parse_spec({"model": {"system": "coded_exposure", "bayer": pattern}})
+        if factor == 1:
+            base, base_s = _timed(lambda c=capture, p=pattern: per_plane_baseline(c, p))
+        else:
+            base, base_s = _timed(
+                lambda c=capture, p=pattern: per_plane_p2c2_baseline(c, p, factor)
+            )
+        spec = parse_spec({"model": {**model, "bayer": pattern}})
         ours, ours_s = _timed(lambda s=spec, c=capture: engine.reconstruct(s, c).array)
         row = {
             "seed": seed,
             "pattern": pattern,
-            "per-plane GAP-TV + demosaic": (psnr(base, truth), base_s),
+            baseline_name: (psnr(base, truth), base_s),
             "full-resolution colour": (psnr(ours, truth), ours_s),
         }
         print(row, flush=True)
@@ -94,6 +113,7 @@ def _table(rows: list[dict], keys: list[str], methods: list[str]) -> list[str]:
 def main(quick: bool = False) -> None:
     noise = noise_rows(2 if quick else 6)
     colour = colour_rows(2 if quick else 6)
+    colour_p2c2 = colour_rows(2 if quick else 6, size=48, factor=2)
     noise_methods = [k for k in noise[0] if k not in ("noise", "member")]
     colour_methods = [k for k in colour[0] if k not in ("seed", "pattern")]
     lines = [
@@ -106,6 +126,14 @@ def main(quick: bool = False) -> None:
         "## Colour: Bayer coded exposure, 64 x 64, T = 8, colour seeds 10-15",
         "",
         *_table(colour, ["seed", "pattern"], colour_methods),
+        "",
+        "## Colour p2c2: s = 2, 48 x 48, T = 8, colour seeds 10-15",
+        "",
+        *_table(
+            colour_p2c2,
+            ["seed", "pattern"],
+            [k for k in colour_p2c2[0] if k not in ("seed", "pattern")],
+        ),
         "",
         "First row of each table includes compilation.",
     ]
