@@ -49,7 +49,8 @@ Bayer = Annotated[
         "(0, 0). The measurements are then the raw mosaic and the result (K*T, H, W, 3) linear "
         "RGB, reconstructed at full resolution with 3-D TV on luminance and (more strongly) "
         "chroma. For p2c2 the filters sit on the coarse sensor's pixels, so each one colours a "
-        "spatial_factor x spatial_factor block of the mask."
+        "spatial_factor x spatial_factor block of the mask; each Bayer plane is first "
+        "reconstructed as its own mono p2c2, then all three colours refined together."
     ),
 ]
 
