@@ -91,8 +91,12 @@ def pdhg(
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
     x0=None,
+    operator_norm: float | None = None,
 ) -> tuple[jax.Array, Trace]:
-    """min_x 0.5||Ax - y||^2 + l1_weight ||W x||_1 + tv_weight TV(x) [+ x >= 0]."""
+    """min_x 0.5||Ax - y||^2 + l1_weight ||W x||_1 + tv_weight TV(x) [+ x >= 0].
+
+    operator_norm: the stacked K's norm as an earlier run over the same blocks measured it
+    (its trace.notes["operator_norm"]), so that fits under several weights power-iterate once."""
     y = jnp.asarray(y, op.dtype)
     blocks = [op]
     if l1_weight > 0:
@@ -103,7 +107,7 @@ def pdhg(
     if diff is not None:
         blocks.append(diff)
     k = stack(blocks)
-    norm_k = float(jnp.sqrt(k.norm_squared() * NORM_SAFETY))
+    norm_k = operator_norm or float(jnp.sqrt(k.norm_squared() * NORM_SAFETY))
     tau = sigma = 0.99 / max(norm_k, float(jnp.finfo(op.dtype).tiny))
     sizes = k.sizes
 

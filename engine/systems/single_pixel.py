@@ -99,15 +99,18 @@ def weight_by_hold_out(op, y, kwargs: dict, start, m: int, dtype) -> tuple[float
     held_y = y * (1 - keep)
     held_norm = float(jnp.linalg.norm(held_y)) or 1.0
     scores = {}
+    norm = None  # the same operator stack under every candidate: power-iterated once
     for candidate in WEIGHT_CANDIDATES:
-        x, _ = pdhg(
+        x, trace = pdhg(
             fit_op,
             y_fit,
             nonnegative=True,
             max_iter=CV_ITERATIONS,
             x0=start,
+            operator_norm=norm,
             **{**kwargs, weight_key(kwargs): candidate},
         )
+        norm = trace.notes["operator_norm"]
         miss = (op.forward(x) - y) * (1 - keep)
         scores[f"{candidate:g}"] = float(jnp.linalg.norm(miss)) / held_norm
     best = min(scores, key=scores.get)
