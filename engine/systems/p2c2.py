@@ -122,11 +122,16 @@ class Capture:
     def data_terms(self) -> jax.Array | None:
         return None if (self.terms == 1).all() else jnp.asarray(self.terms)
 
+    def plane_pixels(self, dy: int, dx: int, factor: int) -> tuple[np.ndarray, np.ndarray]:
+        """The full-resolution rows and columns that the coarse pixels (dy::2, dx::2) sum."""
+        rows = np.arange(self.mask.shape[1]).reshape(-1, factor)[dy::2].ravel()
+        cols = np.arange(self.mask.shape[2]).reshape(-1, factor)[dx::2].ravel()
+        return rows, cols
+
     def plane(self, dy: int, dx: int, factor: int) -> Capture:
         """The part of the capture that the coarse pixels (dy::2, dx::2) see: one Bayer plane's
         sensor pixels and the mask patches they sum."""
-        rows = np.arange(self.mask.shape[1]).reshape(-1, factor)[dy::2].ravel()
-        cols = np.arange(self.mask.shape[2]).reshape(-1, factor)[dx::2].ravel()
+        rows, cols = self.plane_pixels(dy, dx, factor)
         return replace(
             self,
             mask=self.mask[:, rows][:, :, cols],

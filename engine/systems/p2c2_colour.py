@@ -52,8 +52,7 @@ def solve_colour(
         plane = capture.plane(dy, dx, s)
         outcome = reconstruct_mono(spec, plane, None)
         total.absorb(outcome.trace)
-        rows = np.arange(h).reshape(-1, s)[dy::2].ravel()
-        cols = np.arange(w).reshape(-1, s)[dx::2].ravel()
+        rows, cols = capture.plane_pixels(dy, dx, s)
         mosaic[np.ix_(range(k * t), rows, cols)] = outcome.x
         planes.append({"plane": [dy, dx], "flow_rounds": outcome.model["flow_rounds"]})
     rgb = block_demosaic(mosaic, pattern, s)  # (K*T, H, W, 3), input units
