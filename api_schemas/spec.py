@@ -265,6 +265,16 @@ class ReconOptions(_Strict):
         "low-rank patch prior) unless time_budget_s is too short for it, then GAP-TV alone; "
         "'tv' is the published GAP-TV (fast mode).",
     )
+    quality: Literal["auto", "fast", "balanced", "best"] = Field(
+        default="auto",
+        description="coded_exposure: 'fast' is GAP-TV alone (the published GAP-TV); "
+        "'balanced' adds 5 short rounds of the non-local low-rank prior; 'best' runs "
+        "DeSCI's schedule, shortened (a noise level from 100/255 down, weighted nuclear "
+        "norms at their fixed point, patches matched across +-2 frames), about 2.5 times "
+        "balanced's time; "
+        "'auto': balanced without a time budget, with one the best schedule shortened to "
+        "fit it (fast when not even one round fits).",
+    )
     solver: Literal["auto", "gap", "pdhg"] = "auto"
     max_iter: Annotated[int, Field(ge=1, le=100_000)] | None = None
     tol: Annotated[float, Field(gt=0)] | None = None
@@ -336,6 +346,7 @@ class JobSpec(_Strict):
                 f"recon.noise_sigma 'estimate' is for coded_exposure; for {self.system!r} give "
                 "the noise level as a number (in the measurements' units) or leave it out"
             )
+        self._check_quality()
         level = self.recon.saturation_level
         if level not in ("auto", None) and self.system not in SATURATION_SYSTEMS:
             raise ValueError(
@@ -343,6 +354,25 @@ class JobSpec(_Strict):
                 f"{self.system!r} does not model clipping, so leave it out"
             )
         return self
+
+    def _check_quality(self) -> None:
+        recon, quality = self.recon, self.recon.quality
+        if quality == "auto":
+            return
+        if self.system != "coded_exposure" or getattr(self.model, "bayer", None) is not None:
+            what = "a Bayer capture" if self.system == "coded_exposure" else repr(self.system)
+            raise ValueError(
+                f"recon.quality is for monochrome coded_exposure; {what} has one "
+                "reconstruction, so leave recon.quality at auto"
+            )
+        allowed = ("auto", "tv") if quality == "fast" else ("auto", "nonlocal_lowrank")
+        if recon.prior not in allowed or recon.solver == "pdhg":
+            raise ValueError(
+                f"recon.quality {quality!r} is GAP with "
+                + ("TV" if quality == "fast" else "the non-local low-rank prior")
+                + f"; it cannot run with recon.prior {recon.prior!r} and recon.solver "
+                f"{recon.solver!r} (leave them at auto, or drop recon.quality)"
+            )
 
     @model_validator(mode="after")
     def _check_inputs(self) -> JobSpec:

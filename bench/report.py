@@ -77,3 +77,33 @@ def plot_error_against(
         ax.plot(*zip(*pts, strict=True), marker="o", label=label)
     ax.set_xscale("log", base=2)
     return _finish(fig, ax, name, x_key, error_key, title)
+
+
+def plot_quality_curve(
+    name: str, curve: Sequence[dict], points: Sequence[dict], title: str
+) -> Path:
+    """PSNR (linear) against seconds (log): one line through `curve` (in order), each of
+    `points` a labelled marker; the legend sits outside the axes, so it covers no point."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 5), dpi=120)
+    xs = [r["s_per_snapshot"] for r in curve]
+    ax.plot(xs, [r["mean_psnr"] for r in curve], marker="o", label="ours, quality auto + budget")
+    for r in curve:
+        ax.annotate(f"{r['budget_s']:g} s", (r["s_per_snapshot"], r["mean_psnr"]), fontsize=7,
+                    textcoords="offset points", xytext=(4, -10))  # fmt: skip
+    markers = "sD^vP*X<>"
+    for i, r in enumerate(points):
+        ax.scatter(r["s_per_snapshot"], r["mean_psnr"], marker=markers[i % len(markers)], s=40,
+                   label=r["recipe"])  # fmt: skip
+    ax.set_xscale("log")
+    ax.set_xlabel("seconds per snapshot (after compile)")
+    ax.set_ylabel("mean PSNR (dB)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    path = RESULTS / f"{name}.png"
+    fig.tight_layout()
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -9,18 +9,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.report import plot_time_vs_error, write_table
+from bench.report import plot_quality_curve, plot_time_vs_error, write_table
 from bench.sci_data import PUBLISHED_GAPTV, SCENES, load_scene, protocol_metrics
 
 RECIPES = {
-    "gap + tv per frame (published GAP-TV; fast mode)": {"prior": "tv"},
-    "gap-tv, then gap + non-local low rank (quality mode, prior auto)": {"prior": "auto"},
+    "gap + tv per frame (published GAP-TV; quality fast)": {"quality": "fast"},
+    "gap-tv, then 5 short non-local low-rank rounds (quality balanced = auto)": {
+        "quality": "balanced"
+    },
+    "gap-tv, then DeSCI's schedule, shortened (quality best)": {"quality": "best"},
     "gap + tv, then 2 motion-compensated rounds": {"prior": "tv_motion"},
     "gap + tv 3-D": {"prior": "tv_3d"},
     "gap + dct 3-D": {"prior": "dct_3d"},
     "gap + wavelet 3-D (db2)": {"prior": "wavelet_3d"},
     "pdhg + tv per frame, x >= 0 (weight 0.01)": {"solver": "pdhg", "weight": 0.01},
 }
+# the levels again under the second public mask (cacti_mask.mat), measurements from orig
+SECOND_MASK_RECIPES = ("fast", "balanced", "best")
+# recon.time_budget_s per snapshot for the curve (quality auto), on each scene's first snapshot
+CURVE_BUDGETS_S = (0.5, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0)
 PUBLISHED = {  # ../shared/data/sci/README.md: PSNR per scene, seconds per snapshot as published
     "DeSCI (published)": ((43.10, 38.48, 28.71), 6180.0),
     "PnP-FFDNet (published, GPU)": ((39.68, 32.44, 24.01), 3.0),
@@ -40,28 +47,67 @@ def _row(recipe: str, psnrs, seconds: float) -> dict:
     }
 
 
-def main(quick: bool = False) -> int:
+def second_mask_scene(scene: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+    """The scene under another (T, H, W) mask, its snapshots recomputed from orig."""
+    frames = mask.shape[0]
+    orig = scene["orig"].astype(np.float64)
+    snapshots = orig.shape[0] // frames
+    meas = np.stack(
+        [np.sum(mask * orig[k * frames : (k + 1) * frames], axis=0) for k in range(snapshots)]
+    )
+    return {"orig": scene["orig"], "mask": mask, "meas": meas}
+
+
+def load_second_mask() -> np.ndarray:
+    from scipy.io import loadmat
+
+    from bench.sci_data import sci_data_dir
+
+    return np.moveaxis(loadmat(sci_data_dir() / "cacti_mask.mat")["mask"], -1, 0)
+
+
+def _run(scenes: dict, recon: dict, snapshots_of) -> tuple[list[float], list[float]]:
+    """PSNR per scene (the protocol's snapshots) and seconds per snapshot."""
     import engine
 
+    psnrs, seconds = [], []
+    for name, scene in scenes.items():
+        out = []
+        for k in range(snapshots_of(name)):
+            spec = {"model": {"system": "coded_exposure"}, "recon": {"data_scale": 255.0, **recon}}
+            result = engine.reconstruct(
+                spec, {"measurements": scene["meas"][k], "mask": scene["mask"]}
+            )
+            out.append(result.array)
+            seconds.append(result.report.timings_s["solve"])
+        psnrs.append(protocol_metrics(np.concatenate(out), scene["orig"][: 8 * len(out)])[0])
+    return psnrs, seconds
+
+
+def curve_rows(scenes: dict) -> list[dict]:
+    """quality auto under each CURVE_BUDGETS_S, on every scene's first snapshot."""
+    rows = []
+    for budget in CURVE_BUDGETS_S:
+        psnrs, seconds = _run(scenes, {"time_budget_s": budget}, lambda _: 1)
+        rows.append({"budget_s": budget, **_row("auto", psnrs, float(np.mean(seconds)))})
+        print(rows[-1], flush=True)
+    return rows
+
+
+def main(quick: bool = False) -> int:
     rows = []
     scenes = {name: load_scene(name) for name in SCENES}
+    protocol = (lambda _: 1) if quick else (lambda name: SCENES[name])
     for recipe, recon in RECIPES.items():
-        psnrs, seconds = [], []
-        for name, snapshots in SCENES.items():
-            scene = scenes[name]
-            out = []
-            for k in range(1 if quick else snapshots):
-                spec = {
-                    "model": {"system": "coded_exposure"},
-                    "recon": {"data_scale": 255.0, **recon},
-                }
-                result = engine.reconstruct(
-                    spec, {"measurements": scene["meas"][k], "mask": scene["mask"]}
-                )
-                out.append(result.array)
-                seconds.append(result.report.timings_s["solve"])
-            psnrs.append(protocol_metrics(np.concatenate(out), scene["orig"][: 8 * len(out)])[0])
+        psnrs, seconds = _run(scenes, recon, protocol)
         rows.append(_row(recipe, psnrs, float(np.mean(seconds))))
+        print(rows[-1], flush=True)
+    second = load_second_mask()
+    other = {name: second_mask_scene(scene, second) for name, scene in scenes.items()}
+    for quality in SECOND_MASK_RECIPES:
+        psnrs, seconds = _run(other, {"quality": quality}, protocol)
+        label = f"quality {quality}, second mask (cacti_mask.mat)"
+        rows.append(_row(label, psnrs, float(np.mean(seconds))))
         print(rows[-1], flush=True)
     for recipe, (psnrs, secs) in PUBLISHED.items():
         rows.append(_row(recipe, psnrs, secs))
@@ -72,9 +118,13 @@ def main(quick: bool = False) -> int:
         + " dB.",
         "The 3-D priors' weights come from a sweep on a simulated 128x128 scene, not from these "
         "scenes; none of them beats per-frame TV here.",
-        "Quality mode: its noise schedule's two ends were picked between two settings "
+        "quality balanced: its noise schedule's two ends were picked between two settings "
         "(12->4/255 and 20->3/255) on the first snapshots of Drop, Runner and Traffic; patch "
         "size, stride, window and group size were picked on Drop alone, by time per snapshot.",
+        "quality best: starting level (20, 50, 100/255), shrinkage rule (one-step or fixed "
+        "point), frames matched (+-1, 2, 3) and rounds x iterations (5x5 .. 16x5, 6x12, 8x8, "
+        "10x6) chosen on the first snapshots of Drop, Runner and Traffic under the first mask; "
+        "the second mask and Traffic's other five snapshots were not looked at while choosing.",
     ]
     write_table(
         "sci_priors", rows, "Coded exposure: every prior and solver on the SCI scenes", notes
@@ -87,6 +137,22 @@ def main(quick: bool = False) -> int:
         "s_per_snapshot",
         "error",
         "SCI scenes: seconds per snapshot against 10^(-PSNR/20) (mean of 3)",
+    )
+    curve = curve_rows({name: scene for name, scene in scenes.items()})
+    write_table(
+        "sci_curve",
+        curve,
+        "Coded exposure: quality auto under a time budget, first snapshot of each scene",
+        [
+            "Mean PSNR of the three scenes' first snapshots (Traffic's first only, unlike the "
+            "protocol's six), seconds per snapshot after compile, this 2-core CPU.",
+        ],
+    )
+    plot_quality_curve(
+        "sci_curve",
+        curve,
+        [r for r in rows if "published" in r["recipe"] or "(quality" in r["recipe"]],
+        "SCI scenes: PSNR against seconds per snapshot (mean of 3)",
     )
     return 0
 

@@ -31,6 +31,9 @@ class NonlocalConfig(NamedTuple):
     frames_apart: int = 1
     group: int = 16
     shrink: float = 1.0  # WNNM's c
+    # "one_step": weights from the noise-free singular values estimated once (CVPR'14);
+    # "fixed_point": the weighted problem's closed-form fixed point (IJCV'17, as DeSCI).
+    rule: str = "one_step"
 
 
 def patch_grid(n: int, patch: int, stride: int) -> np.ndarray:
@@ -117,6 +120,20 @@ def coverage(video: jax.Array, groups: jax.Array, patch: int) -> jax.Array:
     return jnp.zeros_like(video).at[_pixel_index(groups, patch)].add(1.0)
 
 
+def _gain(s, sigma, k: int, p: int, config: NonlocalConfig, dtype):
+    """Each singular value's factor: shrunk value over the value."""
+    tiny, eps = jnp.finfo(dtype).tiny, jnp.finfo(dtype).eps
+    if config.rule == "fixed_point":
+        c0 = float(2.0 * config.shrink * np.sqrt(k)) * sigma**2
+        delta = (s + eps) ** 2 - 4.0 * c0
+        shrunk = jnp.where(delta > 0, (s - eps + jnp.sqrt(jnp.maximum(delta, 0.0))) / 2, 0.0)
+    else:
+        clean = jnp.sqrt(jnp.maximum(s**2 - p * p * sigma**2, 0.0))
+        weights = float(config.shrink * np.sqrt(k)) * sigma**2 / (clean + eps)
+        shrunk = s - weights
+    return jnp.where(s > tiny, jnp.maximum(shrunk, 0.0) / jnp.maximum(s, tiny), 0.0)
+
+
 def lowrank_denoise(
     video: jax.Array, groups: jax.Array, count: jax.Array, sigma: jax.Array, config: NonlocalConfig
 ) -> jax.Array:
@@ -128,13 +145,13 @@ def lowrank_denoise(
     m = patches.reshape(n, k, p * p)
     mean = m.mean(axis=1, keepdims=True)
     m = m - mean
-    eigenvalues, u = jnp.linalg.eigh(m @ jnp.swapaxes(m, 1, 2))
-    eigenvalues = jnp.maximum(eigenvalues, 0.0)
-    s = jnp.sqrt(eigenvalues)
-    clean = jnp.sqrt(jnp.maximum(eigenvalues - p * p * sigma**2, 0.0))
-    tiny = jnp.finfo(video.dtype).tiny
-    weights = float(config.shrink * np.sqrt(k)) * sigma**2 / (clean + jnp.finfo(video.dtype).eps)
-    gain = jnp.where(s > tiny, jnp.maximum(s - weights, 0.0) / jnp.maximum(s, tiny), 0.0)
-    shrunk = ((u * gain[:, None, :]) @ jnp.swapaxes(u, 1, 2)) @ m + mean
+    # the singular vectors from the smaller of the two Gram matrices
+    wide = k > p * p
+    gram = jnp.swapaxes(m, 1, 2) @ m if wide else m @ jnp.swapaxes(m, 1, 2)
+    eigenvalues, u = jnp.linalg.eigh(gram)
+    s = jnp.sqrt(jnp.maximum(eigenvalues, 0.0))
+    gain = _gain(s, sigma, k, p, config, video.dtype)
+    projector = (u * gain[:, None, :]) @ jnp.swapaxes(u, 1, 2)
+    shrunk = (m @ projector if wide else projector @ m) + mean
     total = jnp.zeros_like(video).at[index].add(shrunk.reshape(n, k, p, p))
     return jnp.where(count > 0, total / jnp.maximum(count, 1.0), video)

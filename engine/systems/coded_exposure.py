@@ -27,11 +27,11 @@ from engine.mask_drift import resolve_mask_offset
 from engine.measurement_validity import data_terms_of, excluded_warnings
 from engine.noise_estimate import estimate_coded_noise
 from engine.operators import CodedExposure, Diagonal
-from engine.priors.nonlocal_lowrank import NonlocalConfig
 from engine.solvers import gap_denoise, pdhg
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
+from engine.systems.coded_exposure_quality import choose_plan
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT = 0.3
@@ -55,18 +55,6 @@ GAP_PRIORS = {
 }
 MOTION_ROUNDS = 2  # flow rounds of the tv_motion prior; neither it nor the weight was tuned
 
-# Quality mode, on the internal [0, 1] scale: the noise level falls geometrically from
-# 12/255 to 4/255 over 6 rounds of 5 GAP iterations, groups matched anew each round; 8x8
-# patches every 6 px, 16 per group from +-6 px in the same and neighbouring frames. The
-# schedule's ends were chosen on Drop (the first benchmark scene) and not tuned further.
-NONLOCAL = NonlocalConfig(patch=8, stride=6, radius=6, frames_apart=1, group=16, shrink=1.0)
-NONLOCAL_SIGMA = (20 / 255, 3 / 255)
-NONLOCAL_ROUNDS = 5
-NONLOCAL_ITERATIONS_PER_ROUND = 5
-# One round costs about this many GAP-TV solves (5 iterations + one block matching against
-# 40 TV iterations, measured on this project's 2-core machines); `auto` uses it to decide
-# whether a time budget leaves room for one round before trying.
-ROUND_COST_IN_GAP_TV = 18.0
 GAP_TV_SHARE = 0.05  # of the quality mode's progress
 
 
@@ -111,7 +99,7 @@ def _gap(
 ) -> tuple[jnp.ndarray, Trace, dict]:
     recon = spec.recon
     prior = "tv" if recon.prior == "auto" else recon.prior
-    quality = recon.prior in ("auto", "nonlocal_lowrank")
+    quality = recon.prior in ("auto", "nonlocal_lowrank") and recon.quality != "fast"
     denoiser, default_weight, inner, origin = GAP_PRIORS[prior]
     weight = default_weight if recon.weight is None else recon.weight
     extra, static_report = (), {}
@@ -150,7 +138,13 @@ def _gap(
     if prior == "tv_motion":
         x, trace, motion_report = _motion_rounds(op, y, x, trace, weight, inner, recon, data_terms)
     quality_report: dict = {}
-    if quality:
+    if recon.quality == "fast":
+        quality_report = {
+            "auto_reason": "recon.quality fast: GAP-TV alone",
+            "quality_mode": False,
+            "quality": "fast",
+        }
+    elif quality:
         static = extra if denoiser == "tv_per_frame_static" else None
         x, trace, quality_report = _nonlocal_rounds(
             op,
@@ -170,12 +164,14 @@ def _gap(
         quality_report.pop("auto_reason", None)
     if recon.solver == "gap":
         solver_reason = "requested"
-    elif sigma:
+    elif sigma and quality:
         solver_reason = (
             "auto: a noise level is known and the quality mode asked for: GAP whose non-local "
             "rounds weigh the data against the denoiser's level (x + A^T r / (A A^T + "
             "sigma^2 / level^2)) instead of projecting onto the noisy data exactly"
         )
+    elif sigma:
+        solver_reason = "auto: recon.quality fast is GAP-TV, which fits the noise too"
     else:
         solver_reason = (
             "auto: no noise level given, so GAP, whose projection is exact "
@@ -239,36 +235,25 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, dat
 def _nonlocal_rounds(
     op, y, x, trace: Trace, recon, static, progress, data_terms=None, noise_sigma=None
 ):
-    """The quality mode after GAP-TV: GAP rounds with the non-local low-rank denoiser.
-
-    Under `auto` with a time budget, the rounds get what GAP-TV left of it, and are skipped
-    when that is less than one round is expected to take (GAP-TV's own time times
-    ROUND_COST_IN_GAP_TV); the result is then GAP-TV's, the fast mode."""
+    """After GAP-TV: GAP rounds with the non-local low-rank denoiser, on the schedule
+    recon.quality names (coded_exposure_quality); `auto` plans it from the time budget, and
+    runs none when the budget leaves less than one round (GAP-TV's result is then the
+    fast mode's)."""
     budget = recon.time_budget_s
     left = None if budget is None else budget - trace.solve_s
-    expected_round = ROUND_COST_IN_GAP_TV * trace.solve_s
-    if recon.prior == "auto" and left is not None and left < expected_round:
-        return (
-            x,
-            trace,
-            {
-                "auto_reason": (
-                    f"auto: fast mode, GAP-TV alone: the {budget:g} s budget leaves "
-                    f"{max(left, 0):.3g} s after GAP-TV, less than one non-local low-rank round "
-                    f"(about {expected_round:.3g} s here)"
-                ),
-                "quality_mode": False,
-            },
-        )
+    plan, reason = choose_plan(recon.quality, left, trace.solve_s)
+    if plan is None:
+        return x, trace, {"auto_reason": reason, "quality_mode": False, "quality": "fast"}
     gap_tv_trace = trace
     x, trace = gap_nonlocal_lowrank(
         op.mask,
         y,
         x,
-        *NONLOCAL_SIGMA,
-        rounds=NONLOCAL_ROUNDS,
-        iterations_per_round=NONLOCAL_ITERATIONS_PER_ROUND,
-        config=NONLOCAL,
+        plan.sigma_start,
+        plan.sigma_end,
+        rounds=plan.rounds,
+        iterations_per_round=plan.iterations_per_round,
+        config=plan.config,
         time_budget_s=left,
         progress=progress,
         static=static,
@@ -286,18 +271,16 @@ def _nonlocal_rounds(
         x,
         trace,
         {
-            "auto_reason": (
-                "auto: quality mode, GAP-TV then DeSCI's non-local low-rank prior"
-                + (" (no time budget given)" if budget is None else budget_note)
-            ),
+            "auto_reason": f"{reason}: GAP-TV then DeSCI's non-local low-rank prior{budget_note}",
             "quality_mode": True,
+            "quality": plan.level,
             "nonlocal": {
                 "rounds": trace.notes["rounds"],
-                "iterations_per_round": NONLOCAL_ITERATIONS_PER_ROUND,
+                "iterations_per_round": plan.iterations_per_round,
                 "sigma_start": trace.notes["sigma_start"],
                 "sigma_end": trace.notes["sigma_end"],
                 "schedule_shortened_for_budget": bool(trace.notes.get("rounds_cut_for_budget")),
-                **NONLOCAL._asdict(),
+                **plan.config._asdict(),
             },
         },
     )

@@ -61,11 +61,39 @@ def test_auto_takes_the_fast_mode_when_the_budget_is_short(capture) -> None:
     assert "nonlocal" not in model
 
 
-def test_a_long_budget_keeps_the_whole_quality_schedule(capture) -> None:
+def test_a_long_budget_runs_the_whole_best_schedule(capture) -> None:
+    from engine.systems.coded_exposure_quality import BEST
+
     result = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e4), capture)
     model = result.report.model
-    assert model["quality_mode"] is True and "within the 10000 s budget" in model["prior_reason"]
-    assert model["nonlocal"]["rounds"] == 5
+    assert model["quality_mode"] is True and model["quality"] == "best"
+    assert "within the 10000 s budget" in model["prior_reason"]
+    assert model["nonlocal"]["rounds"] == BEST.rounds
+    assert not model["nonlocal"]["schedule_shortened_for_budget"]
+
+
+def test_a_longer_budget_never_gives_a_worse_result(capture) -> None:
+    """quality auto along its time curve: fast, the best schedule cut to a third of its time,
+    the whole of it."""
+    full = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e4), capture).report
+    third = engine.reconstruct(
+        _spec(data_scale=255.0, time_budget_s=full.timings_s["solve"] / 3), capture
+    ).report
+    fast = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e-3), capture).report
+    assert fast.model["quality"] == "fast"
+    assert third.model["nonlocal"]["schedule_shortened_for_budget"]
+    assert third.model["nonlocal"]["rounds"] < full.model["nonlocal"]["rounds"]
+    psnrs = [r.metrics.psnr for r in (fast, third, full)]
+    assert psnrs == sorted(psnrs), psnrs
+
+
+@pytest.mark.parametrize("quality", ["fast", "balanced", "best"])
+def test_each_quality_level_is_honoured(capture, quality: str) -> None:
+    result = engine.reconstruct(_spec(data_scale=255.0, quality=quality), capture)
+    model = result.report.model
+    assert model["quality"] == quality
+    assert model["quality_mode"] is (quality != "fast")
+    assert model["prior_reason"].startswith(f"recon.quality {quality}")
 
 
 def test_float32_and_float64_agree(capture) -> None:

@@ -90,3 +90,46 @@ def test_group_shrinkage_removes_noise_from_a_repetitive_video(dtype) -> None:
     after = np.sqrt(np.mean((np.asarray(out) - clean) ** 2))
     assert np.all(np.isfinite(np.asarray(out)))
     assert after < 0.8 * before  # measured: 0.050 -> 0.035 in one pass
+
+
+def test_the_fixed_point_rule_solves_the_weighted_problem() -> None:
+    """Each kept singular value x of the fixed-point rule satisfies x = s - C0 / x (the
+    weighted nuclear norm's stationary point with weights C0 / x), C0 = 2 c sqrt(K) sigma^2;
+    a value too small for a real root is zeroed. Checked against numpy's SVD of each group."""
+    from engine.priors.nonlocal_lowrank import _gain
+
+    rng = np.random.default_rng(3)
+    m = rng.standard_normal((5, 16, 64))
+    s = np.linalg.svd(m - m.mean(axis=1, keepdims=True), compute_uv=False)
+    config = NonlocalConfig(group=16, shrink=2**0.5, rule="fixed_point")
+    sigma = 0.3
+    x = np.asarray(_gain(jnp.asarray(s), sigma, 16, 8, config, jnp.float64)) * s
+    c0 = 2 * 2**0.5 * 4.0 * sigma**2
+    kept = x > 0
+    assert kept.any() and (~kept).any()
+    np.testing.assert_allclose(x[kept], s[kept] - c0 / x[kept], rtol=1e-9)
+    assert np.all(s[~kept] ** 2 < 4 * c0 + 1e-9)
+
+
+@pytest.mark.parametrize("rule", ["one_step", "fixed_point"])
+def test_groups_wider_than_a_patch_use_the_smaller_gram_alike(rule: str) -> None:
+    """K > p^2 takes the p^2 x p^2 Gram matrix: the same shrinkage as from the K x K one."""
+    video = jnp.asarray(_texture((4, 24, 24), seed=4), jnp.float64)
+    wide = NonlocalConfig(patch=3, stride=2, radius=3, frames_apart=1, group=12, rule=rule)
+    groups = block_match(video, wide)
+    count = coverage(video, groups, 3)
+    sigma = jnp.asarray(0.02, jnp.float64)
+    got = lowrank_denoise(video, groups, count, sigma, wide)
+    # the same groups, shrunk through numpy's SVD
+    from engine.priors.nonlocal_lowrank import _gain, _pixel_index
+
+    index = _pixel_index(groups, 3)
+    m = np.asarray(video[index]).reshape(len(groups), 12, 9)
+    mean = m.mean(axis=1, keepdims=True)
+    u, s, vt = np.linalg.svd(m - mean, full_matrices=False)
+    gain = np.asarray(_gain(jnp.asarray(s), sigma, 12, 3, wide, jnp.float64))
+    shrunk = (u * (gain * s)[:, None, :]) @ vt + mean
+    total = np.zeros(video.shape)
+    np.add.at(total, tuple(np.asarray(i) for i in index), shrunk.reshape(len(groups), 12, 3, 3))
+    want = np.where(np.asarray(count) > 0, total / np.maximum(np.asarray(count), 1), video)
+    np.testing.assert_allclose(np.asarray(got), want, atol=1e-9)

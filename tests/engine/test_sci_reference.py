@@ -38,3 +38,39 @@ def test_drop_first_snapshot_quality_mode() -> None:
     # measured 41.33 dB / 0.991 (GAP-TV: 34.95 / 0.966; DeSCI, published: 43.10 / 0.992)
     assert psnr > 40.5
     assert ssim > 0.985
+
+
+def _crop_capture(name: str, top: int, left: int, size: int = 64) -> tuple[dict, object]:
+    """The first snapshot of a scene cut to size x size, its measurement recomputed from orig."""
+    import numpy as np
+
+    scene = load_scene(name)
+    window = np.s_[:, top : top + size, left : left + size]
+    orig, mask = scene["orig"][:8][window], scene["mask"][window]
+    meas = np.sum(mask.astype(np.float64) * orig, axis=0)
+    return {"measurements": meas, "mask": mask}, orig
+
+
+# 64x64 crops of the first snapshots, measurements recomputed: quality best - balanced measured
+# +2.98 (traffic), +3.04 and +0.56 (runner), +1.27 dB (drop)
+CROPS = [("traffic48", 96, 96), ("runner40", 96, 128), ("runner40", 160, 32), ("drop40", 96, 96)]
+
+
+def test_best_beats_balanced_on_crops() -> None:
+    import engine
+
+    gains = []
+    for name, top, left in CROPS:
+        capture, orig = _crop_capture(name, top, left)
+        psnr = {}
+        for quality in ("balanced", "best"):
+            spec = {
+                "model": {"system": "coded_exposure"},
+                "recon": {"data_scale": 255.0, "quality": quality},
+            }
+            result = engine.reconstruct(spec, capture)
+            assert result.report.model["quality"] == quality
+            psnr[quality] = protocol_metrics(result.array, orig)[0]
+        gains.append(psnr["best"] - psnr["balanced"])
+    assert min(gains) > 0.4, gains
+    assert sum(gains) / len(gains) > 1.5, gains

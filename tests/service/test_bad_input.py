@@ -306,6 +306,28 @@ CASES = {
         "sub-frame and cannot be negative (send 0/1 or calibrated transmissions >= 0).",
         "mask",
     ),
+    "quality on a system without levels": (
+        {"spec": json.dumps({**json.loads(STROBING_SPEC), "recon": {"quality": "best"}})},
+        [GOOD_MEAS],
+        "spec: recon.quality is for monochrome coded_exposure; 'coded_strobing' "
+        "has one reconstruction, so leave recon.quality at auto.",
+        None,
+    ),
+    "quality against the prior": (
+        {
+            "spec": json.dumps(
+                {
+                    "model": {"system": "coded_exposure"},
+                    "recon": {"quality": "fast", "prior": "nonlocal_lowrank"},
+                }
+            )
+        },
+        [GOOD_MEAS, GOOD_MASK],
+        "spec: recon.quality 'fast' is GAP with TV; it cannot run with "
+        "recon.prior 'nonlocal_lowrank' and recon.solver 'auto' (leave them at auto, or drop "
+        "recon.quality).",
+        None,
+    ),
     "wrong dtype": (
         {"spec": SPEC},
         [GOOD_MEAS, _part("mask", _npy(CAPTURE["mask"].astype(np.complex64)))],
