@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.report import plot_quality_curve, plot_time_vs_error, write_table
+from bench.report import plot_time_vs_error, write_table
 from bench.sci_data import PUBLISHED_GAPTV, SCENES, load_scene, protocol_metrics
 
 RECIPES = {
@@ -26,8 +26,7 @@ RECIPES = {
 }
 # the levels again under the second public mask (cacti_mask.mat), measurements from orig
 SECOND_MASK_RECIPES = ("fast", "balanced", "best")
-# recon.time_budget_s per snapshot for the curve (quality auto), on each scene's first snapshot
-CURVE_BUDGETS_S = (0.5, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0)
+
 PUBLISHED = {  # ../shared/data/sci/README.md: PSNR per scene, seconds per snapshot as published
     "DeSCI (published)": ((43.10, 38.48, 28.71), 6180.0),
     "PnP-FFDNet (published, GPU)": ((39.68, 32.44, 24.01), 3.0),
@@ -66,7 +65,7 @@ def load_second_mask() -> np.ndarray:
     return np.moveaxis(loadmat(sci_data_dir() / "cacti_mask.mat")["mask"], -1, 0)
 
 
-def _run(scenes: dict, recon: dict, snapshots_of) -> tuple[list[float], list[float]]:
+def run_recipe(scenes: dict, recon: dict, snapshots_of) -> tuple[list[float], list[float]]:
     """PSNR per scene (the protocol's snapshots) and seconds per snapshot."""
     import engine
 
@@ -84,28 +83,18 @@ def _run(scenes: dict, recon: dict, snapshots_of) -> tuple[list[float], list[flo
     return psnrs, seconds
 
 
-def curve_rows(scenes: dict) -> list[dict]:
-    """quality auto under each CURVE_BUDGETS_S, on every scene's first snapshot."""
-    rows = []
-    for budget in CURVE_BUDGETS_S:
-        psnrs, seconds = _run(scenes, {"time_budget_s": budget}, lambda _: 1)
-        rows.append({"budget_s": budget, **_row("auto", psnrs, float(np.mean(seconds)))})
-        print(rows[-1], flush=True)
-    return rows
-
-
 def main(quick: bool = False) -> int:
     rows = []
     scenes = {name: load_scene(name) for name in SCENES}
     protocol = (lambda _: 1) if quick else (lambda name: SCENES[name])
     for recipe, recon in RECIPES.items():
-        psnrs, seconds = _run(scenes, recon, protocol)
+        psnrs, seconds = run_recipe(scenes, recon, protocol)
         rows.append(_row(recipe, psnrs, float(np.mean(seconds))))
         print(rows[-1], flush=True)
     second = load_second_mask()
     other = {name: second_mask_scene(scene, second) for name, scene in scenes.items()}
     for quality in SECOND_MASK_RECIPES:
-        psnrs, seconds = _run(other, {"quality": quality}, protocol)
+        psnrs, seconds = run_recipe(other, {"quality": quality}, protocol)
         label = f"quality {quality}, second mask (cacti_mask.mat)"
         rows.append(_row(label, psnrs, float(np.mean(seconds))))
         print(rows[-1], flush=True)
@@ -137,22 +126,6 @@ def main(quick: bool = False) -> int:
         "s_per_snapshot",
         "error",
         "SCI scenes: seconds per snapshot against 10^(-PSNR/20) (mean of 3)",
-    )
-    curve = curve_rows({name: scene for name, scene in scenes.items()})
-    write_table(
-        "sci_curve",
-        curve,
-        "Coded exposure: quality auto under a time budget, first snapshot of each scene",
-        [
-            "Mean PSNR of the three scenes' first snapshots (Traffic's first only, unlike the "
-            "protocol's six), seconds per snapshot after compile, this 2-core CPU.",
-        ],
-    )
-    plot_quality_curve(
-        "sci_curve",
-        curve,
-        [r for r in rows if "published" in r["recipe"] or "(quality" in r["recipe"]],
-        "SCI scenes: PSNR against seconds per snapshot (mean of 3)",
     )
     return 0
 

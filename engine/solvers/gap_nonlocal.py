@@ -163,10 +163,11 @@ def gap_nonlocal_lowrank(
         trace.solve_s += part.solve_s + match_s
         if progress is not None:
             progress(done / planned)
+        per_round = max(match_s + part.solve_s, 1e-9)  # compilation excluded
+        trace.notes["seconds_per_round"] = per_round
         if time_budget_s is not None:
-            # plan from the last round's time (compilation excluded)
+            # plan from the last round's time
             spent = time.perf_counter() - t_start
-            per_round = max(match_s + part.solve_s, 1e-9)
             fit = done + math.floor(max(time_budget_s - spent, 0.0) / per_round)
             if fit < rounds:
                 trace.notes["rounds_cut_for_budget"] = True

@@ -31,7 +31,7 @@ from engine.solvers import gap_denoise, pdhg
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
-from engine.systems.coded_exposure_quality import choose_plan
+from engine.systems.coded_exposure_quality import choose_plan, remember_round
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT = 0.3
@@ -241,7 +241,8 @@ def _nonlocal_rounds(
     fast mode's)."""
     budget = recon.time_budget_s
     left = None if budget is None else budget - trace.solve_s
-    plan, reason = choose_plan(recon.quality, left, trace.solve_s)
+    shape = (tuple(op.mask.shape), tuple(y.shape))
+    plan, reason = choose_plan(recon.quality, left, trace.solve_s, shape)
     if plan is None:
         return x, trace, {"auto_reason": reason, "quality_mode": False, "quality": "fast"}
     gap_tv_trace = trace
@@ -260,6 +261,7 @@ def _nonlocal_rounds(
         terms=data_terms,
         noise_sigma=noise_sigma,
     )
+    remember_round(plan.level, shape, trace.notes["seconds_per_round"])
     trace.iterations += gap_tv_trace.iterations
     trace.compile_s += gap_tv_trace.compile_s
     trace.solve_s += gap_tv_trace.solve_s

@@ -10,7 +10,8 @@
   rather than every iteration) and DeSCI's small groups cost a fraction of its time.
 - auto: balanced without a time budget; with one, the best schedule shortened to fit it
   (its level falls faster), balanced's when only one of its cheaper rounds fits, fast when
-  not even that.
+  not even that. A round's cost is what it took when this process last ran that level on a
+  capture of this shape, else a multiple of GAP-TV's time (which varies more from run to run).
 """
 
 from __future__ import annotations
@@ -54,12 +55,29 @@ BEST = NonlocalPlan(
 )
 PLANS = {"balanced": BALANCED, "best": BEST}
 
+# (level, capture shape) -> seconds one round took when it last ran in this process: a worker
+# that has run a shape once plans the next from what it measured, not from the GAP-TV multiple
+_ROUND_SECONDS: dict[tuple, float] = {}
+_REMEMBERED_SHAPES = 64
+
+
+def remember_round(level: str, shape: tuple, seconds: float) -> None:
+    _ROUND_SECONDS.pop((level, shape), None)
+    _ROUND_SECONDS[(level, shape)] = seconds
+    while len(_ROUND_SECONDS) > _REMEMBERED_SHAPES:
+        _ROUND_SECONDS.pop(next(iter(_ROUND_SECONDS)))
+
+
+def round_seconds(plan: NonlocalPlan, shape: tuple, gap_tv_s: float) -> float:
+    return _ROUND_SECONDS.get((plan.level, shape), plan.round_cost_in_gap_tv * gap_tv_s)
+
 
 def choose_plan(
-    quality: str, budget_left: float | None, gap_tv_s: float
+    quality: str, budget_left: float | None, gap_tv_s: float, shape: tuple = ()
 ) -> tuple[NonlocalPlan | None, str]:
     """The schedule for recon.quality, given what the budget leaves after GAP-TV (None: no
-    budget) and GAP-TV's own time; None: GAP-TV alone. The reason says why."""
+    budget), GAP-TV's own time and the capture's shape; None: GAP-TV alone. The reason says
+    why."""
     if quality == "fast":
         return None, "recon.quality fast: GAP-TV alone"
     if quality in PLANS:
@@ -67,7 +85,7 @@ def choose_plan(
     if budget_left is None:
         return BALANCED, "auto: quality mode (balanced), no time budget given"
     for plan in (BEST, BALANCED):
-        one_round = plan.round_cost_in_gap_tv * gap_tv_s
+        one_round = round_seconds(plan, shape, gap_tv_s)
         if budget_left >= one_round:
             return plan, (
                 f"auto: the {plan.level} schedule, planned to fit the "
@@ -77,5 +95,5 @@ def choose_plan(
     return None, (
         f"auto: fast mode, GAP-TV alone: the budget leaves {max(budget_left, 0):.3g} s after "
         f"GAP-TV, less than one non-local low-rank round (about "
-        f"{BALANCED.round_cost_in_gap_tv * gap_tv_s:.3g} s here)"
+        f"{round_seconds(BALANCED, shape, gap_tv_s):.3g} s here)"
     )
