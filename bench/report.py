@@ -89,8 +89,11 @@ def plot_quality_curve(
     fig, ax = plt.subplots(figsize=(9, 5), dpi=120)
     xs = [r["s_per_snapshot"] for r in curve]
     ax.plot(xs, [r["mean_psnr"] for r in curve], marker="o", label="ours, quality auto + budget")
+    labels: dict[float, list] = {}  # budgets that gave the same result share one label
     for r in curve:
-        ax.annotate(f"{r['budget_s']:g} s", (r["s_per_snapshot"], r["mean_psnr"]), fontsize=7,
+        labels.setdefault(round(r["mean_psnr"], 2), [r, []])[1].append(f"{r['budget_s']:g}")
+    for r, budgets in labels.values():
+        ax.annotate(f"{', '.join(budgets)} s", (r["s_per_snapshot"], r["mean_psnr"]), fontsize=7,
                     textcoords="offset points", xytext=(4, -10))  # fmt: skip
     markers = "sD^vP*X<>"
     for i, r in enumerate(points):

@@ -23,13 +23,17 @@ BUDGETS_S = (0.5, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0)
 
 
 def _table_points() -> list[dict]:
-    path = RESULTS / "sci_priors.csv"
-    if not path.is_file():
-        return []
-    with path.open() as f:
-        rows = list(csv.DictReader(f))
-    keep = [r for r in rows if "published" in r["recipe"] or "(quality" in r["recipe"]]
-    keep += [r for r in rows if r["recipe"].startswith("SCICO")]
+    """The published rows and our fixed levels (sci_priors.csv), SCICO and the numpy recipe
+    (sci_scico.csv), where those benchmarks have been run."""
+    keep = []
+    for name, wanted in (
+        ("sci_priors", lambda r: "published" in r or "(quality" in r),
+        ("sci_scico", lambda r: r.startswith(("SCICO", "numpy"))),
+    ):
+        path = RESULTS / f"{name}.csv"
+        if path.is_file():
+            with path.open() as f:
+                keep += [r for r in csv.DictReader(f) if wanted(r["recipe"])]
     return [
         {**r, "mean_psnr": float(r["mean_psnr"]), "s_per_snapshot": float(r["s_per_snapshot"])}
         for r in keep
