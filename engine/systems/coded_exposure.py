@@ -242,7 +242,10 @@ def _nonlocal_rounds(
     budget = recon.time_budget_s
     left = None if budget is None else budget - trace.solve_s
     shape = (tuple(op.mask.shape), tuple(y.shape))
-    plan, reason = choose_plan(recon.quality, left, trace.solve_s, shape)
+    # prior nonlocal_lowrank asked for by name always runs its rounds: balanced's, as before
+    # recon.quality existed, shortened but never skipped for a budget
+    quality = "balanced" if recon.quality == "auto" and recon.prior != "auto" else recon.quality
+    plan, reason = choose_plan(quality, left, trace.solve_s, shape)
     if plan is None:
         return x, trace, {"auto_reason": reason, "quality_mode": False, "quality": "fast"}
     gap_tv_trace = trace

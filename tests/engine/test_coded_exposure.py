@@ -289,3 +289,13 @@ def test_motion_compensated_rounds_beat_plain_gap_tv() -> None:
     assert len(motion.report.model["flow_rounds"]) == 2
     assert motion.report.solver.iterations == 3 * plain.report.solver.iterations
     assert motion.report.metrics.psnr > plain.report.metrics.psnr  # measured 26.82 vs 26.59 dB
+
+
+def test_the_prior_asked_for_by_name_runs_its_rounds_under_any_budget(capture) -> None:
+    result = engine.reconstruct(
+        _spec(data_scale=255.0, prior="nonlocal_lowrank", time_budget_s=1e-3), capture
+    )
+    model = result.report.model
+    assert model["quality_mode"] is True and model["quality"] == "balanced"
+    assert model["prior_reason"] == "requested"
+    assert model["nonlocal"]["rounds"] == 1 and model["nonlocal"]["schedule_shortened_for_budget"]
