@@ -41,6 +41,20 @@ class JobStatus(BaseModel):
     updated_at: str | None = None
     tags: list[str] = Field(default_factory=list)
     parent: str | None = Field(default=None, description="The job whose inputs this one reuses.")
+    live: LiveView | None = Field(default=None, description="Set while the job runs.")
+
+
+class LiveView(BaseModel):
+    """While a job runs: how far its current solve has got (its preview of the current
+    iterate is GET /v1/jobs/{id}/live.png)."""
+
+    iteration: int = 0
+    residual_history: list[float] = Field(
+        default_factory=list, description="the current solve's residuals so far (the last 200)"
+    )
+    preview: bool = Field(default=False, description="whether live.png is there to fetch")
+    updated_at: str | None = None
+    finish_requested: bool = False
 
 
 class JobList(BaseModel):

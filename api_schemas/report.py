@@ -23,7 +23,10 @@ class SolverReport(BaseModel):
 
 
 class Metrics(BaseModel):
-    psnr: float = Field(description="dB, per frame then averaged; peak = max |ground_truth|")
+    psnr: float = Field(
+        description="dB, per frame then averaged; peak = max |ground_truth|; null in report.json "
+        "when the result equals the ground truth (infinite)"
+    )
     ssim: float | None = Field(
         description="scikit-image SSIM per frame, averaged; null for frames under 7 x 7"
     )
@@ -45,3 +48,8 @@ class Report(BaseModel):
     peak_memory_mb: float
     metrics: Metrics | None = None
     warnings: list[str] = Field(default_factory=list)
+    finished_early: bool = Field(
+        default=False,
+        description="True when a finish was asked for while the job ran (POST "
+        "/v1/jobs/{id}/finish): the outputs are the iterate reached then.",
+    )

@@ -253,6 +253,15 @@ SYSTEMS: dict[str, type[_Strict]] = {
 }
 
 
+def system_roles(model: type[_Strict]) -> dict:
+    """A system's input roles and their canonical axis letters (one string per rank)."""
+    return {
+        "required_roles": list(model.required_roles),
+        "optional_roles": list(model.optional_roles),
+        "role_axes": {role: list(orders) for role, orders in model.role_axes.items()},
+    }
+
+
 SATURATION_SYSTEMS = ("coded_exposure", "p2c2")  # honour recon.saturation_level, bad_pixels
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from api_schemas import JobSpec, Report, SolverReport, parse_spec
 from api_schemas.inputs import check_inputs, first_bad_index
-from engine import runtime
+from engine import live, runtime
 from engine.errors import SolverDiverged
 from engine.metrics import compare
 from engine.solvers.driver import ProgressCallback
@@ -80,5 +80,11 @@ def reconstruct(
         peak_memory_mb=_peak_memory_mb(),
         metrics=metrics,
         warnings=outcome.warnings,
+        finished_early=live.finished_early(),
     )
+    if report.finished_early:
+        report.warnings.append(
+            "finished early on request: the outputs are the iterate reached when the finish "
+            "was asked for, not the end of the planned solve."
+        )
     return Result(array=outcome.x.reshape(result_shape), report=report, extras=outcome.extras)

@@ -18,6 +18,16 @@ def cancel_key(job_id: str) -> str:
     return f"recon:cancel:{job_id}"
 
 
+def finish_key(job_id: str) -> str:
+    """Set by the service to ask the worker to stop early and write what it has."""
+    return f"recon:finish:{job_id}"
+
+
+def live_preview_key(job_id: str) -> str:
+    """The running job's latest preview of its current iterate (PNG bytes, short TTL)."""
+    return f"recon:live:{job_id}"
+
+
 def alive_key(job_id: str) -> str:
     """Kept fresh (short TTL) by the worker while it runs this job."""
     return f"recon:alive:{job_id}"

@@ -6,7 +6,7 @@ from rq.job import Job
 from rq.job import JobStatus as RQStatus
 
 from api_schemas import JobState, JobStatus
-from api_schemas.jobs import JobError
+from api_schemas.jobs import JobError, LiveView
 
 
 def _state(job: Job) -> JobState:
@@ -53,4 +53,5 @@ def job_status(job: Job, outputs: list[str]) -> JobStatus:
         outputs=outputs if state == JobState.COMPLETE else [],
         created_at=meta.get("created_at", ""),
         updated_at=meta.get("updated_at"),
+        live=LiveView(**meta["live"]) if state == JobState.RUNNING and "live" in meta else None,
     )

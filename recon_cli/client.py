@@ -74,6 +74,10 @@ class Client:
     def cancel(self, job_id: str) -> dict[str, Any]:
         return self._check(self.http.post(f"/v1/jobs/{job_id}/cancel")).json()
 
+    def finish(self, job_id: str) -> dict[str, Any]:
+        """Ask a running job to stop early and write its outputs from its current iterate."""
+        return self._check(self.http.post(f"/v1/jobs/{job_id}/finish")).json()
+
     def reprocess(
         self, job_id: str, spec: dict[str, Any], tags: list[str] | None = None
     ) -> dict[str, Any]:

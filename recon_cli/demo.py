@@ -32,7 +32,8 @@ def _wait_healthy(client: Client, process: subprocess.Popen, timeout_s: float = 
     raise RuntimeError("recon serve did not answer within 60 s")
 
 
-def demo(out_dir: Path) -> int:
+def demo(out_dir: Path, stay: bool = False) -> int:
+    """stay: keep the service (and its dashboard) up after the job, until Ctrl-C."""
     port = free_port()
     with tempfile.TemporaryDirectory(prefix="recon-demo-") as tmp:
         tmp = Path(tmp)
@@ -52,6 +53,7 @@ def demo(out_dir: Path) -> int:
         try:
             client = Client(f"http://127.0.0.1:{port}")
             _wait_healthy(client, serve)
+            print(f"demo: dashboard at http://127.0.0.1:{port}/ (watch the job there)", flush=True)
             capture = simulate_coded_exposure(
                 snapshots=2, frames_per_snapshot=8, height=128, width=128, seed=1
             )
@@ -73,12 +75,27 @@ def demo(out_dir: Path) -> int:
                 print(f"demo: job ended {status['state']}: {status.get('error')}", file=sys.stderr)
                 return 1
             files = client.fetch(job["id"], out_dir, status["outputs"])
+            _summary(out_dir, elapsed, files)
+            if stay:
+                print(
+                    f"demo: the service stays up: http://127.0.0.1:{port}/#/jobs/{job['id']} "
+                    "(Ctrl-C stops it)",
+                    flush=True,
+                )
+                try:
+                    serve.wait()
+                except KeyboardInterrupt:
+                    pass
         finally:
             serve.send_signal(signal.SIGINT)
             try:
                 serve.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 serve.kill()
+    return 0
+
+
+def _summary(out_dir: Path, elapsed: float, files: list[Path]) -> None:
     report = json.loads((out_dir / "report.json").read_text())
     metrics = report["metrics"]
     print(
@@ -90,4 +107,3 @@ def demo(out_dir: Path) -> int:
         f"NRMSE {metrics['nrmse']:.4f} against the simulated ground truth"
     )
     print("demo: outputs in " + str(out_dir.resolve()) + ": " + ", ".join(p.name for p in files))
-    return 0

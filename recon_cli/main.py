@@ -76,7 +76,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     }
     if report.metrics is not None:
         summary["metrics"] = report.metrics.model_dump()
-    print(json.dumps(summary, indent=2))
+    from recon_io.writers import finite_json
+
+    print(json.dumps(finite_json(summary), indent=2, allow_nan=False))
     return 0
 
 
@@ -153,6 +155,11 @@ def cmd_cancel(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_finish(args: argparse.Namespace) -> int:
+    print(json.dumps(_client(args).finish(args.job_id), indent=2))
+    return 0
+
+
 def cmd_reprocess(args: argparse.Namespace) -> int:
     client = _client(args)
     spec = json.loads(Path(args.spec).read_text())
@@ -201,7 +208,7 @@ def cmd_keys_add(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from recon_cli.demo import demo
 
-    return demo(Path(args.out))
+    return demo(Path(args.out), stay=args.stay)
 
 
 def _env_int(name: str) -> int | None:
@@ -273,6 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("fetch", cmd_fetch, "download a job's outputs"),
         ("list", cmd_list, "the jobs matching a filter"),
         ("cancel", cmd_cancel, "cancel a job"),
+        ("finish", cmd_finish, "stop a running job now and keep what it has reached"),
         ("reprocess", cmd_reprocess, "run a new spec on every matching job's stored inputs"),
         ("report", cmd_report, "one table of the matching jobs' report.json files"),
     ]:
@@ -283,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
             _add_input_arguments(p)
             p.add_argument("--tag", action="append", default=[], help="a tag for the job")
             p.add_argument("--idempotency-key", help="a retried submit returns the first job")
-        elif name in ("status", "fetch", "cancel"):
+        elif name in ("status", "fetch", "cancel", "finish"):
             p.add_argument("job_id")
         if name in ("wait", "list", "reprocess", "report"):
             if name == "wait":
@@ -316,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="serve, submit a simulated capture, fetch, stop")
     p.add_argument("--out", default="demo-output")
+    p.add_argument(
+        "--stay", action="store_true", help="keep the service and its dashboard up until Ctrl-C"
+    )
     p.set_defaults(func=cmd_demo)
     return parser
 

@@ -102,7 +102,11 @@ def serve(host: str, port: int, data_dir: Path | None = None, workers: int = 1) 
     supervisor = Supervisor(workers, env)
     try:
         app = create_app(Settings(redis_url=redis_url, data_dir=data_dir))
-        print(f"recon serve: API on http://{host}:{port} (artifacts in {data_dir})", flush=True)
+        print(
+            f"recon serve: API on http://{host}:{port}, dashboard at http://{host}:{port}/ "
+            f"(artifacts in {data_dir})",
+            flush=True,
+        )
         uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         supervisor.stop()

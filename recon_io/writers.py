@@ -1,4 +1,5 @@
-"""Write a job's outputs: result.npy, result.tif, preview.png, report.json.
+"""Write a job's outputs: result.npy, result.tif, preview.png (and preview.gif for a video),
+report.json.
 
 Every file is written under a temporary name in the same folder and renamed into place, so a
 retried or killed job never leaves half a file under an output's name.
@@ -23,6 +24,7 @@ OUTPUT_FILES = {
     OutputKind.preview: "preview.png",
 }
 REPORT_FILE = "report.json"
+ANIMATED_PREVIEW = "preview.gif"  # beside preview.png when the result has several frames
 
 
 def _atomic(path: Path, write: Callable[[Path], None]) -> None:
@@ -53,11 +55,18 @@ def _write_image_stack(path: Path, pages: np.ndarray, fmt: str, channels: int = 
     else:
         pages = pages.reshape(-1, *pages.shape[-3:])
     height, width = pages.shape[1:3]
-    spec = oiio.ImageSpec(width, height, channels, fmt)
+    _write_subimages(path, oiio.ImageSpec(width, height, channels, fmt), pages)
+
+
+def _write_subimages(path: Path, spec, pages: np.ndarray, declare_all: bool = True) -> None:
+    """Each page a subimage of one file. declare_all: the format is told every subimage up
+    front (TIFF); else it is created with the first and appended to (GIF's writer needs that)."""
+    import OpenImageIO as oiio
+
     out = oiio.ImageOutput.create(str(path))
     if out is None:
         raise OSError(f"OpenImageIO cannot write {path.suffix}: {oiio.geterror()}")
-    if not out.open(str(path), [spec] * len(pages)):
+    if not out.open(str(path), [spec] * len(pages) if declare_all else spec):
         raise OSError(out.geterror())
     for i, page in enumerate(pages):
         if i > 0 and not out.open(str(path), spec, "AppendSubimage"):
@@ -132,6 +141,60 @@ def _write_preview(path: Path, array: np.ndarray, colour: bool = False) -> None:
     _write_image_stack(path, picture[None], "uint8")
 
 
+def _preview_picture(array: np.ndarray) -> np.ndarray | None:
+    """What preview.png shows of an array: a plot of a 1-D series, an image, tiled frames, tiled
+    colour frames (..., H, W, 3); None for what is not a picture (an empty array)."""
+    array = np.real(np.asarray(array))
+    if array.size == 0 or not np.all(np.isfinite(array)):
+        return None
+    if array.ndim == 1:
+        return plot_series(array)
+    if array.ndim >= 4 and array.shape[-1] == 3:
+        return tile_frames(array, colour=True)
+    return tile_frames(array)
+
+
+def preview_png(array: np.ndarray) -> bytes | None:
+    """The PNG bytes of an array's preview (a running solve's iterate), None if not a picture."""
+    picture = _preview_picture(array)
+    if picture is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="recon-preview-") as tmp:
+        path = Path(tmp) / "live.png"
+        channels = 3 if picture.ndim == 3 else 1
+        _write_image_stack(path, picture[None], "uint8", channels)
+        return path.read_bytes()
+
+
+def animation_frames(array: np.ndarray, colour: bool = False, max_frames: int = 64) -> np.ndarray:
+    """A video (T, H, W) or (T, H, W, 3) as uint8 RGB frames (T, H, W, 3) under one scaling,
+    at most max_frames of them evenly spaced; frames of a volume are its first-axis slices."""
+    frame_shape = array.shape[-3:] if colour else array.shape[-2:]
+    frames = array.reshape(-1, *frame_shape)
+    if len(frames) > max_frames:
+        frames = frames[np.linspace(0, len(frames) - 1, max_frames).round().astype(int)]
+    lo, hi = _range(frames)
+    scaled = np.clip((frames.astype(np.float64) - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
+    scaled = (scaled * 255).round().astype(np.uint8)
+    return scaled if colour else np.repeat(scaled[..., None], 3, axis=-1)
+
+
+def _write_gif(path: Path, frames: np.ndarray, fps: int = 8) -> None:
+    """An animated GIF (GIF holds RGB only; each frame appended as a subimage)."""
+    import OpenImageIO as oiio
+
+    height, width = frames.shape[1:3]
+    spec = oiio.ImageSpec(width, height, 3, "uint8")
+    spec.attribute("FramesPerSecond", oiio.TypeRational, (fps, 1))
+    _write_subimages(path, spec, frames, declare_all=False)
+
+
+def is_video(array: np.ndarray, colour: bool = False) -> bool:
+    """Several frames of at least 2 x 2 pixels: worth an animated preview."""
+    shape = array.shape[:-1] if colour else array.shape
+    return len(shape) >= 3 and int(np.prod(shape[:-2])) >= 2 and min(shape[-2:]) >= 2
+
+
 def write_extras(out_dir: str | Path, extras: dict[str, np.ndarray]) -> list[str]:
     """A system's further arrays (interpretations, maps), each as <name>.npy, as stored."""
     names = []
@@ -147,9 +210,23 @@ def write_extras(out_dir: str | Path, extras: dict[str, np.ndarray]) -> list[str
     return names
 
 
+def finite_json(value):
+    """The value with every non-finite float as None: JSON has no Infinity or NaN, and strict
+    parsers (a browser's JSON.parse, jq) refuse them. An infinite PSNR (a result equal to its
+    ground truth) is written as null."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_json(v) for v in value]
+    return value
+
+
 def write_report(out_dir: Path, report: Report) -> Path:
     path = Path(out_dir) / REPORT_FILE
-    _atomic(path, lambda p: p.write_text(json.dumps(report.model_dump(mode="json"), indent=2)))
+    text = json.dumps(finite_json(report.model_dump(mode="json")), indent=2, allow_nan=False)
+    _atomic(path, lambda p: p.write_text(text))
     return path
 
 
@@ -169,4 +246,8 @@ def write_outputs(
         name = OUTPUT_FILES[kind]
         _atomic(out_dir / name, lambda p, k=kind: writers[k](p, array))
         names.append(name)
+    if OutputKind.preview in outputs and is_video(array, colour):
+        frames = animation_frames(array, colour)
+        _atomic(out_dir / ANIMATED_PREVIEW, lambda p: _write_gif(p, frames))
+        names.append(ANIMATED_PREVIEW)
     return names

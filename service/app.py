@@ -16,6 +16,7 @@ import numpy as np
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
 from redis.exceptions import RedisError
 from rq.exceptions import NoSuchJobError
 from rq.job import Job
@@ -37,8 +38,17 @@ from api_schemas import (
     parse_spec,
 )
 from api_schemas.inputs import check_inputs, check_known_roles, check_result_size
+from api_schemas.spec import SYSTEMS, system_roles
 from jobqueue import connect, job_queue, job_status
-from jobqueue.connection import GPU_QUEUE_NAME, JOB_FUNCTION, QUEUE_NAME, cancel_key, gpu_workers
+from jobqueue.connection import (
+    GPU_QUEUE_NAME,
+    JOB_FUNCTION,
+    QUEUE_NAME,
+    cancel_key,
+    finish_key,
+    gpu_workers,
+    live_preview_key,
+)
 from jobqueue.reaper import Sweeper, settle_if_abandoned
 from recon_io.store import open_store
 from service.auth import ANONYMOUS, check_rate, load_keys, owner_of
@@ -60,12 +70,21 @@ from service.submission import (
 )
 
 # Output names are made by the workers, never by a client; this pattern admits only those.
-DOWNLOADABLE = re.compile(r"^[a-z][a-z0-9_]*\.(npy|tif|png|json)$")
+DOWNLOADABLE = re.compile(r"^[a-z][a-z0-9_]*\.(npy|tif|png|gif|json)$")
 MEDIA_TYPES = {
     ".npy": "application/octet-stream",
     ".tif": "image/tiff",
     ".png": "image/png",
+    ".gif": "image/gif",
     ".json": "application/json",
+}
+# the dashboard: plain files shipped in the package, nothing fetched from elsewhere
+STATIC_DIR = Path(__file__).parent / "static"
+PAGE_HEADERS = {
+    "Content-Security-Policy": "default-src 'self'; img-src 'self' blob:; "
+    "object-src 'none'; base-uri 'none'; frame-ancestors 'none'",
+    "X-Content-Type-Options": "nosniff",
+    "Cache-Control": "no-cache",
 }
 # errors of a disk that is full (or a file-size limit): the server's fault, 507
 DISK_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
@@ -313,10 +332,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.state.requeued_at_start = _reconcile()
 
+    @app.get("/", include_in_schema=False)
+    async def dashboard() -> FileResponse:
+        return FileResponse(STATIC_DIR / "index.html", headers=PAGE_HEADERS)
+
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
     @app.get("/v1/schema")
     async def schema() -> dict:
         """JSON Schema of the job spec."""
         return JobSpec.model_json_schema()
+
+    @app.get("/v1/systems")
+    async def systems() -> dict:
+        """Per system, its input roles (required and optional) and each role's canonical axes."""
+        return {name: system_roles(model) for name, model in SYSTEMS.items()}
 
     @app.get("/v1/healthz")
     async def healthz() -> dict:
@@ -449,6 +479,45 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 job.meta["cancel_requested"] = True
                 job.save_meta()
         return _accepted(record, None)
+
+    @app.post("/v1/jobs/{job_id}/finish", status_code=202, response_model=JobStatus)
+    async def finish(request: Request, job_id: str) -> JSONResponse:
+        """A running job stops at its next solver check and writes its outputs from the
+        iterate it has reached (its report says finished_early)."""
+        record = _record(job_id, _owner(request))
+        job = _job(job_id)
+        status = _status(record, job)
+        if status.state in TERMINAL_STATES:
+            raise Problem(409, f"job {job_id} is already {status.state.value}; nothing to finish.")
+        if status.state == JobState.QUEUED or job is None:
+            raise Problem(
+                409,
+                f"job {job_id} is queued and has no iterate yet; cancel it, or finish it once "
+                "it runs.",
+            )
+        if status.state == JobState.CANCELING:
+            raise Problem(409, f"job {job_id} is being canceled; it will write no outputs.")
+        redis.set(finish_key(job_id), "1", ex=7 * 24 * 3600)
+        return _accepted(record, None)
+
+    @app.get("/v1/jobs/{job_id}/live.png")
+    async def live_preview(request: Request, job_id: str) -> Response:
+        """The running job's latest preview of its current iterate."""
+        _record(job_id, _owner(request))
+        png = redis.get(live_preview_key(job_id))
+        if png is None:
+            raise Problem(
+                404,
+                f"job {job_id} has no live preview: it is not running, or its solver has not "
+                "shown an iterate yet.",
+            )
+        return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
+
+    @app.get("/v1/jobs/{job_id}/spec")
+    async def job_spec(request: Request, job_id: str) -> dict:
+        """The job's spec as run, every default filled in (what reprocess starts from)."""
+        _record(job_id, _owner(request))
+        return parse_spec(store.load_spec(job_id)).model_dump(mode="json")
 
     @app.post(
         "/v1/jobs/{job_id}/reprocess",

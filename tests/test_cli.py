@@ -38,6 +38,7 @@ def test_run_writes_the_job_outputs(tmp_path: Path) -> None:
     done = _recon("run", str(tmp_path / "spec.json"), *args, "--out", str(out))
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in out.iterdir()) == [
+        "preview.gif",
         "preview.png",
         "report.json",
         "result.npy",

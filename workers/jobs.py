@@ -13,11 +13,12 @@ from rq import get_current_job
 from rq.timeouts import JobTimeoutException
 
 from api_schemas import InputProblem, JobState, parse_spec
-from jobqueue.connection import alive_key, cancel_key
+from jobqueue.connection import alive_key, cancel_key, finish_key, live_preview_key
 from recon_io.store import JobStore, open_store
 from workers.pipeline import run_files
 
 HEARTBEAT_S, ALIVE_TTL_S, CANCEL_CHECK_S = 2.0, 10, 0.2
+LIVE_EVERY_S, LIVE_TTL_S, LIVE_RESIDUALS = 2.0, 3600, 200
 SERVER_PATH = re.compile(r"/[^\s'\"]+")
 
 
@@ -60,6 +61,45 @@ class _MetaWriter:
             self.update(progress=round(min(max(fraction, 0.0), 1.0), 4))
 
 
+class _LiveWriter:
+    """The running solve as the dashboard shows it: the current iterate as a PNG in Redis and
+    the residuals so far in the job's meta, at most every LIVE_EVERY_S; and whether a finish
+    was asked for (checked as often as a cancel)."""
+
+    def __init__(self, job, meta: _MetaWriter) -> None:
+        self.job, self.meta = job, meta
+        self.last_shown = -float("inf")
+        self.last_check = -float("inf")
+        self.finish = False
+
+    def observe(self, iterate, residuals: list[float]) -> None:
+        now = time.monotonic()
+        if now - self.last_shown < LIVE_EVERY_S:
+            return
+        self.last_shown = now
+        from recon_io.writers import preview_png
+
+        png = preview_png(iterate())
+        if png is not None:
+            self.job.connection.set(live_preview_key(self.job.id), png, ex=LIVE_TTL_S)
+        self.meta.update(
+            live={
+                "iteration": len(residuals),
+                "residual_history": [float(r) for r in residuals[-LIVE_RESIDUALS:]],
+                "preview": png is not None,
+                "updated_at": _now(),
+                "finish_requested": self.finish,
+            }
+        )
+
+    def finish_requested(self) -> bool:
+        now = time.monotonic()
+        if not self.finish and now - self.last_check >= CANCEL_CHECK_S:
+            self.last_check = now
+            self.finish = bool(self.job.connection.exists(finish_key(self.job.id)))
+        return self.finish
+
+
 class _Heartbeat:
     """While the job runs, a key with a short TTL says its worker is alive; a killed worker's
     key lapses within ALIVE_TTL_S, and the service then retries or fails the job."""
@@ -91,7 +131,10 @@ def run_job(job_id: str) -> dict:
     meta.update(stage="initializing", progress=0.0, worker_pid=os.getpid())
     store = open_store()
     with _Heartbeat(job):
-        return _run(job_id, job, meta, store)
+        try:
+            return _run(job_id, job, meta, store)
+        finally:
+            job.connection.delete(live_preview_key(job_id), finish_key(job_id))
 
 
 def _reason(exc: OSError) -> str:
@@ -114,14 +157,18 @@ def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
     try:
         meta.check_cancel()  # canceled between dequeue and start
         spec = parse_spec(store.load_spec(job_id))
-        report = run_files(
-            spec,
-            store.input_paths(job_id),
-            store.outputs_dir(job_id),
-            progress=meta.progress,
-            stage=meta.stage,
-            stored=True,
-        )
+        from engine.live import live  # imports JAX, in this process only
+
+        shown = _LiveWriter(job, meta)
+        with live(observe=shown.observe, finish_requested=shown.finish_requested):
+            report = run_files(
+                spec,
+                store.input_paths(job_id),
+                store.outputs_dir(job_id),
+                progress=meta.progress,
+                stage=meta.stage,
+                stored=True,
+            )
         store.publish_outputs(job_id)
     except JobCanceled:
         _fail(store, job_id, meta, JobState.CANCELED, "Canceled", "the job was canceled.")
@@ -156,6 +203,9 @@ def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
         title = "Solver diverged" if isinstance(exc, SolverDiverged) else "Reconstruction failed"
         _fail(store, job_id, meta, JobState.EXECUTOR_ERROR, title, str(exc) or type(exc).__name__)
         raise
-    meta.update(stage="done", progress=1.0, timings_s=report.timings_s)
+    meta.job.meta.pop("live", None)
+    meta.update(
+        stage="done", progress=1.0, timings_s=report.timings_s, finished_early=report.finished_early
+    )
     store.save_final(job_id, JobState.COMPLETE.value)
     return {"residual": report.residual, "timings_s": report.timings_s}

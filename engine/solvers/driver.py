@@ -8,6 +8,7 @@ for `reuse=True`: their compiled loop is kept per (kernel, shapes, dtypes) for t
 process, so a worker compiles once per shape; JAX's persistent cache covers a new process.
 The driver stops on max_iter, on relative change below tol, or on the time budget; with a time
 budget it returns the best iterate seen at a chunk boundary (lowest objective where there is one).
+Between chunks it shows the iterate to `engine.live`'s observer and stops when a finish is asked.
 """
 
 from __future__ import annotations
@@ -21,9 +22,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine import live
 from engine.errors import SolverDiverged
 
 ProgressCallback = Callable[[float], None]
+FINISHED_EARLY = "finished early on request (the iterate reached was kept)"
 
 
 @dataclass
@@ -138,6 +141,10 @@ def run_iterations(
             best, best_objective = state, objective
         if progress is not None:
             progress(trace.iterations / max_iter)
+        live.observe(lambda st=state: np.asarray(x_of(st)), trace.residual_history)
+        if live.finishing():
+            trace.stop_reason = FINISHED_EARLY
+            break
         if tol is not None and done < n:
             trace.stop_reason = f"relative change below tol={tol:g}"
             break

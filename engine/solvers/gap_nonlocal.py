@@ -16,8 +16,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine import live
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
-from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+from engine.solvers.driver import FINISHED_EARLY, ProgressCallback, Trace, run_iterations
 from engine.solvers.gap import _operator, data_terms, gap_push, projection_gram
 
 DEFAULT_CONFIG = NonlocalConfig()
@@ -165,6 +166,8 @@ def gap_nonlocal_lowrank(
             progress(done / planned)
         per_round = max(match_s + part.solve_s, 1e-9)  # compilation excluded
         trace.notes["seconds_per_round"] = per_round
+        if live.finishing():
+            break
         if time_budget_s is not None:
             # plan from the last round's time
             spent = time.perf_counter() - t_start
@@ -180,6 +183,7 @@ def gap_nonlocal_lowrank(
             if trace.notes.get("rounds_cut_for_budget")
             else ""
         )
+        + (f"; {FINISHED_EARLY}" if live.finished_early() else "")
     )
     trace.step_size = 1.0
     trace.notes.update(

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,33 +15,10 @@ from rq.serializers import JSONSerializer
 from jobqueue import job_queue
 from scenes import simulate_coded_exposure
 from tests.conftest import RunningService
+from tests.service.uploads import capture_files as _files
+from tests.service.uploads import wait_for_job as _wait
 
 SPEC = {"model": {"system": "coded_exposure"}, "recon": {"data_scale": 255.0}}
-
-
-def _npy(array: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.save(buf, array)
-    return buf.getvalue()
-
-
-def _files(capture: dict[str, np.ndarray]) -> list:
-    return [
-        (role, (f"{role}.npy", _npy(a), "application/octet-stream")) for role, a in capture.items()
-    ]
-
-
-def _wait(client, job_id: str, timeout_s: float = 120.0) -> dict:
-    deadline = time.monotonic() + timeout_s
-    seen_states = []
-    while time.monotonic() < deadline:
-        status = client.get(f"/v1/jobs/{job_id}").json()
-        seen_states.append(status["state"])
-        if status["state"] in {"COMPLETE", "EXECUTOR_ERROR", "SYSTEM_ERROR", "CANCELED"}:
-            status["seen_states"] = seen_states
-            return status
-        time.sleep(0.1)
-    raise AssertionError(f"job {job_id} did not finish: {seen_states[-5:]}")
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +47,13 @@ def test_job_completes_with_outputs_and_timings(completed) -> None:
     status = completed["status"]
     assert status["state"] == "COMPLETE", status
     assert status["progress"] == 1.0
-    assert status["outputs"] == ["preview.png", "report.json", "result.npy", "result.tif"]
+    assert status["outputs"] == [
+        "preview.gif",
+        "preview.png",
+        "report.json",
+        "result.npy",
+        "result.tif",
+    ]
     assert set(status["timings_s"]) >= {"load", "compile", "solve", "write", "total"}
     parts = sum(v for k, v in status["timings_s"].items() if k != "total")
     assert parts == pytest.approx(status["timings_s"]["total"], rel=0.05)
