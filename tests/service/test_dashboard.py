@@ -314,3 +314,32 @@ def test_a_volume_is_shown_as_orthogonal_slices_with_sliders(browser, service) -
         "arguments[0].value = 2; arguments[0].dispatchEvent(new Event('input'));", slider
     )
     assert captions[0].text == "depth 2 of 12"
+
+
+def test_a_photodiode_series_is_plotted(browser, service) -> None:
+    from scenes import simulate_coded_strobing
+
+    capture = simulate_coded_strobing(frames=50, height=1, width=1, harmonics=3, seed=3)
+    series = {
+        "measurements": capture["measurements"][:, 0, 0],
+        "code": capture["code"],
+        "ground_truth": capture["ground_truth"][:, 0, 0],
+    }
+    spec = {
+        "model": {
+            "system": "coded_strobing",
+            "slots_per_frame": 80,
+            "slot_seconds": 1 / 2000,
+            "period_seconds": 1 / 97.3,
+        },
+        "recon": {"data_scale": 255.0},
+    }
+    with service.client() as client:
+        job_id = _submit(client, spec, series, ["dash-series"])
+        assert wait_for_job(client, job_id)["state"] == "COMPLETE"
+    _open_job(browser, service, job_id)
+    plot = wait_for(
+        lambda: browser.find_element(By.CSS_SELECTOR, "#series-plot canvas"), "the series plot"
+    )
+    assert plot.get_attribute("aria-label") == "the recovered series"
+    assert not browser.find_elements(By.ID, "preview")  # a plot, not a picture
