@@ -171,3 +171,40 @@ def test_a_colour_capture_end_to_end_gives_a_colour_preview(
     tif = oiio.ImageInput.open(str(tmp_path / "out" / "result.tif"))
     assert tif.spec().nchannels == 3 and tif.spec().height == 32
     tif.close()
+
+
+def test_finish_stops_a_running_job_and_keeps_its_iterate(
+    service: RunningService, tmp_path: Path
+) -> None:
+    import time
+
+    capture = simulate_coded_exposure(snapshots=1, frames_per_snapshot=4, height=24, width=24)
+    inputs = []
+    for role in ("measurements", "mask"):
+        np.save(tmp_path / f"{role}.npy", capture[role])
+        inputs += ["--input", f"{role}={tmp_path / f'{role}.npy'}"]
+    spec = {"model": {"system": "coded_exposure"}, "recon": {"prior": "tv", "max_iter": 100000}}
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    submitted = _recon("submit", "--url", service.url, str(tmp_path / "spec.json"), *inputs)
+    job_id = json.loads(submitted.stdout)["id"]
+    try:
+        deadline = time.monotonic() + 120
+        while json.loads(_recon("status", "--url", service.url, job_id).stdout)["state"] in (
+            "QUEUED",
+            "INITIALIZING",
+        ):
+            assert time.monotonic() < deadline, "the job never started"
+            time.sleep(0.5)
+        finished = _recon("finish", "--url", service.url, job_id)
+        assert finished.returncode == 0, finished.stderr
+        waited = _recon("wait", "--url", service.url, job_id)
+        assert json.loads(waited.stdout)["state"] == "COMPLETE"
+    finally:
+        _recon("cancel", "--url", service.url, job_id)
+    fetched = _recon("fetch", "--url", service.url, job_id, "--out", str(tmp_path / "got"))
+    assert fetched.returncode == 0, fetched.stderr
+    report = json.loads((tmp_path / "got" / "report.json").read_text())
+    assert report["finished_early"] and report["solver"]["iterations"] < 100000
+    again = _recon("finish", "--url", service.url, job_id)
+    assert again.returncode != 0
+    assert "is already COMPLETE; nothing to finish." in again.stderr + again.stdout
