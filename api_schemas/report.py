@@ -34,6 +34,23 @@ class Metrics(BaseModel):
     psnr_peak: float
 
 
+class Provenance(BaseModel):
+    """Where the result came from: enough to say which inputs, settings and code made it."""
+
+    inputs_sha256: dict[str, str] = Field(
+        description="per input role, the SHA-256 of the file as uploaded (or as given to recon run)"
+    )
+    spec: dict[str, Any] = Field(description="the spec as run, every default filled in")
+    versions: dict[str, str | None] = Field(
+        description="recon, jax, jaxlib, numpy and Python (null: not installed as a package)"
+    )
+    git_commit: str | None = Field(
+        default=None, description="the checkout's HEAD when the code runs from one"
+    )
+    device: str = Field(description="the JAX device the solve ran on, platform:kind")
+    host: str = Field(description="the host name of the machine that ran it")
+
+
 class Report(BaseModel):
     system: str
     result_shape: list[int]
@@ -48,6 +65,7 @@ class Report(BaseModel):
     peak_memory_mb: float
     metrics: Metrics | None = None
     warnings: list[str] = Field(default_factory=list)
+    provenance: Provenance | None = None
     finished_early: bool = Field(
         default=False,
         description="True when a finish was asked for while the job ran (POST "

@@ -53,12 +53,30 @@ REPORT_COLUMNS = [
     "ssim",
     "nrmse",
 ]
+PROVENANCE_COLUMNS = ["git_commit", "recon", "jax", "jaxlib", "device", "host", "inputs_sha256"]
 
 
-def report_rows(client, jobs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def _provenance_cells(report: dict[str, Any]) -> dict[str, Any]:
+    found = report.get("provenance") or {}
+    versions = found.get("versions") or {}
+    digests = found.get("inputs_sha256") or {}
+    return {
+        "git_commit": (found.get("git_commit") or "")[:12],
+        **{name: versions.get(name) or "" for name in ("recon", "jax", "jaxlib")},
+        "device": found.get("device", ""),
+        "host": found.get("host", ""),
+        "inputs_sha256": " ".join(f"{role}={d[:12]}" for role, d in digests.items()),
+    }
+
+
+def report_rows(
+    client, jobs: list[dict[str, Any]], provenance: bool = False
+) -> list[dict[str, Any]]:
+    """provenance: also where each result came from (PROVENANCE_COLUMNS)."""
+    columns = REPORT_COLUMNS + (PROVENANCE_COLUMNS if provenance else [])
     rows = []
     for job in jobs:
-        row = {c: "" for c in REPORT_COLUMNS}
+        row = {c: "" for c in columns}
         row.update(
             id=job["id"], system=job["system"], state=job["state"], tags=" ".join(job["tags"])
         )
@@ -74,6 +92,8 @@ def report_rows(client, jobs: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 ssim=metrics.get("ssim", ""),
                 nrmse=metrics.get("nrmse", ""),
             )
+            if provenance:
+                row.update(_provenance_cells(report))
         rows.append(row)
     return rows
 
@@ -85,12 +105,13 @@ def _cell(value: Any) -> str:
 
 
 def format_rows(rows: list[dict[str, Any]], fmt: str) -> str:
+    columns = list(rows[0]) if rows else REPORT_COLUMNS
     if fmt == "csv":
         out = io.StringIO()
-        writer = csv.DictWriter(out, fieldnames=REPORT_COLUMNS)
+        writer = csv.DictWriter(out, fieldnames=columns)
         writer.writeheader()
         writer.writerows(rows)
         return out.getvalue()
-    lines = ["| " + " | ".join(REPORT_COLUMNS) + " |", "|" + "---|" * len(REPORT_COLUMNS)]
-    lines += ["| " + " | ".join(_cell(r[c]) for c in REPORT_COLUMNS) + " |" for r in rows]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_cell(r[c]) for c in columns) + " |" for r in rows]
     return "\n".join(lines) + "\n"

@@ -176,7 +176,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     from recon_cli.batch import format_rows, report_rows
 
     client = _client(args)
-    text = format_rows(report_rows(client, _matching(args, client)), args.format)
+    rows = report_rows(client, _matching(args, client), args.provenance)
+    text = format_rows(rows, args.format)
     if args.out:
         Path(args.out).write_text(text)
     else:
@@ -308,6 +309,11 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "report":
             p.add_argument("--format", choices=["markdown", "csv"], default="markdown")
             p.add_argument("--out", help="write the table here (default: stdout)")
+            p.add_argument(
+                "--provenance",
+                action="store_true",
+                help="add where each result came from: commit, versions, device, host, inputs",
+            )
         if name == "wait":
             p.add_argument("--timeout", type=float, default=3600.0)
         if name == "fetch":

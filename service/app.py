@@ -411,7 +411,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 if first is not None:
                     return _accepted(first, None, 200, **{"Idempotent-Replayed": "true"})
                 claimed = slot
-            record = new_record(owner, tags, spec)
+            record = new_record(owner, tags, spec, digests)
             try:
                 await run_in_threadpool(store.save_job, job_id, spec, arrays, record)
             except OSError as exc:
@@ -544,7 +544,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await run_in_threadpool(_check)
         _check_space()
         new_id = store.new_id()
-        record = new_record(owner, tags, spec, parent=job_id)
+        record = new_record(owner, tags, spec, source.get("inputs_sha256", {}), parent=job_id)
         try:
             await run_in_threadpool(store.save_job, new_id, spec, None, record, job_id)
         except OSError as exc:

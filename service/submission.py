@@ -104,8 +104,21 @@ def now() -> str:
     return datetime.now(UTC).isoformat()
 
 
-def new_record(owner: str, tags: list[str], spec: JobSpec, parent: str | None = None) -> dict:
-    record = {"owner": owner, "tags": tags, "system": spec.system, "created_at": now()}
+def new_record(
+    owner: str,
+    tags: list[str],
+    spec: JobSpec,
+    inputs_sha256: dict[str, str],
+    parent: str | None = None,
+) -> dict:
+    """inputs_sha256: each role's upload as it came (a reprocess: its parent's)."""
+    record = {
+        "owner": owner,
+        "tags": tags,
+        "system": spec.system,
+        "created_at": now(),
+        "inputs_sha256": inputs_sha256,
+    }
     return record if parent is None else {**record, "parent": parent}
 
 

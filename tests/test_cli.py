@@ -46,6 +46,12 @@ def test_run_writes_the_job_outputs(tmp_path: Path) -> None:
     ]
     report = json.loads((out / "report.json").read_text())
     assert report["result_shape"] == [8, 32, 32]
+    import hashlib
+
+    assert report["provenance"]["inputs_sha256"] == {
+        role: hashlib.sha256((tmp_path / f"{role}.npy").read_bytes()).hexdigest()
+        for role in capture
+    }
     assert report["metrics"]["psnr"] == json.loads(done.stdout)["metrics"]["psnr"]
     assert np.load(out / "result.npy").shape == (8, 32, 32)
 

@@ -168,6 +168,7 @@ def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
                 progress=meta.progress,
                 stage=meta.stage,
                 stored=True,
+                inputs_sha256=(store.load_record(job_id) or {}).get("inputs_sha256"),
             )
         store.publish_outputs(job_id)
     except JobCanceled:

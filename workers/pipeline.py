@@ -21,9 +21,11 @@ def run_files(
     progress: Callable[[float], None] | None = None,
     stage: Callable[[str], None] | None = None,
     stored: bool = False,
+    inputs_sha256: dict[str, str] | None = None,
 ) -> Report:
     """stored: the inputs are the service's stored arrays, already read with the spec's
-    `inputs` (key, axes) and moved to canonical order when they were uploaded."""
+    `inputs` (key, axes) and moved to canonical order when they were uploaded.
+    inputs_sha256: the inputs' digests as uploaded (the service's); else the files'."""
     stage = stage or (lambda _name: None)
     t_start = time.perf_counter()
     stage("load")
@@ -47,6 +49,11 @@ def run_files(
     t_written = time.perf_counter()
 
     report = result.report
+    from workers.provenance import file_sha256, provenance
+
+    if inputs_sha256 is None:
+        inputs_sha256 = {role: file_sha256(path) for role, path in input_paths.items()}
+    report.provenance = provenance(spec, inputs_sha256)
     engine_s = report.timings_s
     known = engine_s["compile"] + engine_s["solve"] + engine_s["metrics"]
     report.timings_s = {

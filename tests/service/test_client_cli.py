@@ -96,6 +96,15 @@ def test_batch_wait_reprocess_and_report(service: RunningService, tmp_path: Path
     markdown = _recon("report", "--url", service.url, "--tag", "batch-1")
     assert markdown.stdout.startswith("| id | system | state |")
     assert len(markdown.stdout.splitlines()) == 4  # header, rule, two jobs
+    where = _recon(
+        "report", "--url", service.url, "--tag", "batch-1-v2", "--format", "csv", "--provenance"
+    )
+    sources = list(csv.DictReader(io.StringIO(where.stdout)))
+    from workers.provenance import git_commit
+
+    assert [r["git_commit"] for r in sources] == [git_commit()[:12]] * 2
+    assert all(r["device"].startswith("cpu") and r["jax"] for r in sources)
+    assert all("measurements=" in r["inputs_sha256"] for r in sources)
 
 
 def test_a_lab_mat_file_through_submit_and_reprocess(

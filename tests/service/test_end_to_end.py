@@ -195,3 +195,30 @@ def test_structured_light_job_returns_the_volume(service: RunningService) -> Non
     assert volume.shape == (16, 8, 8)
     assert report["model"]["method"] in ("ls", "nnls", "cs_value", "cs_gradient", "cs_both")
     assert report["metrics"]["nrmse"] < 0.5
+
+
+def test_the_report_says_where_the_result_came_from(
+    service: RunningService, completed, capture
+) -> None:
+    import hashlib
+    import socket
+
+    from tests.service.uploads import npy_bytes
+    from workers.provenance import git_commit
+
+    job_id = completed["status"]["id"]
+    with service.client() as client:
+        provenance = client.get(f"/v1/jobs/{job_id}/outputs/report.json").json()["provenance"]
+        again = client.post(f"/v1/jobs/{job_id}/reprocess", json={"spec": SPEC}).json()
+        assert _wait(client, again["id"])["state"] == "COMPLETE"
+        reprocessed = client.get(f"/v1/jobs/{again['id']}/outputs/report.json").json()
+    uploaded = {role: hashlib.sha256(npy_bytes(a)).hexdigest() for role, a in capture.items()}
+    assert provenance["inputs_sha256"] == uploaded  # the bytes as sent, not as stored
+    assert reprocessed["provenance"]["inputs_sha256"] == uploaded  # the parent's inputs
+    assert provenance["spec"]["recon"]["quality"] == "auto"  # defaults filled in
+    assert provenance["spec"]["recon"]["data_scale"] == 255.0
+    versions = provenance["versions"]
+    assert versions["recon"] and versions["jax"] and versions["numpy"] == np.__version__
+    assert provenance["git_commit"] == git_commit() and len(provenance["git_commit"]) == 40
+    assert provenance["device"].startswith("cpu")
+    assert provenance["host"] == socket.gethostname()
