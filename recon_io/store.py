@@ -138,12 +138,13 @@ class JobStore:
 
     def job_ids(self) -> list[str]:
         """Every stored job, oldest first (by the record's created_at, then id)."""
-        records = [r for r in (self.load_record(p.name) for p in self._job_dirs()) if r]
-        records.sort(key=lambda r: (r.get("created_at", ""), r["id"]))
-        return [r["id"] for r in records]
+        return [r["id"] for r in self.records()]
 
     def records(self) -> list[dict]:
-        return [r for r in (self.load_record(i) for i in self.job_ids()) if r]
+        """Every stored job's record, oldest first (each record read once)."""
+        records = [r for r in (self.load_record(p.name) for p in self._job_dirs()) if r]
+        records.sort(key=lambda r: (r.get("created_at", ""), r["id"]))
+        return records
 
     def _job_dirs(self) -> list[Path]:
         return [p for p in (self.root / "jobs").iterdir() if self.valid_id(p.name) and p.is_dir()]

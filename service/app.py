@@ -7,6 +7,7 @@ import errno
 import json
 import re
 import shutil
+import threading
 import time
 from contextlib import asynccontextmanager
 from datetime import UTC, datetime, timedelta
@@ -49,11 +50,13 @@ from jobqueue.connection import (
     gpu_workers,
     live_preview_key,
 )
+from jobqueue.job_index import JobIndex
 from jobqueue.reaper import Sweeper, settle_if_abandoned
 from recon_io.store import open_store
 from service.auth import ANONYMOUS, check_rate, load_keys, owner_of
 from service.limits import BodyLimitMiddleware, BodyTooLarge
-from service.listing import MAX_PAGE, after_token, encode_token, newest_first
+from service.listing import MAX_PAGE, after_token, decode_token, encode_token, newest_first
+from service.metrics import ServiceMetrics
 from service.problems import Problem, problem_response
 from service.settings import Settings
 from service.submission import (
@@ -86,6 +89,7 @@ PAGE_HEADERS = {
     "X-Content-Type-Options": "nosniff",
     "Cache-Control": "no-cache",
 }
+PROMETHEUS_TEXT = "text/plain; version=0.0.4; charset=utf-8"
 # errors of a disk that is full (or a file-size limit): the server's fault, 507
 DISK_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
 REDIS_RETRY_AFTER_S = 5
@@ -115,13 +119,30 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     queue = job_queue(redis)
     gpu_queue = job_queue(redis, GPU_QUEUE_NAME)
     keys = load_keys(settings.api_keys_file)
+    index = JobIndex(redis)
+    save_final = index.final_saver(store.save_final)
+    metrics = ServiceMetrics(redis, index, [queue, gpu_queue], list(SYSTEMS))
+
+    def _final_state(job_id: str) -> str | None:
+        return (store.load_final(job_id) or {}).get("state")
+
+    def _rebuild_index() -> None:
+        try:
+            index.try_rebuild(
+                store.records, lambda job_id: (store.load_final(job_id) or {}).get("state")
+            )
+        except RedisError:
+            pass  # Redis is away: listing reads the store until a restart rebuilds the index
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI):
+        # the index is rebuilt from the store (the source of truth) beside serving; until it is
+        # ready, listing reads the store
+        threading.Thread(target=_rebuild_index, name="recon-index", daemon=True).start()
         sweeper = Sweeper(
             redis,
             [QUEUE_NAME, GPU_QUEUE_NAME],
-            store.save_final,
+            save_final,
             reconcile=lambda: _reconcile(min_age_s=RECONCILE_MIN_AGE_S),
             reconcile_every_s=settings.reconcile_every_s,
         ).start()
@@ -195,7 +216,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def _status(record: dict, job: Job | None = None) -> JobStatus:
         job_id = record["id"]
         job = job or _job(job_id)
-        if job is not None and settle_if_abandoned(redis, job, store.save_final):
+        if job is not None and settle_if_abandoned(redis, job, save_final):
             job = _job(job_id)
         if job is not None:
             status = job_status(job, store.list_outputs(job_id))
@@ -263,6 +284,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 continue
             if store.load_final(record["id"]) is None and _job(record["id"]) is None:
                 spec = parse_spec(store.load_spec(record["id"]))
+                index.requeued(record)
                 _enqueue(record["id"], spec, record.get("created_at", now()))
                 requeued += 1
         return requeued
@@ -321,11 +343,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         except RedisError:
             pass  # the claim lapses with its TTL
 
-    def _enqueue_or_forget(job_id: str, spec: JobSpec, created_at: str) -> Job:
-        """Queue a stored job; if Redis fails now, remove what was stored, so a 503 means
-        nothing is left (the client retries) and no stored job waits for a queue."""
+    def _enqueue_or_forget(record: dict, spec: JobSpec) -> Job:
+        """Index and queue a stored job (its record); if Redis fails now, remove what was
+        stored, so a 503 means nothing is left (the client retries) and no stored job waits
+        for a queue (an index entry left behind names no record and is skipped)."""
+        job_id = record["id"]
         try:
-            return _enqueue(job_id, spec, created_at)
+            index.add(record)
+            return _enqueue(job_id, spec, record["created_at"])
         except RedisError:
             store.delete_job(job_id)
             raise
@@ -337,6 +362,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return FileResponse(STATIC_DIR / "index.html", headers=PAGE_HEADERS)
 
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+    @app.middleware("http")
+    async def _count_responses(request: Request, call_next):
+        response = await call_next(request)
+        metrics.responses.labels(f"{response.status_code // 100}xx").inc()
+        return response
+
+    @app.get("/metrics", include_in_schema=False)
+    async def prometheus_metrics() -> Response:
+        body = await run_in_threadpool(metrics.render)
+        return Response(body, media_type=PROMETHEUS_TEXT)
 
     @app.get("/v1/schema")
     async def schema() -> dict:
@@ -402,6 +438,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     digests[role] = await save_upload(part, uploads[role])
                 except OSError as exc:
                     raise _storage_problem(exc) from None
+                metrics.upload_bytes.inc(uploads[role].stat().st_size)
             _check_space()  # again, with the uploads on disk
             arrays = await run_in_threadpool(validate_uploads, spec, uploads, settings.max_elements)
             if idempotency_key is not None:
@@ -416,7 +453,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 await run_in_threadpool(store.save_job, job_id, spec, arrays, record)
             except OSError as exc:
                 raise _storage_problem(exc) from None
-            job = _enqueue_or_forget(job_id, spec, record["created_at"])
+            job = _enqueue_or_forget({"id": job_id, **record}, spec)
             claimed = None  # the job exists: the key now names it for good
         finally:
             await form.close()
@@ -438,15 +475,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         owner = _owner(request)
         if not 1 <= limit <= MAX_PAGE:
             raise Problem(422, f"limit must be 1 to {MAX_PAGE}; got {limit}.")
-        records = [
-            r
-            for r in newest_first(store.records())
-            if r.get("owner", ANONYMOUS) == owner
-            and (system is None or r.get("system") == system)
-            and (tag is None or tag in r.get("tags", []))
-        ]
+        before = decode_token(page_token) if page_token is not None else None
+        if index.ready():  # one page of ids from Redis, each confirmed against its record
+            ids = index.newest_first(owner, system, tag, state and state.value, before)
+            records = (r for r in map(store.load_record, ids) if r is not None)
+        else:  # the index is being rebuilt: read every record, as before it existed
+            records = after_token(
+                [
+                    r
+                    for r in newest_first(store.records())
+                    if r.get("owner", ANONYMOUS) == owner
+                    and (system is None or r.get("system") == system)
+                    and (tag is None or tag in r.get("tags", []))
+                ],
+                page_token,
+            )
         page, token = [], None
-        for record in after_token(records, page_token):
+        for record in records:
             status = _status(record)
             if state is not None and status.state != state:
                 continue
@@ -472,7 +517,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             job.cancel()
             job.meta.update(error_state=JobState.CANCELED.value, updated_at=now())
             job.save_meta()
-            store.save_final(job_id, JobState.CANCELED.value)
+            save_final(job_id, JobState.CANCELED.value)
         else:
             redis.set(cancel_key(job_id), "1", ex=7 * 24 * 3600)
             if job is not None:
@@ -550,7 +595,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         except OSError as exc:
             store.delete_job(new_id)
             raise _storage_problem(exc) from None
-        job = _enqueue_or_forget(new_id, spec, record["created_at"])
+        job = _enqueue_or_forget({"id": new_id, **record}, spec)
         return _accepted(store.load_record(new_id), job)
 
     def _with_stored_layout(spec: JobSpec, raw: dict, job_id: str) -> JobSpec:

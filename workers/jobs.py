@@ -9,11 +9,14 @@ import threading
 import time
 from datetime import UTC, datetime
 
+from redis.exceptions import RedisError
 from rq import get_current_job
 from rq.timeouts import JobTimeoutException
 
 from api_schemas import InputProblem, JobState, parse_spec
 from jobqueue.connection import alive_key, cancel_key, finish_key, live_preview_key
+from jobqueue.durations import record_durations
+from jobqueue.job_index import JobIndex
 from recon_io.store import JobStore, open_store
 from workers.pipeline import run_files
 
@@ -129,12 +132,25 @@ def run_job(job_id: str) -> dict:
     job = get_current_job()
     meta = _MetaWriter(job)
     meta.update(stage="initializing", progress=0.0, worker_pid=os.getpid())
-    store = open_store()
+    index = JobIndex(job.connection)
+    index.set_state(job_id, "RUNNING")
+    store = _IndexedStore(open_store(), index)
     with _Heartbeat(job):
         try:
             return _run(job_id, job, meta, store)
         finally:
             job.connection.delete(live_preview_key(job_id), finish_key(job_id))
+
+
+class _IndexedStore:
+    """The store, with save_final also moving the job to its final state in the job index."""
+
+    def __init__(self, store: JobStore, index: JobIndex) -> None:
+        self._store = store
+        self.save_final = index.final_saver(store.save_final)
+
+    def __getattr__(self, name: str):
+        return getattr(self._store, name)
 
 
 def _reason(exc: OSError) -> str:
@@ -209,4 +225,8 @@ def _run(job_id: str, job, meta: _MetaWriter, store: JobStore) -> dict:
         stage="done", progress=1.0, timings_s=report.timings_s, finished_early=report.finished_early
     )
     store.save_final(job_id, JobState.COMPLETE.value)
+    try:
+        record_durations(job.connection, spec.system, report.timings_s)
+    except RedisError:
+        pass  # the job is done and stored; a lost histogram sample is not worth failing it
     return {"residual": report.residual, "timings_s": report.timings_s}

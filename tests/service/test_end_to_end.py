@@ -222,3 +222,17 @@ def test_the_report_says_where_the_result_came_from(
     assert provenance["git_commit"] == git_commit() and len(provenance["git_commit"]) == 40
     assert provenance["device"].startswith("cpu")
     assert provenance["host"] == socket.gethostname()
+
+
+def test_the_job_index_follows_the_worker(service: RunningService, completed) -> None:
+    from jobqueue.job_index import STATE_OF, JobIndex
+
+    job_id = completed["status"]["id"]
+    redis = Redis.from_url(service.redis_url)
+    assert JobIndex(redis).ready()  # built by the API on start
+    assert redis.hget(STATE_OF, job_id) == b"COMPLETE"  # moved there by the worker
+    with service.client() as client:
+        listed = client.get("/v1/jobs", params={"state": "COMPLETE", "limit": 200}).json()
+        queued = client.get("/v1/jobs", params={"state": "QUEUED", "limit": 200}).json()
+    assert job_id in [j["id"] for j in listed["jobs"]]
+    assert job_id not in [j["id"] for j in queued["jobs"]]
