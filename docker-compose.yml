@@ -42,6 +42,13 @@ services:
     restart: unless-stopped  # a recycled or crashed worker comes back
     deploy:
       replicas: 4
+  prometheus:  # docker compose --profile monitoring up
+    image: prom/prometheus:v3.5.0
+    profiles: ["monitoring"]
+    command: ["--config.file=/etc/prometheus/prometheus.yml"]
+    volumes: ["./deploy/prometheus.yml:/etc/prometheus/prometheus.yml:ro"]
+    ports: ["9090:9090"]
+    depends_on: [api]
 volumes:
   redis-data:
   artifacts:

@@ -18,6 +18,7 @@ BENCHMARKS = {
     "single_pixel_video": "bench.single_pixel_video",
     "structured_light": "bench.structured_light",
     "service_load": "bench.service_load",
+    "listing": "bench.listing",
     "zoo": "bench.zoo",
     "real_captures": "bench.real_captures",
 }

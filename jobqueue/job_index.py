@@ -17,9 +17,10 @@ from redis import Redis
 PREFIX = "recon:index"
 READY = f"{PREFIX}:ready"
 STATE_OF = f"{PREFIX}:state-of"  # hash: job id -> its indexed state
+OWNER_OF = f"{PREFIX}:owner-of"  # hash: job id -> its owner
 REBUILDING, REBUILD_LOCK_S = f"{PREFIX}:rebuilding", 600
 TERMINAL = ("COMPLETE", "EXECUTOR_ERROR", "SYSTEM_ERROR", "CANCELED")
-BATCH = 500
+BATCH, FIRST_BATCH = 500, 64
 
 
 def score(created_at: str) -> int:
@@ -45,6 +46,10 @@ def _state_key(state: str) -> str:
     return f"{PREFIX}:state:{state}"
 
 
+def _owner_state_key(owner: str, state: str) -> str:
+    return f"{PREFIX}:owner-state:{owner}:{state}"
+
+
 def _all_system_key(system: str) -> str:
     return f"{PREFIX}:all-system:{system}"
 
@@ -68,7 +73,9 @@ class JobIndex:
         r.zadd(_system_key(owner, system), member)
         r.zadd(_all_system_key(system), member)
         r.zadd(_state_key(state), member)
+        r.zadd(_owner_state_key(owner, state), member)
         r.hset(STATE_OF, job_id, state)
+        r.hset(OWNER_OF, job_id, owner)
         if pipe is None:
             r.execute()
 
@@ -81,9 +88,12 @@ class JobIndex:
         if before == state or (before in TERMINAL and state not in TERMINAL):
             return  # a final state is never undone by a late start
         created = self.redis.zscore(_state_key(before), job_id) or 0
+        owner = (self.redis.hget(OWNER_OF, job_id) or b"anonymous").decode()
         pipe = self.redis.pipeline()
         pipe.zrem(_state_key(before), job_id)
+        pipe.zrem(_owner_state_key(owner, before), job_id)
         pipe.zadd(_state_key(state), {job_id: created})
+        pipe.zadd(_owner_state_key(owner, state), {job_id: created})
         pipe.hset(STATE_OF, job_id, state)
         pipe.execute()
 
@@ -141,13 +151,15 @@ class JobIndex:
             key = _tag_key(owner, tag)
         elif system is not None:
             key = _system_key(owner, system)
+        elif state in TERMINAL:  # a final state is exact in the index: read its own set
+            key = _owner_state_key(owner, state)
         else:
             key = _owner_key(owner)
         top: int | str = "+inf" if before is None else score(before[0])
-        start = 0
+        start, size = 0, FIRST_BATCH  # a page needs few ids; a sparse filter, more
         while True:
             batch = self.redis.zrevrangebyscore(
-                key, top, "-inf", start=start, num=BATCH, withscores=True
+                key, top, "-inf", start=start, num=size, withscores=True
             )
             if not batch:
                 return
@@ -159,8 +171,9 @@ class JobIndex:
                     continue
                 if ok:
                     yield job_id
-            if len(batch) < BATCH:
+            if len(batch) < size:
                 return
+            size = min(2 * size, BATCH)
 
     def _matching(
         self, ids: list[str], owner: str, system: str | None, state: str | None

@@ -213,9 +213,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         except NoSuchJobError:
             return None
 
-    def _status(record: dict, job: Job | None = None) -> JobStatus:
+    def _status(record: dict, job: Job | None = None, fetched: bool = False) -> JobStatus:
+        """fetched: `job` is what Redis held (None: nothing), so it is not fetched again."""
         job_id = record["id"]
-        job = job or _job(job_id)
+        job = job if job is not None or fetched else _job(job_id)
         if job is not None and settle_if_abandoned(redis, job, save_final):
             job = _job(job_id)
         if job is not None:
@@ -491,8 +492,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 page_token,
             )
         page, token = [], None
-        for record in records:
-            status = _status(record)
+        for record, job in _with_jobs(records, limit + 1):
+            status = _status(record, job, fetched=True)
             if state is not None and status.state != state:
                 continue
             if len(page) == limit:
@@ -500,6 +501,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 break
             page.append((record, status))
         return JobList(jobs=[s for _, s in page], next_page_token=token)
+
+    def _with_jobs(records, chunk: int):
+        """(record, its RQ job or None), the jobs fetched `chunk` at a time in one round trip."""
+        batch: list[dict] = []
+        for record in records:
+            batch.append(record)
+            if len(batch) == chunk:
+                yield from _fetched(batch)
+                batch = []
+        yield from _fetched(batch)
+
+    def _fetched(batch: list[dict]):
+        if not batch:
+            return []
+        ids = [r["id"] for r in batch]
+        return zip(
+            batch, Job.fetch_many(ids, connection=redis, serializer=JSONSerializer), strict=True
+        )
 
     @app.get("/v1/jobs/{job_id}", response_model=JobStatus)
     async def get_job(request: Request, job_id: str) -> JobStatus:

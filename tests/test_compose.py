@@ -26,3 +26,12 @@ def test_api_and_workers_share_redis_and_the_artifact_store() -> None:
     assert worker["deploy"]["replicas"] >= 2
     assert worker["restart"] == "unless-stopped"
     assert set(COMPOSE["volumes"]) == {"redis-data", "artifacts"}
+
+
+def test_prometheus_scrapes_the_api_behind_a_profile() -> None:
+    prometheus = COMPOSE["services"]["prometheus"]
+    assert prometheus["profiles"] == ["monitoring"]  # not started by a plain `up`
+    config_path = prometheus["volumes"][0].split(":")[0]
+    config = yaml.safe_load((Path(__file__).resolve().parents[1] / config_path).read_text())
+    job = config["scrape_configs"][0]
+    assert job["metrics_path"] == "/metrics" and job["static_configs"][0]["targets"] == ["api:8000"]
