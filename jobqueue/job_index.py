@@ -9,6 +9,7 @@ candidates and confirms each.
 
 from __future__ import annotations
 
+import uuid
 from collections.abc import Callable, Iterator
 from datetime import datetime
 
@@ -21,6 +22,7 @@ OWNER_OF = f"{PREFIX}:owner-of"  # hash: job id -> its owner
 REBUILDING, REBUILD_LOCK_S = f"{PREFIX}:rebuilding", 600
 TERMINAL = ("COMPLETE", "EXECUTOR_ERROR", "SYSTEM_ERROR", "CANCELED")
 BATCH, FIRST_BATCH = 500, 64
+TMP_TTL_S = 60  # a listing's intersection of filters, should its request die mid-way
 
 
 def score(created_at: str) -> int:
@@ -147,14 +149,24 @@ class JobIndex:
         """Ids of the owner's jobs matching the filters, newest first (created_at, then id,
         descending), strictly after the page token's (created_at, id) when one is given. A
         state filter yields the index's candidates (see the module's note)."""
-        if tag is not None:
-            key = _tag_key(owner, tag)
-        elif system is not None:
-            key = _system_key(owner, system)
-        elif state in TERMINAL:  # a final state is exact in the index: read its own set
-            key = _owner_state_key(owner, state)
-        else:
-            key = _owner_key(owner)
+        sets = [
+            *([_tag_key(owner, tag)] if tag is not None else []),
+            *([_system_key(owner, system)] if system is not None else []),
+            # a final state is exact in the index: it has its own set
+            *([_owner_state_key(owner, state)] if state in TERMINAL else []),
+        ]
+        if len(sets) > 1:  # several filters: their intersection, made once for this listing
+            key = f"{PREFIX}:tmp:{uuid.uuid4().hex}"
+            self.redis.zinterstore(key, sets, aggregate="MAX")
+            self.redis.expire(key, TMP_TTL_S)
+            try:
+                yield from self._walk(key, before, state)
+            finally:
+                self.redis.delete(key)
+            return
+        yield from self._walk(sets[0] if sets else _owner_key(owner), before, state)
+
+    def _walk(self, key: str, before: tuple[str, str] | None, state: str | None) -> Iterator[str]:
         top: int | str = "+inf" if before is None else score(before[0])
         start, size = 0, FIRST_BATCH  # a page needs few ids; a sparse filter, more
         while True:
@@ -165,7 +177,7 @@ class JobIndex:
                 return
             start += len(batch)
             ids = [member.decode() for member, _ in batch]
-            keep = self._matching(ids, owner, system if tag is not None else None, state)
+            keep = self._in_state(ids, state)
             for (_, at), job_id, ok in zip(batch, ids, keep, strict=True):
                 if before is not None and int(at) == score(before[0]) and job_id >= before[1]:
                     continue
@@ -175,27 +187,15 @@ class JobIndex:
                 return
             size = min(2 * size, BATCH)
 
-    def _matching(
-        self, ids: list[str], owner: str, system: str | None, state: str | None
-    ) -> list[bool]:
-        pipe = self.redis.pipeline(transaction=False)
-        if system is not None:
-            for job_id in ids:
-                pipe.zscore(_system_key(owner, system), job_id)
-        if state is not None and ids:
-            pipe.hmget(STATE_OF, ids)
-        answers = pipe.execute() if (system is not None or state is not None) else []
-        keep = [True] * len(ids)
-        if system is not None:
-            keep = [k and answers[i] is not None for i, k in enumerate(keep)]
-        if state is not None and ids:
-            states = [s.decode() if s else None for s in answers[-1]]
-            wanted_active = state not in TERMINAL
-            keep = [
-                k and (s == state or (wanted_active and s is not None and s not in TERMINAL))
-                for k, s in zip(keep, states, strict=True)
-            ]
-        return keep
+    def _in_state(self, ids: list[str], state: str | None) -> list[bool]:
+        """Which ids the index holds in `state` (any unfinished state for an unfinished one:
+        QUEUED, INITIALIZING, RUNNING and CANCELING are told apart by the live status)."""
+        if state is None or not ids:
+            return [True] * len(ids)
+        states = [s.decode() if s else None for s in self.redis.hmget(STATE_OF, ids)]
+        if state in TERMINAL:
+            return [s == state for s in states]
+        return [s is not None and s not in TERMINAL for s in states]
 
     def counts(self, systems: list[str], states: list[str]) -> dict[tuple[str, str], int]:
         """Jobs per (indexed state, system), every owner's."""
