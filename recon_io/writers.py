@@ -154,11 +154,17 @@ def _preview_picture(array: np.ndarray) -> np.ndarray | None:
     return tile_frames(array)
 
 
+LIVE_PREVIEW_SIDE = 1024
+
+
 def preview_png(array: np.ndarray) -> bytes | None:
-    """The PNG bytes of an array's preview (a running solve's iterate), None if not a picture."""
+    """The PNG bytes of an array's preview (a running solve's iterate), None if not a picture;
+    every LIVE_PREVIEW_SIDE-th pixel at most on each side, so a preview stays small."""
     picture = _preview_picture(array)
     if picture is None:
         return None
+    step = math.ceil(max(picture.shape[:2]) / LIVE_PREVIEW_SIDE)
+    picture = np.ascontiguousarray(picture[::step, ::step])
     with tempfile.TemporaryDirectory(prefix="recon-preview-") as tmp:
         path = Path(tmp) / "live.png"
         channels = 3 if picture.ndim == 3 else 1

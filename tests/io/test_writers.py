@@ -93,3 +93,17 @@ def test_an_infinite_psnr_is_written_as_strict_json(tmp_path: Path) -> None:
     written = json.loads(text, parse_constant=refuse)  # what a browser's JSON.parse accepts
     assert written["metrics"]["psnr"] is None and written["model"]["weight"] is None
     assert written["metrics"]["nrmse"] == 0.0
+
+
+def test_a_live_preview_is_a_small_png_of_any_iterate(tmp_path: Path) -> None:
+    import OpenImageIO as oiio
+
+    from recon_io.writers import LIVE_PREVIEW_SIDE, preview_png
+
+    tall = preview_png(np.random.default_rng(1).random((5000, 64)))  # per-ray (rays, depth)
+    assert tall is not None and tall[:8] == b"\x89PNG\r\n\x1a\n"
+    (tmp_path / "live.png").write_bytes(tall)
+    spec = oiio.ImageBuf(str(tmp_path / "live.png")).spec()
+    assert max(spec.height, spec.width) <= LIVE_PREVIEW_SIDE and spec.height >= 1000
+    assert preview_png(np.full((4, 8, 8), np.nan)) is None  # never a picture of NaN
+    assert preview_png(np.zeros(0)) is None
