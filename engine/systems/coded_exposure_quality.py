@@ -5,9 +5,9 @@
   patches from +-6 px in the same and neighbouring frames, the one-step WNNM weights.
 - best: DeSCI's schedule made cheaper. Its high starting level (100/255: the GAP-TV start
   carries structured errors that a low level keeps), the weighted nuclear norm at its fixed
-  point with c = sqrt(2), and patches matched across +-3 frames (the moving scenes' groups
-  need them) follow DeSCI; fewer, longer rounds (8 of 8 iterations, matching anew per round
-  rather than every iteration) and DeSCI's small groups cost a fraction of its time.
+  point with c = sqrt(2), and patches matched across +-2 frames (the moving scenes' groups
+  need them) follow DeSCI; fewer, longer rounds (6 of 12 iterations, matching anew per round
+  rather than every iteration) and groups of 16 cost a fraction of its time.
 - auto: balanced without a time budget; with one, the best schedule shortened to fit it
   (its level falls faster), balanced's when only one of its cheaper rounds fits, fast when
   not even that. A round's cost is what it took when this process last ran that level on a
