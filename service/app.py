@@ -128,9 +128,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     def _rebuild_index() -> None:
         try:
-            index.try_rebuild(
-                store.records, lambda job_id: (store.load_final(job_id) or {}).get("state")
-            )
+            index.try_rebuild(store.records, _final_state)
         except RedisError:
             pass  # Redis is away: listing reads the store until a restart rebuilds the index
 
