@@ -35,12 +35,14 @@ class StructuredLightModel(Strict):
     a = 1 without attenuation. Result: rho (D, H, W), or (T, D, H, W) for (T, m, H, W)."""
 
     system: Literal["structured_light"] = "structured_light"
-    method: Literal["auto", "ls", "nnls", "cs_value", "cs_gradient", "cs_both"] = Field(
+    method: Literal["auto", "ls", "nnls", "cs_value", "cs_gradient", "cs_both", "cs_3d"] = Field(
         default="auto",
         description="ls: minimum-norm least squares; nnls: nonnegative least squares; cs_value "
         "/ cs_gradient / cs_both: the smallest L1 norm of the density / of its differences along "
-        "the ray / of both, nonnegative and consistent with the data; auto: the method whose "
-        "reconstruction best predicts held-out patterns.",
+        "the ray / of both, nonnegative and consistent with the data, each ray alone; cs_3d: "
+        "cs_both over the whole volume, with the L1 of the differences between neighbouring "
+        "rays too (weighted from the data); auto: the method whose reconstruction best "
+        "predicts held-out patterns.",
     )
     attenuation: Attenuation | None = None
     temporal: Literal["independent", "smooth"] = Field(

@@ -181,7 +181,7 @@ def _ray_sum(v):
     return jnp.sum(v * v, axis=(0, 2), keepdims=True)
 
 
-def _soft(v, t):
+def soft_threshold(v, t):
     return jnp.sign(v) * jnp.maximum(jnp.abs(v) - t, 0.0)
 
 
@@ -198,12 +198,12 @@ def _admm_step(coupled: bool, penalised: bool):
         x = x_step_apply(xs, r, b, state.rho if penalised else 0.0)
         dx = diff_depth(x)
         z1 = jnp.maximum(x + state.u1 - w1 / state.rho, 0.0)
-        z2 = _soft(dx + state.u2, w2 / state.rho)
+        z2 = soft_threshold(dx + state.u2, w2 / state.rho)
         u1, u2 = state.u1 + x - z1, state.u2 + dx - z2
         z3, u3, tx = state.z3, state.u3, None
         if coupled:
             tx = diff_time(x)
-            z3 = _soft(tx + state.u3, w3 / state.rho)
+            z3 = soft_threshold(tx + state.u3, w3 / state.rho)
             u3 = state.u3 + tx - z3
 
         def balance_factor():

@@ -4,8 +4,11 @@ Every camera ray is one small problem b = A_a rho (m equations, D unknowns) with
 for all rays, so each method does its m x D and D x D algebra once and treats all T*H*W rays
 as one batch (engine.solvers.per_ray). Methods: ls (minimum-norm least squares), nnls, and the
 three L1 programs of Gu et al. (cs_value, cs_gradient, cs_both) by ADMM with the data as an
-exact constraint, or, given recon.weight or recon.noise_sigma, as a penalty. `auto` holds out a
-quarter of the patterns at a time and keeps the method that predicts them best.
+exact constraint, or, given recon.weight or recon.noise_sigma, as a penalty. cs_3d is cs_both
+with the L1 of the differences between neighbouring rays as well (engine.solvers.volume_admm):
+one problem over the volume, started from per-ray cs_both, whose gradients set the weight
+between the two directions. `auto` holds out a quarter of the patterns at a time and keeps the
+method that predicts them best, on the brightest block of rays.
 
 Attenuation (Gu et al., section 5): solve without it, compute from that density how much light
 each voxel receives and returns (engine.operators.structured_light), re-solve with those
@@ -24,11 +27,20 @@ from api_schemas import JobSpec
 from engine.operators.structured_light import attenuation_factors
 from engine.solvers import per_ray
 from engine.solvers.driver import ProgressCallback, Trace
+from engine.solvers.volume_admm import VolumeWeights, volume_admm
 from engine.systems.common import SystemOutcome, data_scale
 
-METHODS = ("ls", "nnls", "cs_value", "cs_gradient", "cs_both")
+METHODS = ("ls", "nnls", "cs_value", "cs_gradient", "cs_both", "cs_3d")
 CS_WEIGHTS = {"cs_value": (1.0, 0.0), "cs_gradient": (0.0, 1.0), "cs_both": (1.0, 1.0)}
 ADMM_ITERATIONS, ADMM_TOL = 300, 1e-5
+VOLUME_ITERATIONS = 400  # cs_3d's relative change and residual settle by 200-400 (48^3 .. 128^3)
+# cs_3d's weight across rays: this share of the ratio of the per-ray solution's mean absolute
+# differences along rays to those across rays (the Laplace-prior rule, weight ~ 1 / scale, is
+# ACROSS_SHARE = 1). Fitted on 12 smoke volumes (48^3; small, large and mixed puffs, two seeds,
+# compressions 1/4 and 1/8), where the best fixed weight was 0.25-0.5 and the rule gave 0.7-1.3;
+# checked on the structured-light zoo (bench.structured_light_zoo), other seeds.
+ACROSS_SHARE = 0.5
+ACROSS_MAX = 4.0  # rays that barely differ: tie them, but not past 4x the along-ray weight
 NNLS_ITERATIONS = 500
 FOLDS, CV_RAYS = 4, 1024
 # penalty weight per unit of noise sigma (internal scale): the best weights of a sweep on the
@@ -49,10 +61,11 @@ ATTENUATION_TOL = 1e-2
 @dataclass(frozen=True)
 class Settings:
     method: str
-    weights: per_ray.CsWeights | None  # None for ls / nnls
+    weights: per_ray.CsWeights | VolumeWeights | None  # None for ls / nnls
     max_iter: int
     tol: float | None
     dtype: np.dtype
+    grid: tuple[int, int] | None = None  # cs_3d: the H x W grid the rays lie on
 
 
 def to_rays(volume: np.ndarray) -> np.ndarray:
@@ -81,6 +94,18 @@ def solve_rays(settings: Settings, patterns, b, attenuation=None, x0=None, progr
         xs = per_ray.patterns_only(patterns, attenuation, dtype)
         return per_ray.nnls_rays(xs, b, settings.max_iter, settings.tol, x0, progress)
     weights = settings.weights
+    if settings.method == "cs_3d":
+        return volume_admm(
+            patterns,
+            attenuation,
+            b,
+            settings.grid,
+            weights,
+            settings.max_iter,
+            settings.tol,
+            x0=x0,
+            progress=progress,
+        )
     frames = b.shape[0]
     tau = per_ray.time_difference_norm_sq(frames) if weights.time > 0 else 0.0
     metric = (1.0 + tau) * np.eye(depth) + per_ray.depth_gram(depth)
@@ -116,12 +141,39 @@ def held_out_error(settings, patterns, b, factors_of=None, passes: int = 0) -> f
     return float(np.sqrt(errors / max(norms, 1e-300)))
 
 
-def _brightest_rays(b: np.ndarray, count: int) -> np.ndarray:
-    energy = np.sum(b.astype(np.float64) ** 2, axis=(0, 2))
-    return np.sort(np.argsort(energy)[::-1][:count])
+def brightest_block(b: np.ndarray, grid: tuple[int, int], rays: int) -> tuple[np.ndarray, tuple]:
+    """The indices (row-major) of the block of at most `rays` neighbouring rays, as square as
+    the grid allows, that holds the most light, and the block's (rows, cols)."""
+    h, w = grid
+    rows = min(h, max(1, int(np.sqrt(rays))))
+    cols = min(w, max(1, rays // rows))
+    energy = np.sum(np.asarray(b, np.float64) ** 2, axis=(0, 2)).reshape(h, w)
+    window = np.lib.stride_tricks.sliding_window_view(energy, (rows, cols)).sum(axis=(-2, -1))
+    top, left = np.unravel_index(int(np.argmax(window)), window.shape)
+    index = np.arange(h * w).reshape(h, w)[top : top + rows, left : left + cols]
+    return index.ravel(), (rows, cols)
 
 
-def choose_method(settings_of, patterns, b) -> tuple[str, str, dict[str, float]]:
+def across_weight(x, grid: tuple[int, int]) -> tuple[float, str]:
+    """cs_3d's weight across rays from a per-ray solution x (T, R, D)."""
+    frames, _, depth = np.shape(x)
+    v = np.asarray(x, np.float64).reshape(frames, *grid, depth)
+    along = float(np.mean(np.abs(np.diff(v, axis=-1))))
+    across = [float(np.mean(np.abs(np.diff(v, axis=a)))) for a in (1, 2) if v.shape[a] > 1]
+    if not across:
+        return 0.0, "one ray: nothing to couple"
+    level = float(np.mean(across))
+    if level <= 0:
+        weight = ACROSS_MAX
+    else:
+        weight = min(ACROSS_MAX, ACROSS_SHARE * along / level)
+    return weight, (
+        f"{ACROSS_SHARE:g} x the per-ray solution's mean |difference| along rays ({along:.3g}) "
+        f"over that across rays ({level:.3g}), at most {ACROSS_MAX:g}"
+    )
+
+
+def choose_method(settings_of, patterns, b, grid) -> tuple[str, str, dict[str, float]]:
     m = patterns.shape[0]
     if m < FOLDS * 2:
         return (
@@ -130,14 +182,19 @@ def choose_method(settings_of, patterns, b) -> tuple[str, str, dict[str, float]]
             "prior knowledge (cs_both)",
             {},
         )
-    rays = _brightest_rays(np.asarray(b), CV_RAYS)
+    rays, block = brightest_block(np.asarray(b), grid, CV_RAYS)
     sample = b[:, rays]
-    scores = {name: held_out_error(settings_of(name), patterns, sample) for name in METHODS}
+    pilot, _ = solve_rays(settings_of("cs_both"), patterns, sample)
+    across, _ = across_weight(pilot, block)
+    scores = {
+        name: held_out_error(settings_of(name, grid=block, across=across), patterns, sample)
+        for name in METHODS
+    }
     best = min(scores, key=scores.get)
     return (
         best,
         f"predicts held-out patterns best: relative error {scores[best]:.3g} "
-        f"({FOLDS}-fold over patterns, the {len(rays)} brightest rays)",
+        f"({FOLDS}-fold over patterns, the brightest {block[0]} x {block[1]} block of rays)",
         scores,
     )
 
@@ -146,10 +203,20 @@ def _settings_factory(spec: JobSpec, dtype, penalty_weight: float | None):
     recon = spec.recon
     temporal = spec.model.temporal == "smooth"
 
-    def settings_of(method: str, frames: int = 1) -> Settings:
+    def settings_of(method: str, frames: int = 1, grid=None, across: float = 0.0) -> Settings:
+        time_weight = spec.model.temporal_weight if (temporal and frames > 1) else 0.0
+        if method == "cs_3d":
+            weights = VolumeWeights(1.0, 1.0, across, time_weight, penalty_weight)
+            return Settings(
+                method,
+                weights,
+                recon.max_iter or VOLUME_ITERATIONS,
+                recon.tol or ADMM_TOL,
+                dtype,
+                grid,
+            )
         if method in CS_WEIGHTS:
             value, gradient = CS_WEIGHTS[method]
-            time_weight = spec.model.temporal_weight if (temporal and frames > 1) else 0.0
             weights = per_ray.CsWeights(value, gradient, time_weight, penalty_weight)
             return Settings(
                 method, weights, recon.max_iter or ADMM_ITERATIONS, recon.tol or ADMM_TOL, dtype
@@ -240,11 +307,34 @@ def solve(
     t0 = time.perf_counter()
     report: dict = {"system": "structured_light", "patterns": m, "depth": depth}
     if model.method == "auto":
-        method, method_reason, scores = choose_method(settings_of, patterns, b)
+        method, method_reason, scores = choose_method(settings_of, patterns, b, (h, w))
         report["method_scores"] = scores
     else:
         method, method_reason = model.method, "given"
-    settings = settings_of(method, frames)
+    # progress (and with it a cancel check) over cs_3d's per-ray start, the solve and every
+    # attenuation pass
+    stages = (
+        1
+        + (method == "cs_3d")
+        + (model.attenuation.iterations if model.attenuation is not None else 0)
+    )
+
+    def stage_progress(stage: int):
+        if progress is None:
+            return None
+        return lambda fraction: progress((stage + fraction) / stages)
+
+    pilot, pilot_trace, first_stage = None, None, 0
+    if method == "cs_3d":
+        pilot, pilot_trace = solve_rays(
+            settings_of("cs_both", frames), patterns, b, progress=stage_progress(0)
+        )
+        across, across_reason = across_weight(pilot, (h, w))
+        report.update(across_weight=across, across_weight_reason=across_reason)
+        settings = settings_of(method, frames, (h, w), across)
+        first_stage = 1
+    else:
+        settings = settings_of(method, frames)
     coupled = settings.weights is not None and settings.weights.time > 0
     report.update(
         method=method,
@@ -259,15 +349,11 @@ def solve(
             else "independent"
         ),
     )
-    # progress (and with it a cancel check) over the first solve and every attenuation pass
-    stages = 1 + (model.attenuation.iterations if model.attenuation is not None else 0)
-
-    def stage_progress(stage: int):
-        if progress is None:
-            return None
-        return lambda fraction: progress((stage + fraction) / stages)
-
-    x, trace = solve_rays(settings, patterns, b, progress=stage_progress(0))
+    x, trace = solve_rays(settings, patterns, b, x0=pilot, progress=stage_progress(first_stage))
+    if pilot_trace is not None:
+        pilot_trace.absorb(trace)
+        pilot_trace.stop_reason, pilot_trace.notes = trace.stop_reason, trace.notes
+        trace = pilot_trace
     truth = None  # with a ground truth, the attenuation passes report their error as well
     if "ground_truth" in arrays and model.attenuation is not None:
         gt = np.asarray(arrays["ground_truth"], np.float64)
@@ -278,7 +364,9 @@ def solve(
     if model.attenuation is not None:
         att = model.attenuation
         if att.sigma_t is None:
-            sigma_int, scores = estimate_sigma(settings_of(method), patterns, b, shape, att, x)
+            # on whole lines of rays, not a grid: per-ray cs_both stands in for cs_3d there
+            line_method = "cs_both" if method == "cs_3d" else method
+            sigma_int, scores = estimate_sigma(settings_of(line_method), patterns, b, shape, att, x)
             sigma_reason = "estimated: best held-out prediction among " + ", ".join(
                 f"{s / scale:.3g}: {e:.4g}" for s, e in scores.items()
             )
@@ -295,7 +383,9 @@ def solve(
         history, history_start = [], x
         for i in range(att.iterations):
             a = factors_of(x)
-            x_new, tr = solve_rays(settings, patterns, b, a, x0=x, progress=stage_progress(i + 1))
+            x_new, tr = solve_rays(
+                settings, patterns, b, a, x0=x, progress=stage_progress(first_stage + i + 1)
+            )
             trace.absorb(tr)
             change = float(jnp.linalg.norm(x_new - x) / jnp.maximum(jnp.linalg.norm(x_new), 1e-30))
             x = x_new

@@ -100,7 +100,14 @@ def test_auto_picks_a_gradient_prior_and_says_why() -> None:
     model = result.report.model
     # measured held-out errors: ls 0.28, nnls 0.21, cs_value 0.17, cs_gradient 0.029, cs_both 0.027
     assert model["method"] in ("cs_both", "cs_gradient")
-    assert set(model["method_scores"]) == {"ls", "nnls", "cs_value", "cs_gradient", "cs_both"}
+    assert set(model["method_scores"]) == {
+        "ls",
+        "nnls",
+        "cs_value",
+        "cs_gradient",
+        "cs_both",
+        "cs_3d",
+    }
     assert model["method_scores"][model["method"]] < 0.5 * model["method_scores"]["nnls"]
     assert "held-out patterns" in model["method_reason"]
 

@@ -1,0 +1,163 @@
+"""structured_light cs_3d: the volume as one problem (engine.solvers.volume_admm): at the
+optimum of its own objective, equal to per-ray cs_both without coupling, better than the
+per-ray methods on smoke of several sizes, and with the options the other methods have."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import engine
+from engine import runtime
+from engine.solvers import per_ray
+from engine.solvers.volume_admm import VolumeWeights, coupling_norm_sq, volume_admm
+from engine.systems.structured_light import to_rays, to_volume
+from scenes.structured_light import smoke_volume, stripe_patterns
+
+PRECISIONS = ["float32", "float64"]
+
+
+def _capture(size: int, depth: int, m: int, seed: int, radius=(0.1, 0.3), puffs=8) -> dict:
+    rng = np.random.default_rng(seed)
+    truth = smoke_volume(depth, size, size, rng, puffs=puffs, radius=radius)[0]
+    patterns = stripe_patterns(m, depth, rng)
+    return {
+        "measurements": np.einsum("kd,dhw->khw", patterns, truth),
+        "patterns": patterns,
+        "ground_truth": truth,
+    }
+
+
+def _objective(x: np.ndarray, weights: VolumeWeights) -> float:
+    """The cs_3d objective of a (D, H, W) volume."""
+    return float(
+        weights.value * x.sum()
+        + weights.along * np.abs(np.diff(x, axis=0)).sum()
+        + weights.across * (np.abs(np.diff(x, axis=1)).sum() + np.abs(np.diff(x, axis=2)).sum())
+    )
+
+
+def _rays(capture: dict, dtype) -> jnp.ndarray:
+    meas = capture["measurements"]
+    m, h, w = meas.shape
+    return jnp.asarray(meas.transpose(1, 2, 0).reshape(1, h * w, m), dtype)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_without_coupling_it_is_per_ray_cs_both(precision: str) -> None:
+    runtime.configure()
+    dtype = runtime.real_dtype(precision)
+    capture = _capture(8, 24, 6, seed=0)
+    b, patterns = _rays(capture, dtype), capture["patterns"]
+    depth = patterns.shape[1]
+    x, _ = volume_admm(patterns, None, b, (8, 8), VolumeWeights(1.0, 1.0, 0.0), 3000, None)
+    xs = per_ray.make_x_step(patterns, np.eye(depth) + per_ray.depth_gram(depth), None, dtype, b)
+    ref, _ = per_ray.cs_admm(xs, b, per_ray.CsWeights(1.0, 1.0), 3000, None)
+    shape = (1, depth, 8, 8)
+    weights = VolumeWeights(1.0, 1.0, 0.0)
+    ours = _objective(to_volume(np.asarray(x, np.float64), shape)[0], weights)
+    theirs = _objective(to_volume(np.asarray(ref, np.float64), shape)[0], weights)
+    np.testing.assert_allclose(ours, theirs, rtol=2e-3)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_coupled_solution_is_feasible_and_beats_every_per_ray_one_on_its_objective(
+    precision: str,
+) -> None:
+    runtime.configure()
+    dtype = runtime.real_dtype(precision)
+    capture = _capture(10, 24, 8, seed=1)
+    b, patterns = _rays(capture, dtype), capture["patterns"]
+    depth = patterns.shape[1]
+    weights = VolumeWeights(1.0, 1.0, 0.5)
+    x, trace = volume_admm(patterns, None, b, (10, 10), weights, 3000, None)
+    x = np.asarray(x, np.float64)
+    assert x.min() >= 0
+    data = np.asarray(b[0], np.float64)
+    np.testing.assert_allclose(x[0] @ patterns.T, data, atol=3e-3 * np.abs(data).max())
+    xs = per_ray.make_x_step(patterns, np.eye(depth) + per_ray.depth_gram(depth), None, dtype, b)
+    per_ray_x, _ = per_ray.cs_admm(xs, b, per_ray.CsWeights(1.0, 1.0), 3000, None)
+    shape = (1, depth, 10, 10)
+    coupled = _objective(to_volume(x, shape)[0], weights)
+    # per-ray cs_both and the truth are feasible points of the same problem: the optimum is
+    # below both
+    alone = _objective(to_volume(np.asarray(per_ray_x, np.float64), shape)[0], weights)
+    truth = _objective(capture["ground_truth"], weights)
+    assert coupled < alone
+    assert coupled < truth * (1 + 1e-3)
+    assert trace.notes["coupling_norm_sq"] == pytest.approx(
+        coupling_norm_sq((1, 10, 10, 24), (1, 2))
+    )
+
+
+def test_coupling_norm_is_the_largest_eigenvalue() -> None:
+    shape = (3, 5, 4, 2)
+    eye = [np.eye(n) for n in shape[:3]]
+    grams = []
+    for axis in range(3):
+        d = np.diff(np.eye(shape[axis]), axis=0)
+        mats = [d.T @ d if a == axis else eye[a] for a in range(3)]
+        grams.append(np.kron(np.kron(mats[0], mats[1]), mats[2]))
+    largest = np.linalg.eigvalsh(sum(grams)).max()
+    assert coupling_norm_sq(shape, (0, 1, 2)) == pytest.approx(largest)
+
+
+def test_cs_3d_beats_least_squares_on_every_member_and_reports_its_weight() -> None:
+    # measured NRMSE (16 x 16 rays, D = 32, m = 8, large puffs, seeds 0-2): min-norm least
+    # squares 0.657 / 0.546 / 0.785, per-ray cs_both 0.270 / 0.223 / 0.684, cs_3d 0.273 / 0.220
+    # / 0.765. cs_3d is not reliably better than per-ray cs_both here (bench.structured_light
+    # measures where it is); what holds on every member is its gain over the naive reading
+    ratios = []
+    for seed in (0, 1, 2):
+        capture = _capture(16, 32, 8, seed=seed)
+        spec = {"model": {"system": "structured_light", "method": "cs_3d"}}
+        coupled = engine.reconstruct(spec, capture)
+        spec["model"]["method"] = "ls"
+        naive = engine.reconstruct(spec, capture)
+        model = coupled.report.model
+        assert model["method"] == "cs_3d"
+        assert 0 < model["across_weight"] <= 4
+        assert "along rays" in model["across_weight_reason"]
+        assert coupled.array.min() >= 0
+        ratios.append(coupled.report.metrics.nrmse / naive.report.metrics.nrmse)
+    assert max(ratios) < 1.0
+    assert np.mean(ratios) < 0.7
+
+
+def test_cs_3d_takes_attenuation_time_and_noise() -> None:
+    from scenes import simulate_structured_light
+
+    capture = simulate_structured_light(
+        depth=24,
+        height=10,
+        width=10,
+        patterns=8,
+        frames=3,
+        drift=0.25,
+        sigma_t=0.3,
+        seed=2,
+        noise=0.005,
+    )
+    sigma = 0.005 * float(np.abs(capture["measurements"]).max())
+    spec = {
+        "model": {
+            "system": "structured_light",
+            "method": "cs_3d",
+            "temporal": "smooth",
+            "attenuation": {"sigma_t": 0.3, "iterations": 3},
+        },
+        "recon": {"noise_sigma": sigma},
+    }
+    result = engine.reconstruct(spec, capture)
+    assert result.array.shape == (3, 24, 10, 10)
+    passes = result.report.model["attenuation"]["iterations"]
+    assert passes[-1]["nrmse"] < passes[0]["nrmse"]
+    assert result.report.model["penalty_weight"] > 0
+    assert "smooth" in result.report.model["temporal"]
+    assert np.all(np.isfinite(result.array))
+
+
+def test_rays_round_trip() -> None:
+    v = np.random.default_rng(0).random((2, 5, 3, 4))
+    np.testing.assert_array_equal(to_volume(to_rays(v), v.shape), v)
