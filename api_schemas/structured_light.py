@@ -11,6 +11,9 @@ from pydantic import Field
 from api_schemas.errors import InputProblem
 from api_schemas.model_base import Shape, Strict, check_truth
 
+Side = Literal["left", "right", "top", "bottom"]
+OPPOSITE = {"left": "right", "right": "left", "top": "bottom", "bottom": "top"}
+
 
 class Attenuation(Strict):
     """The medium absorbs and scatters light away: a = exp(-sigma_t * optical depth) on the
@@ -19,13 +22,16 @@ class Attenuation(Strict):
 
     sigma_t: Annotated[float, Field(ge=0)] | None = Field(
         description="Extinction per unit density per voxel; null: estimated from the data "
-        "(held-out patterns' prediction error over a range of values)."
+        "(held-out patterns' prediction error over a range of values), which needs patterns "
+        "projected from two opposite sides in the capture (projector_from, one side per "
+        "pattern): from one side a denser medium explains the images as well."
     )
     iterations: Annotated[int, Field(ge=1, le=20)] = 3
-    projector_from: Literal["left", "right", "top", "bottom"] = Field(
+    projector_from: Side | list[Side] = Field(
         default="left",
         description="The image edge the projector's light enters from: left (column 0), right, "
-        "top (row 0) or bottom.",
+        "top (row 0) or bottom; one side for every pattern, or a list with one side per "
+        "pattern (a capture with a projector, or a mirror, on each side).",
     )
 
 
@@ -90,15 +96,46 @@ class StructuredLightModel(Strict):
                 "number of columns of patterns).",
                 role="patterns",
             )
-        if self.attenuation is not None and self.attenuation.sigma_t is None and m < 8:
+        if self.attenuation is not None:
+            self._check_sides(m)
+        h, w = meas[-2:]
+        result = (depth, h, w) if len(meas) == 3 else (meas[0], depth, h, w)
+        return check_truth(shapes, result, "(D, H, W)" if len(meas) == 3 else "(T, D, H, W)")
+
+    def _check_sides(self, m: int) -> None:
+        att = self.attenuation
+        sides = att.projector_from
+        if not isinstance(sides, str) and len(sides) != m:
+            raise InputProblem(
+                f"attenuation.projector_from lists {len(sides)} sides but there are {m} "
+                "patterns; give one side per pattern (or one side for all).",
+                role="patterns",
+            )
+        if att.sigma_t is not None:
+            return
+        if m < 8:
             raise InputProblem(
                 f"attenuation.sigma_t is null (estimate it) but there are only {m} patterns; "
                 "estimating it holds a quarter of them out, which needs at least 8. Give sigma_t.",
                 role="patterns",
             )
-        h, w = meas[-2:]
-        result = (depth, h, w) if len(meas) == 3 else (meas[0], depth, h, w)
-        return check_truth(shapes, result, "(D, H, W)" if len(meas) == 3 else "(T, D, H, W)")
+        used = [sides] if isinstance(sides, str) else sorted(set(sides))
+        if len(used) == 1:
+            raise InputProblem(
+                f"attenuation.sigma_t cannot be estimated from this capture: every pattern is "
+                f"projected from the {used[0]}, and then a denser medium explains the images as "
+                "well as the true one. Project some of the patterns from the opposite side "
+                f"({OPPOSITE[used[0]]}) in the same capture and list each pattern's side in "
+                "attenuation.projector_from, or give sigma_t (a calibration of the medium).",
+                role="patterns",
+            )
+        if len(used) != 2 or OPPOSITE[used[0]] != used[1]:
+            raise InputProblem(
+                "attenuation.sigma_t can be estimated only from patterns projected from two "
+                f"opposite sides (left and right, or top and bottom); these come from "
+                f"{', '.join(used)}. Give sigma_t for such a capture.",
+                role="patterns",
+            )
 
     def check_values(self, inputs: dict[str, np.ndarray]) -> None:
         patterns = np.asarray(inputs["patterns"])

@@ -12,7 +12,9 @@ the attenuation passes and the temporal coupling.
    the same data, with their NRMSE.
 4. Attenuation (sigma_t 0.05 per unit density per voxel on the 128^3 volume): NRMSE per pass.
 5. Temporal coupling: a 64^3 medium over 8 steps drifting 0.25 or 1 voxel per step, m = 16,
-   smooth against independent.
+   smooth against independent, per ray and cs_3d.
+6. sigma_t from a two-sided capture (bench.structured_light.sigma_rows): the estimate's error
+   and the corrected NRMSE at largest optical depths 0.1 .. 2.
 Writes bench/results/structured_light*.{md,csv} and structured_light.png.
 """
 
@@ -28,7 +30,7 @@ import numpy as np
 from bench.reference_cs_lp import cs_both_lp
 from bench.report import plot_error_against, write_table
 
-METHODS = ("ls", "nnls", "cs_value", "cs_gradient", "cs_both")
+METHODS = ("ls", "nnls", "cs_value", "cs_gradient", "cs_both", "cs_3d")
 SEED_1D = {"ls": 0.330, "nnls": 0.177, "cs_value": 0.026, "cs_gradient": 0.007, "cs_both": 0.001}
 
 
@@ -193,18 +195,61 @@ def attenuation_rows(size: int, sigma_t: float) -> list[dict]:
         }
         for p in att["iterations"]
     ]
-    estimated = _job(capture, method="cs_both", attenuation={"sigma_t": None, "iterations": 6})
-    est = estimated.report.model["attenuation"]
-    rows.append(
-        {
-            "pass": f"sigma_t estimated: {est['sigma_t']:.3g}",
-            "nrmse": estimated.report.metrics.nrmse,
-            "relative_change": float("nan"),
-            "self_consistent_residual": estimated.report.residual,
-        }
-    )
     for row in rows:
         print(row, flush=True)
+    return rows
+
+
+def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
+    """sigma_t estimated from a two-sided capture (patterns alternately from the left and the
+    right), D = 32, 16 x 16 rays, m = 16, at largest optical depths 0.1 .. 2: the estimate's
+    error and the corrected NRMSE against the result with the true sigma_t."""
+    import jax.numpy as jnp
+
+    from engine.operators.structured_light import attenuation_factors
+    from scenes import simulate_structured_light
+
+    sides = ["left", "right"] * 8
+    rows = []
+    for seed in seeds:
+        clear = simulate_structured_light(depth=32, height=16, width=16, patterns=16, seed=seed)
+        unit = attenuation_factors(jnp.asarray(clear["ground_truth"]), 1.0, "left")
+        for depth in (0.1, 0.5, 1.0, 2.0):
+            sigma = depth / float(jnp.max(-jnp.log(unit)))
+            capture = simulate_structured_light(
+                depth=32,
+                height=16,
+                width=16,
+                patterns=16,
+                seed=seed,
+                sigma_t=sigma,
+                projector_from=sides,
+            )
+            results = {}
+            for label, given in (("estimated", None), ("true", sigma)):
+                att = {"sigma_t": given, "iterations": 6, "projector_from": sides}
+                t0 = time.perf_counter()
+                results[label] = (
+                    _job(capture, method="cs_both", attenuation=att),
+                    time.perf_counter() - t0,
+                )
+            est, seconds = results["estimated"]
+            true = results["true"][0]
+            found = est.report.model["attenuation"]["sigma_t"]
+            rows.append(
+                {
+                    "seed": seed,
+                    "optical_depth": depth,
+                    "sigma_t": sigma,
+                    "estimated": found,
+                    "sigma_error": found / sigma - 1,
+                    "nrmse_estimated": est.report.metrics.nrmse,
+                    "nrmse_true_sigma": true.report.metrics.nrmse,
+                    "nrmse_ratio": est.report.metrics.nrmse / true.report.metrics.nrmse,
+                    "seconds_estimated": seconds,
+                }
+            )
+            print(rows[-1], flush=True)
     return rows
 
 
@@ -216,10 +261,17 @@ def temporal_rows(size: int, frames: int) -> list[dict]:
         capture = simulate_structured_light(
             depth=size, height=size, width=size, patterns=size // 4, frames=frames, drift=drift
         )
-        for temporal, weight in (("independent", 1.0), ("smooth", 0.3), ("smooth", 1.0)):
-            result = _job(capture, method="cs_both", temporal=temporal, temporal_weight=weight)
+        for method, temporal, weight in (
+            ("cs_both", "independent", 1.0),
+            ("cs_both", "smooth", 0.3),
+            ("cs_both", "smooth", 1.0),
+            ("cs_3d", "independent", 1.0),
+            ("cs_3d", "smooth", 1.0),
+        ):
+            result = _job(capture, method=method, temporal=temporal, temporal_weight=weight)
             rows.append(
                 {
+                    "method": method,
                     "drift_voxels_per_step": drift,
                     "temporal": temporal if temporal == "independent" else f"smooth {weight:g}",
                     "nrmse": result.report.metrics.nrmse,
@@ -288,6 +340,16 @@ def main(quick: bool = False) -> int:
         [
             "pass 0: solved without attenuation; each pass re-solves with the light lost along the "
             "projector and camera paths computed from the previous density."
+        ],
+    )
+    write_table(
+        "structured_light_sigma",
+        sigma_rows((0,) if quick else (0, 1)),
+        "Structured light: sigma_t estimated from patterns projected from two opposite sides",
+        [
+            "D = 32, 16 x 16 rays, m = 16 patterns alternately from the left and the right; "
+            "cs_both with 6 attenuation passes; optical_depth: the largest along the projector's "
+            "path; seconds_estimated: the whole job with the estimate."
         ],
     )
     write_table(

@@ -39,7 +39,23 @@ def attenuation_factors(rho, sigma_t: float, projector_from: str = "left"):
     return jnp.exp(-sigma_t * tau)
 
 
-def render(rho, patterns, sigma_t: float = 0.0, projector_from: str = "left"):
-    """(..., D, H, W) density, (m, D) patterns -> (..., m, H, W) camera images."""
-    lit = rho if sigma_t == 0 else rho * attenuation_factors(rho, sigma_t, projector_from)
-    return jnp.einsum("kd,...dhw->...khw", patterns, lit)
+def pattern_sides(projector_from, m: int) -> tuple[tuple[str, ...], list[int]]:
+    """The distinct sides the m patterns are projected from (in first-use order) and each
+    pattern's index among them; projector_from is one side for all or one per pattern."""
+    per_pattern = [projector_from] * m if isinstance(projector_from, str) else list(projector_from)
+    sides = tuple(dict.fromkeys(per_pattern))
+    return sides, [sides.index(side) for side in per_pattern]
+
+
+def render(rho, patterns, sigma_t: float = 0.0, projector_from="left"):
+    """(..., D, H, W) density, (m, D) patterns -> (..., m, H, W) camera images; projector_from
+    one side for every pattern or a list with one side per pattern."""
+    if sigma_t == 0:
+        return jnp.einsum("kd,...dhw->...khw", patterns, rho)
+    sides, index = pattern_sides(projector_from, patterns.shape[0])
+    images = jnp.zeros((*rho.shape[:-3], patterns.shape[0], *rho.shape[-2:]), rho.dtype)
+    for g, side in enumerate(sides):
+        lit = rho * attenuation_factors(rho, sigma_t, side)
+        mine = jnp.asarray([i == g for i in index], rho.dtype)[:, None, None]
+        images = images + mine * jnp.einsum("kd,...dhw->...khw", patterns, lit)
+    return images

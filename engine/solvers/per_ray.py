@@ -72,13 +72,44 @@ def _pseudo_inverse_eig(s: np.ndarray) -> np.ndarray:
     return np.where(s > cutoff, s, 0.0)
 
 
+class Sided(NamedTuple):
+    """Attenuation when the patterns come from several sides: pattern k's light reaches voxel
+    d of a ray with factors[..., g, d] for the side g it comes from (sides[g, k] = 1)."""
+
+    factors: jax.Array  # (T, R, G, D)
+    sides: jax.Array  # (G, m) one-hot: which side each pattern is projected from
+
+
+def _as_array(attenuation, dtype):
+    if attenuation is None:
+        return None
+    if isinstance(attenuation, Sided):
+        return Sided(jnp.asarray(attenuation.factors, dtype), jnp.asarray(attenuation.sides, dtype))
+    return jnp.asarray(attenuation, dtype)
+
+
+def restrict(attenuation, patterns_kept):
+    """The attenuation of a subset of the patterns (indices into the m patterns)."""
+    if isinstance(attenuation, Sided):
+        return Sided(attenuation.factors, attenuation.sides[:, patterns_kept])
+    return attenuation
+
+
+def _per_pattern(attenuation) -> np.ndarray:
+    """(..., D) or Sided -> the factors as (..., m, D) (or (..., 1, D) when shared)."""
+    if isinstance(attenuation, Sided):
+        factors = np.asarray(attenuation.factors, np.float64)
+        return np.einsum("...gd,gk->...kd", factors, np.asarray(attenuation.sides, np.float64))
+    return np.asarray(attenuation, np.float64)[..., None, :]
+
+
 class XStep(NamedTuple):
     """The arrays of one x-step (a pytree, so compiled loops take it as data). Fused: k, c set
     and the rest unused; otherwise the general form with s, v shared (m,) or per ray."""
 
     a: jax.Array  # (m, D)
     m_inv: jax.Array  # (D, D)
-    attenuation: jax.Array | None  # (T, R, D) or None
+    attenuation: jax.Array | Sided | None  # (T, R, D), Sided, or None
     s: jax.Array  # (m,) or (T, R, m): eigenvalues of S
     v: jax.Array  # (m, m) or (T, R, m, m)
     cutoff: jax.Array
@@ -89,15 +120,16 @@ class XStep(NamedTuple):
 def _per_ray_eig(a64, m_inv, attenuation, chunk: int = 2048):
     chol = np.linalg.cholesky(m_inv)  # M^-1 = L L^T, so S = (A_a L)(A_a L)^T
     m, depth = a64.shape
-    flat = attenuation.reshape(-1, depth)
+    factors = _per_pattern(attenuation)  # (T, R, m or 1, D)
+    shape = factors.shape[:-2]
+    flat = factors.reshape(-1, factors.shape[-2], depth)
     s_all, v_all = [], []
     for start in range(0, len(flat), chunk):
         block = flat[start : start + chunk]
-        f = ((a64[None] * block[:, None, :]).reshape(-1, depth) @ chol).reshape(-1, m, depth)
+        f = ((a64[None] * block).reshape(-1, depth) @ chol).reshape(-1, m, depth)
         s, v = np.linalg.eigh(f @ f.transpose(0, 2, 1))
         s_all.append(s)
         v_all.append(v)
-    shape = attenuation.shape[:-1]
     return np.concatenate(s_all).reshape(*shape, m), np.concatenate(v_all).reshape(*shape, m, m)
 
 
@@ -109,12 +141,12 @@ def make_x_step(patterns, m_matrix, attenuation, dtype, fused_b=None) -> XStep:
     if attenuation is None:
         s, v = np.linalg.eigh(a64 @ m_inv @ a64.T)
     else:
-        s, v = _per_ray_eig(a64, m_inv, np.asarray(attenuation, np.float64))
+        s, v = _per_ray_eig(a64, m_inv, attenuation)
     s = _pseudo_inverse_eig(s)
     xs = XStep(
         a=jnp.asarray(a64, dtype),
         m_inv=jnp.asarray(m_inv, dtype),
-        attenuation=None if attenuation is None else jnp.asarray(attenuation, dtype),
+        attenuation=_as_array(attenuation, dtype),
         s=jnp.asarray(s, dtype),
         v=jnp.asarray(v, dtype),
         cutoff=jnp.asarray(float(np.max(s)) * len(a64) * 1e-12, dtype),
@@ -129,14 +161,27 @@ def make_x_step(patterns, m_matrix, attenuation, dtype, fused_b=None) -> XStep:
 
 def forward(xs: XStep, x):
     """A_a x for every ray: (..., D) -> (..., m)."""
-    if xs.attenuation is not None:
-        x = x * xs.attenuation
+    att = xs.attenuation
+    if isinstance(att, Sided):
+        return sum(
+            ((x * att.factors[..., g, :]) @ xs.a.T) * att.sides[g]
+            for g in range(att.sides.shape[0])
+        )
+    if att is not None:
+        x = x * att
     return x @ xs.a.T
 
 
-def _adjoint(xs: XStep, lam):
+def adjoint(xs: XStep, lam):
+    """A_a^T lam for every ray: (..., m) -> (..., D)."""
+    att = xs.attenuation
+    if isinstance(att, Sided):
+        return sum(
+            ((lam * att.sides[g]) @ xs.a) * att.factors[..., g, :]
+            for g in range(att.sides.shape[0])
+        )
     x = lam @ xs.a
-    return x if xs.attenuation is None else x * xs.attenuation
+    return x if att is None else x * att
 
 
 def _inverse_s(xs: XStep, q, eps):
@@ -153,7 +198,7 @@ def x_step_apply(xs: XStep, r, b, eps):
         return r @ xs.k + xs.c
     p = r @ xs.m_inv
     lam = _inverse_s(xs, forward(xs, p) - b, eps)
-    return p - _adjoint(xs, lam) @ xs.m_inv
+    return p - adjoint(xs, lam) @ xs.m_inv
 
 
 @dataclass(frozen=True)
@@ -309,7 +354,7 @@ def _initial_penalty(xs: XStep, b, weight: float):
 def _nnls_step(state, data):
     b, xs, step_size, b_norm = data
     x, z, t = state
-    x_new = jnp.maximum(z - step_size * _adjoint(xs, forward(xs, z) - b), 0.0)
+    x_new = jnp.maximum(z - step_size * adjoint(xs, forward(xs, z) - b), 0.0)
     t_new = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
     z_new = x_new + ((t - 1.0) / t_new) * (x_new - x)
     res = jnp.linalg.norm(forward(xs, x_new) - b) / b_norm
@@ -365,7 +410,7 @@ def patterns_only(patterns, attenuation, dtype) -> XStep:
     return XStep(
         a=jnp.asarray(patterns, dtype),
         m_inv=None,
-        attenuation=None if attenuation is None else jnp.asarray(attenuation, dtype),
+        attenuation=_as_array(attenuation, dtype),
         s=None,
         v=None,
         cutoff=None,

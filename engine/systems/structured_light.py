@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from engine.operators.structured_light import attenuation_factors
+from engine.operators.structured_light import attenuation_factors, pattern_sides
 from engine.solvers import per_ray
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.volume_admm import VolumeWeights, volume_admm
@@ -50,7 +50,10 @@ NOISE_WEIGHT = 0.6
 SIGMA_OPTICAL_DEPTHS = np.geomspace(
     0.05, 5.0, 7
 )  # the largest optical depth each tried value gives
-SIGMA_LINES, SIGMA_PASSES = 4, 2
+SIGMA_LINES, SIGMA_PASSES = 4, 4
+# golden-section steps after the coarse grid: its neighbours are 2.15x apart, and 6 steps
+# narrow that bracket to within 10% (0.618^6 of the log-width)
+SIGMA_REFINE = 8
 SIGMA_FLAT = 1.05  # held-out errors within 5% of the best: sigma_t is not pinned down
 # passes stop once the density changes by less than 1%: past that a pass moves the error by
 # the per-pass solve's own inexactness (measured on the simulated medium: +-15% of an error
@@ -129,12 +132,14 @@ def held_out_error(settings, patterns, b, factors_of=None, passes: int = 0) -> f
     for held in _folds(m, np.random.default_rng(0)):
         keep = np.setdiff1d(np.arange(m), held)
         x, _ = solve_rays(settings, patterns[keep], b[..., keep])
-        lit = x
+        factors = None
         if factors_of is not None:
             for _ in range(passes):
-                x, _ = solve_rays(settings, patterns[keep], b[..., keep], factors_of(x), x0=x)
-            lit = x * factors_of(x)
-        predicted = np.asarray(lit @ jnp.asarray(patterns[held].T, settings.dtype))
+                a = per_ray.restrict(factors_of(x), keep)
+                x, _ = solve_rays(settings, patterns[keep], b[..., keep], a, x0=x)
+            factors = per_ray.restrict(factors_of(x), held)
+        seen = per_ray.patterns_only(patterns[held], factors, settings.dtype)
+        predicted = np.asarray(per_ray.forward(seen, x))
         truth = np.asarray(b[..., held])
         errors += float(np.sum((predicted - truth) ** 2))
         norms += float(np.sum(truth**2))
@@ -236,42 +241,85 @@ def _penalty_weight(spec: JobSpec, patterns: np.ndarray, scale: float):
     return None, "none: the data are an exact constraint (noise-free model)"
 
 
-def attenuation_of(sigma_int: float, projector_from: str, shape):
-    """x (T, R, D) -> the factors a (T, R, D) its density puts on every voxel."""
+def attenuation_of(sigma_int: float, projector_from, shape, m: int):
+    """x (T, R, D) -> the factors its density puts on every voxel: (T, R, D) when every pattern
+    comes from one side, per_ray.Sided (one set of factors per side) when they do not."""
+    sides, index = pattern_sides(projector_from, m)
+    one_hot = np.zeros((len(sides), m))
+    one_hot[index, np.arange(m)] = 1.0
 
     def factors_of(x_rays):
-        a = attenuation_factors(jnp.asarray(to_volume(x_rays, shape)), sigma_int, projector_from)
-        return jnp.asarray(to_rays(np.asarray(a)), x_rays.dtype)
+        volume = jnp.asarray(to_volume(x_rays, shape))
+        per_side = [
+            jnp.asarray(to_rays(np.asarray(attenuation_factors(volume, sigma_int, side))))
+            for side in sides
+        ]
+        if len(sides) == 1:
+            return per_side[0].astype(x_rays.dtype)
+        factors = jnp.stack(per_side, axis=-2).astype(x_rays.dtype)  # (T, R, G, D)
+        return per_ray.Sided(factors, jnp.asarray(one_hot, x_rays.dtype))
 
     return factors_of
 
 
+def lowest_transmission(factors) -> float:
+    values = factors.factors if isinstance(factors, per_ray.Sided) else factors
+    return float(jnp.min(values))
+
+
 def estimate_sigma(settings, patterns, b, shape, attenuation_spec, x0):
-    """sigma_t (internal units) among values giving the reconstruction a largest optical depth
-    of 0.05 .. 5 (and 0): the one whose attenuated model best predicts held-out patterns, on
-    SIGMA_LINES whole lines along the projector's path (attenuation couples their rays)."""
+    """sigma_t (internal units): the value whose attenuated model best predicts held-out
+    patterns, on SIGMA_LINES whole lines along the projector's path (attenuation couples their
+    rays). First among values giving the reconstruction a largest optical depth of 0.05 .. 5
+    (and 0), then refined by golden-section search in log sigma between the best one's
+    neighbours. Only a capture with patterns from two opposite sides pins it down (the schema
+    refuses the estimate otherwise): from one side a denser medium predicts as well."""
     _, depth, h, w = shape
+    m = patterns.shape[0]
+    sides, _ = pattern_sides(attenuation_spec.projector_from, m)
     grid = np.arange(h * w).reshape(h, w)
-    if attenuation_spec.projector_from in ("left", "right"):  # light runs along rows
+    if sides[0] in ("left", "right"):  # light runs along rows
         lines = np.unique(np.linspace(0, h - 1, min(SIGMA_LINES, h)).round().astype(int))
         rays, sub_shape = grid[lines].ravel(), (1, depth, len(lines), w)
     else:
         lines = np.unique(np.linspace(0, w - 1, min(SIGMA_LINES, w)).round().astype(int))
         rays, sub_shape = grid[:, lines].ravel(), (1, depth, h, len(lines))
     sub_b = b[:1, rays]
-    unit = attenuation_factors(
-        jnp.asarray(to_volume(x0[:1, rays], sub_shape)), 1.0, attenuation_spec.projector_from
+    sub_x = jnp.asarray(to_volume(x0[:1, rays], sub_shape))
+    depth_max = max(
+        float(jnp.max(-jnp.log(jnp.maximum(attenuation_factors(sub_x, 1.0, side), 1e-30))))
+        for side in sides
     )
-    depth_max = float(jnp.max(-jnp.log(jnp.maximum(unit, 1e-30))))
-    candidates = [0.0] + [float(od / depth_max) for od in SIGMA_OPTICAL_DEPTHS if depth_max > 0]
-    scores = {}
-    for sigma in candidates:
-        factors_of = None
-        if sigma > 0:
-            factors_of = attenuation_of(sigma, attenuation_spec.projector_from, sub_shape)
-        scores[sigma] = held_out_error(settings, patterns, sub_b, factors_of, SIGMA_PASSES)
+    scores: dict[float, float] = {}
+
+    def score(sigma: float) -> float:
+        if sigma not in scores:
+            factors_of = None
+            if sigma > 0:
+                factors_of = attenuation_of(sigma, attenuation_spec.projector_from, sub_shape, m)
+            scores[sigma] = held_out_error(settings, patterns, sub_b, factors_of, SIGMA_PASSES)
+        return scores[sigma]
+
+    coarse = [0.0] + [float(od / depth_max) for od in SIGMA_OPTICAL_DEPTHS if depth_max > 0]
+    for sigma in coarse:
+        score(sigma)
     best = min(scores, key=scores.get)
-    return best, scores
+    if best > 0 and len(sides) > 1:
+        i = coarse.index(best)
+        ratio = coarse[2] / coarse[1]
+        low = np.log(coarse[i - 1] if i > 1 else best / ratio)
+        high = np.log(coarse[i + 1] if i + 1 < len(coarse) else best * ratio)
+        golden = (np.sqrt(5.0) - 1.0) / 2.0
+        c, d = high - golden * (high - low), low + golden * (high - low)
+        for _ in range(SIGMA_REFINE):
+            if score(float(np.exp(c))) < score(float(np.exp(d))):
+                high, d = d, c
+                c = high - golden * (high - low)
+            else:
+                low, c = c, d
+                d = low + golden * (high - low)
+        best = min(scores, key=scores.get)
+    return best, dict(sorted(scores.items()))
 
 
 def _nrmse(x, truth: np.ndarray) -> float:
@@ -379,7 +427,7 @@ def solve(
                 )
         else:
             sigma_int, sigma_reason = att.sigma_t * scale, "given"
-        factors_of = attenuation_of(sigma_int, att.projector_from, shape)
+        factors_of = attenuation_of(sigma_int, att.projector_from, shape, m)
         history, history_start = [], x
         for i in range(att.iterations):
             a = factors_of(x)
@@ -408,7 +456,7 @@ def solve(
             "sigma_t_reason": sigma_reason,
             "projector_from": att.projector_from,
             "iterations": history,
-            "lowest_transmission": float(jnp.min(final_factors)),
+            "lowest_transmission": lowest_transmission(final_factors),
         }
     solve_s = time.perf_counter() - t0
     trace.solve_s = max(trace.solve_s, solve_s - trace.compile_s)

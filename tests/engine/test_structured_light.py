@@ -142,16 +142,28 @@ def test_attenuation_correction_lowers_the_error_every_iteration(precision: str)
     assert changes[0] > changes[-1]
 
 
-def test_estimated_sigma_is_reported_with_its_uncertainty() -> None:
+@pytest.mark.parametrize("optical_depth", [0.5, 2.0])
+def test_sigma_is_estimated_from_patterns_projected_from_two_sides(optical_depth: float) -> None:
+    from engine.operators.structured_light import attenuation_factors
+
+    runtime.configure()
+    sides = ["left", "right"] * 8
+    clear = simulate_structured_light(depth=32, height=16, width=16, patterns=16, seed=0)
+    unit = attenuation_factors(jnp.asarray(clear["ground_truth"]), 1.0, "left")
+    sigma = optical_depth / float(jnp.max(-jnp.log(unit)))
     capture = simulate_structured_light(
-        depth=32, height=16, width=16, patterns=16, sigma_t=0.1, seed=1
+        depth=32, height=16, width=16, patterns=16, seed=0, sigma_t=sigma, projector_from=sides
     )
-    result = _run(capture, method="cs_both", attenuation={"sigma_t": None, "iterations": 3})
-    att = result.report.model["attenuation"]
-    assert att["sigma_t_reason"].startswith("estimated: best held-out prediction among 0:")
-    # here the data do not pin sigma_t down (estimated 0 for a true 0.1): the report says so
-    if att["sigma_t"] < 0.05:
-        assert any("sigma_t is poorly determined" in w for w in result.report.warnings)
+    att = {"sigma_t": None, "iterations": 6, "projector_from": sides}
+    estimated = _run(capture, method="cs_both", attenuation=att)
+    report = estimated.report.model["attenuation"]
+    assert report["sigma_t_reason"].startswith("estimated: best held-out prediction among 0:")
+    # measured: +1.9% / -2.1% off the true sigma_t (optical depth 0.5 / 2)
+    assert report["sigma_t"] == pytest.approx(sigma, rel=0.2)
+    uncorrected = _run(capture, method="cs_both")
+    # measured NRMSE 0.0074 / 0.218 estimated, 0.0039 / 0.188 with the true sigma_t, 0.233 /
+    # 0.618 uncorrected
+    assert estimated.report.metrics.nrmse < 0.5 * uncorrected.report.metrics.nrmse
 
 
 def test_temporal_smoothness_helps_a_slowly_drifting_medium() -> None:
@@ -200,6 +212,24 @@ def test_noise_sigma_turns_the_constraint_into_a_penalty() -> None:
             {"measurements": (4, 8, 8), "patterns": (4, 16)},
             {"attenuation": {"sigma_t": None}},
             "attenuation.sigma_t is null (estimate it) but there are only 4 patterns",
+        ),
+        (
+            {"measurements": (8, 8, 8), "patterns": (8, 16)},
+            {"attenuation": {"sigma_t": None, "projector_from": "top"}},
+            "attenuation.sigma_t cannot be estimated from this capture: every pattern is "
+            "projected from the top, and then a denser medium explains the images as well as the "
+            "true one. Project some of the patterns from the opposite side (bottom)",
+        ),
+        (
+            {"measurements": (8, 8, 8), "patterns": (8, 16)},
+            {"attenuation": {"sigma_t": None, "projector_from": ["left", "top"] * 4}},
+            "attenuation.sigma_t can be estimated only from patterns projected from two opposite "
+            "sides (left and right, or top and bottom); these come from left, top",
+        ),
+        (
+            {"measurements": (8, 8, 8), "patterns": (8, 16)},
+            {"attenuation": {"sigma_t": 0.1, "projector_from": ["left", "right"]}},
+            "attenuation.projector_from lists 2 sides but there are 8 patterns",
         ),
     ],
 )
