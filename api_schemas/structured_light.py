@@ -46,9 +46,9 @@ class StructuredLightModel(Strict):
         description="ls: minimum-norm least squares; nnls: nonnegative least squares; cs_value "
         "/ cs_gradient / cs_both: the smallest L1 norm of the density / of its differences along "
         "the ray / of both, nonnegative and consistent with the data, each ray alone; cs_3d: "
-        "cs_both over the whole volume, with the L1 of the differences between neighbouring "
-        "rays too (weighted from the data); auto: the method whose reconstruction best "
-        "predicts held-out patterns.",
+        "3-D TV, the L1 of the differences along rays and between neighbouring rays (weighted "
+        "from the data), nonnegative and consistent with the data, over the whole volume; "
+        "auto: the method whose reconstruction best predicts held-out patterns.",
     )
     attenuation: Attenuation | None = None
     temporal: Literal["independent", "smooth"] = Field(

@@ -17,6 +17,7 @@ BENCHMARKS = {
     "single_pixel": "bench.single_pixel",
     "single_pixel_video": "bench.single_pixel_video",
     "structured_light": "bench.structured_light",
+    "structured_light_zoo": "bench.structured_light_zoo",
     "service_load": "bench.service_load",
     "listing": "bench.listing",
     "zoo": "bench.zoo",

@@ -4,11 +4,13 @@ Every camera ray is one small problem b = A_a rho (m equations, D unknowns) with
 for all rays, so each method does its m x D and D x D algebra once and treats all T*H*W rays
 as one batch (engine.solvers.per_ray). Methods: ls (minimum-norm least squares), nnls, and the
 three L1 programs of Gu et al. (cs_value, cs_gradient, cs_both) by ADMM with the data as an
-exact constraint, or, given recon.weight or recon.noise_sigma, as a penalty. cs_3d is cs_both
-with the L1 of the differences between neighbouring rays as well (engine.solvers.volume_admm):
-one problem over the volume, started from per-ray cs_both, whose gradients set the weight
-between the two directions. `auto` holds out a quarter of the patterns at a time and keeps the
-method that predicts them best, on the brightest block of rays.
+exact constraint, or, given recon.weight or recon.noise_sigma, as a penalty. cs_3d is 3-D TV:
+cs_gradient with the L1 of the differences between neighbouring rays as well
+(engine.solvers.volume_admm), one problem over the volume, started from per-ray cs_gradient,
+whose gradients set the weight between the two directions. (With cs_both's value term as well
+it was worse: median NRMSE 1.00 x per-ray cs_gradient's over 40 zoo members against 0.93.)
+`auto` holds out a quarter of the patterns at a time and keeps the method that predicts them
+best, on the brightest block of rays.
 
 Attenuation (Gu et al., section 5): solve without it, compute from that density how much light
 each voxel receives and returns (engine.operators.structured_light), re-solve with those
@@ -40,6 +42,7 @@ VOLUME_ITERATIONS = 400  # cs_3d's relative change and residual settle by 200-40
 # compressions 1/4 and 1/8), where the best fixed weight was 0.25-0.5 and the rule gave 0.7-1.3;
 # checked on the structured-light zoo (bench.structured_light_zoo), other seeds.
 ACROSS_SHARE = 0.5
+CS_3D_START = "cs_gradient"  # cs_3d's per-ray start: its own objective without the coupling
 ACROSS_MAX = 4.0  # rays that barely differ: tie them, but not past 4x the along-ray weight
 NNLS_ITERATIONS = 500
 FOLDS, CV_RAYS = 4, 1024
@@ -181,15 +184,17 @@ def across_weight(x, grid: tuple[int, int]) -> tuple[float, str]:
 def choose_method(settings_of, patterns, b, grid) -> tuple[str, str, dict[str, float]]:
     m = patterns.shape[0]
     if m < FOLDS * 2:
+        # on the structured-light zoo at m = 2 and 4 (compressions 1/16 and 1/8), cs_3d's
+        # median NRMSE was below per-ray cs_both's on every kind of medium
         return (
-            "cs_both",
+            "cs_3d",
             f"only {m} patterns: too few to hold a quarter out, so the method that uses the most "
-            "prior knowledge (cs_both)",
+            "prior knowledge (cs_3d: the differences along and across rays)",
             {},
         )
     rays, block = brightest_block(np.asarray(b), grid, CV_RAYS)
     sample = b[:, rays]
-    pilot, _ = solve_rays(settings_of("cs_both"), patterns, sample)
+    pilot, _ = solve_rays(settings_of(CS_3D_START), patterns, sample)
     across, _ = across_weight(pilot, block)
     scores = {
         name: held_out_error(settings_of(name, grid=block, across=across), patterns, sample)
@@ -211,7 +216,7 @@ def _settings_factory(spec: JobSpec, dtype, penalty_weight: float | None):
     def settings_of(method: str, frames: int = 1, grid=None, across: float = 0.0) -> Settings:
         time_weight = spec.model.temporal_weight if (temporal and frames > 1) else 0.0
         if method == "cs_3d":
-            weights = VolumeWeights(1.0, 1.0, across, time_weight, penalty_weight)
+            weights = VolumeWeights(0.0, 1.0, across, time_weight, penalty_weight)
             return Settings(
                 method,
                 weights,
@@ -375,7 +380,7 @@ def solve(
     pilot, pilot_trace, first_stage = None, None, 0
     if method == "cs_3d":
         pilot, pilot_trace = solve_rays(
-            settings_of("cs_both", frames), patterns, b, progress=stage_progress(0)
+            settings_of(CS_3D_START, frames), patterns, b, progress=stage_progress(0)
         )
         across, across_reason = across_weight(pilot, (h, w))
         report.update(across_weight=across, across_weight_reason=across_reason)
@@ -412,8 +417,8 @@ def solve(
     if model.attenuation is not None:
         att = model.attenuation
         if att.sigma_t is None:
-            # on whole lines of rays, not a grid: per-ray cs_both stands in for cs_3d there
-            line_method = "cs_both" if method == "cs_3d" else method
+            # on whole lines of rays, not a grid: cs_3d's per-ray start stands in for it there
+            line_method = CS_3D_START if method == "cs_3d" else method
             sigma_int, scores = estimate_sigma(settings_of(line_method), patterns, b, shape, att, x)
             sigma_reason = "estimated: best held-out prediction among " + ", ".join(
                 f"{s / scale:.3g}: {e:.4g}" for s, e in scores.items()

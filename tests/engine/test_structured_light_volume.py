@@ -1,6 +1,6 @@
 """structured_light cs_3d: the volume as one problem (engine.solvers.volume_admm): at the
-optimum of its own objective, equal to per-ray cs_both without coupling, better than the
-per-ray methods on smoke of several sizes, and with the options the other methods have."""
+optimum of its own objective, equal to per-ray cs_both without coupling, better than per-ray
+cs_both and least squares on a family of media, and with the options the other methods have."""
 
 from __future__ import annotations
 
@@ -103,26 +103,26 @@ def test_coupling_norm_is_the_largest_eigenvalue() -> None:
     assert coupling_norm_sq(shape, (0, 1, 2)) == pytest.approx(largest)
 
 
-def test_cs_3d_beats_least_squares_on_every_member_and_reports_its_weight() -> None:
+def test_cs_3d_beats_least_squares_and_cs_both_on_every_member() -> None:
     # measured NRMSE (16 x 16 rays, D = 32, m = 8, large puffs, seeds 0-2): min-norm least
-    # squares 0.657 / 0.546 / 0.785, per-ray cs_both 0.270 / 0.223 / 0.684, cs_3d 0.273 / 0.220
-    # / 0.765. cs_3d is not reliably better than per-ray cs_both here (bench.structured_light
-    # measures where it is); what holds on every member is its gain over the naive reading
-    ratios = []
+    # squares 0.657 / 0.546 / 0.785, per-ray cs_gradient 0.282 / 0.242 / 0.308, per-ray cs_both
+    # 0.270 / 0.223 / 0.684, cs_3d 0.257 / 0.217 / 0.353. Not below cs_gradient on every
+    # member (seed 2); bench.structured_light_zoo measures where it is
     for seed in (0, 1, 2):
         capture = _capture(16, 32, 8, seed=seed)
         spec = {"model": {"system": "structured_light", "method": "cs_3d"}}
         coupled = engine.reconstruct(spec, capture)
-        spec["model"]["method"] = "ls"
-        naive = engine.reconstruct(spec, capture)
+        errors = {}
+        for method in ("ls", "cs_both"):
+            spec["model"]["method"] = method
+            errors[method] = engine.reconstruct(spec, capture).report.metrics.nrmse
         model = coupled.report.model
         assert model["method"] == "cs_3d"
         assert 0 < model["across_weight"] <= 4
         assert "along rays" in model["across_weight_reason"]
         assert coupled.array.min() >= 0
-        ratios.append(coupled.report.metrics.nrmse / naive.report.metrics.nrmse)
-    assert max(ratios) < 1.0
-    assert np.mean(ratios) < 0.7
+        assert coupled.report.metrics.nrmse < errors["cs_both"]
+        assert coupled.report.metrics.nrmse < 0.55 * errors["ls"]
 
 
 def test_cs_3d_takes_attenuation_time_and_noise() -> None:
