@@ -15,6 +15,20 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+# recon options every system honours: the engine's arithmetic and where the job runs
+UNIVERSAL_RECON_OPTIONS = ("precision", "device")
+
+
+def honouring(*options: str) -> ConfigDict:
+    """A sensing model's config that says in its JSON Schema which recon options it honours
+    (api_schemas.spec.JobSpec refuses any other set to something but its default)."""
+    return ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={"honoured_recon_options": sorted({*options, *UNIVERSAL_RECON_OPTIONS})},
+    )
+
+
 def check_truth(shapes: dict[str, Shape], result: Shape, layout: str) -> Shape:
     """ground_truth, when given, must have the result's shape."""
     truth = shapes.get("ground_truth")

@@ -5,21 +5,14 @@ from __future__ import annotations
 import json
 import math
 from enum import StrEnum
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, Literal, Union
 
-import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
-from api_schemas.coded_strobing import CodedStrobingModel
-from api_schemas.cs_lds import CsLdsModel
 from api_schemas.errors import InputProblem
 from api_schemas.layout import InputLayout, canonical_order
-from api_schemas.model_base import Shape, check_bad_pixels, check_mask_values
 from api_schemas.model_base import Strict as _Strict
-from api_schemas.model_base import check_truth as _check_truth
-from api_schemas.multi_exposure import MultiExposureModel
-from api_schemas.single_pixel import SinglePixelModel
-from api_schemas.structured_light import StructuredLightModel
+from api_schemas.systems import SYSTEMS
 
 
 class OutputKind(StrEnum):
@@ -28,229 +21,8 @@ class OutputKind(StrEnum):
     preview = "preview"
 
 
-MAX_MASK_OFFSET_PX = 64.0
-_OFFSET_PX = Annotated[float, Field(ge=-MAX_MASK_OFFSET_PX, le=MAX_MASK_OFFSET_PX)]
-# coded_exposure and p2c2 share it
-MaskOffset = Annotated[
-    tuple[_OFFSET_PX, _OFFSET_PX] | Literal["estimate"] | None,
-    Field(
-        description="Mask drift between calibration and capture: null (the mask as given), "
-        "[dy, dx] in pixels (the given mask shifted by (dy, dx) like numpy.roll, sub-pixel "
-        "by bilinear interpolation), or 'estimate' (whole pixels within +-3 px scored by a short "
-        "GAP-TV, then refined to 0.01 px; the report gives the offset and the score grid)."
-    ),
-]
-
-# coded_exposure and p2c2 share it
-Bayer = Annotated[
-    Literal["RGGB", "GRBG", "GBRG", "BGGR"] | None,
-    Field(
-        description="A colour sensor: its 2x2 filter pattern read row by row from sensor pixel "
-        "(0, 0). The measurements are then the raw mosaic and the result (K*T, H, W, 3) linear "
-        "RGB, reconstructed at full resolution with 3-D TV on luminance and (more strongly) "
-        "chroma. For p2c2 the filters sit on the coarse sensor's pixels, so each one colours a "
-        "spatial_factor x spatial_factor block of the mask; each Bayer plane is first "
-        "reconstructed as its own mono p2c2, then all three colours refined together."
-    ),
-]
-
-
-class CodedExposureModel(_Strict):
-    """Pixel-wise coded exposure (Hitomi et al.; CACTI): y_k = sum_t mask_t * x_{kT+t}."""
-
-    system: Literal["coded_exposure"] = "coded_exposure"
-    bayer: Bayer = None
-    mask_offset: MaskOffset = None
-
-    required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
-    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
-    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
-    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
-        "measurements": ("KHW", "HW"),
-        "mask": ("THW",),
-        "ground_truth": ("THW", "THWC"),
-        "bad_pixels": ("HW",),
-    }
-
-    def result_shape(self, shapes: dict[str, Shape]) -> Shape:
-        """Check the roles' shapes against each other and return the result's shape."""
-        mask = shapes["mask"]
-        meas = shapes["measurements"]
-        if len(mask) != 3:
-            raise InputProblem(
-                f"mask must be 3-D (T, H, W); got shape {list(mask)}. "
-                "Stack the sub-frame codes along the first axis.",
-                role="mask",
-            )
-        if len(meas) == 2:
-            meas = (1, *meas)
-        if len(meas) != 3:
-            raise InputProblem(
-                "measurements must be (K, H, W) or (H, W); got shape "
-                f"{list(shapes['measurements'])}.",
-                role="measurements",
-            )
-        if meas[1:] != mask[1:]:
-            raise InputProblem(
-                f"measurements frames are {meas[1]}x{meas[2]} but mask frames are "
-                f"{mask[1]}x{mask[2]}; both must have the same (H, W).",
-                role="measurements",
-            )
-        result = (meas[0] * mask[0], mask[1], mask[2])
-        if self.bayer is None:
-            return _check_truth(shapes, result, "(K*T, H, W)")
-        return _bayer_result(shapes, result, (mask[1], mask[2]))
-
-    def check_values(self, inputs: dict[str, np.ndarray]) -> None:
-        check_mask_values(inputs["mask"])
-        check_bad_pixels(inputs)
-
-
-class FlexibleVoxelsModel(_Strict):
-    """Flexible voxels (Gupta et al.): in each b x b block, pixel (i, j) integrates only during
-    sub-interval firing_order[i, j] of the K = b*b sub-intervals of every frame."""
-
-    system: Literal["flexible_voxels"] = "flexible_voxels"
-    block: Annotated[int, Field(ge=1, le=16)] = 4
-    firing_order: list[list[int]] | None = Field(
-        default=None,
-        description="b x b integers, a permutation of 0..b*b-1; null: the multi-resolution "
-        "order (b a power of two), in which every bin of every temporal factor is spread "
-        "evenly over the block.",
-    )
-
-    required_roles: ClassVar[tuple[str, ...]] = ("measurements",)
-    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth",)
-    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
-    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
-        "measurements": ("FHW", "HW"),
-        "ground_truth": ("THW",),
-    }
-
-    @model_validator(mode="after")
-    def _check_order(self) -> FlexibleVoxelsModel:
-        b, k = self.block, self.block * self.block
-        if self.firing_order is None:
-            if b & (b - 1):
-                raise ValueError(
-                    f"block {b} is not a power of two, so there is no default firing order; "
-                    "give firing_order as a b x b permutation of 0..b*b-1"
-                )
-            return self
-        rows = self.firing_order
-        if len(rows) != b or any(len(r) != b for r in rows):
-            raise ValueError(f"firing_order must be {b} x {b} (the block size)")
-        if sorted(v for r in rows for v in r) != list(range(k)):
-            raise ValueError(
-                f"firing_order must be a permutation of 0..{k - 1}: every sub-interval exactly "
-                "once per block"
-            )
-        return self
-
-    def result_shape(self, shapes: dict[str, Shape]) -> Shape:
-        meas = tuple(shapes["measurements"])
-        if len(meas) == 2:
-            meas = (1, *meas)
-        if len(meas) != 3:
-            raise InputProblem(
-                "measurements must be (F, H, W) or (H, W); got shape "
-                f"{list(shapes['measurements'])}.",
-                role="measurements",
-            )
-        b = self.block
-        if meas[1] % b or meas[2] % b:
-            raise InputProblem(
-                f"measurements frames are {meas[1]}x{meas[2]}, not divisible by the block {b}; "
-                f"crop them to a multiple of {b}.",
-                role="measurements",
-            )
-        result = (meas[0] * b * b, meas[1], meas[2])
-        return _check_truth(shapes, result, "(F*b*b, H, W)")
-
-
-class P2C2Model(_Strict):
-    """Programmable pixel compressive camera (Reddy et al.): the coded-exposure sum of each
-    snapshot, then summed over s x s pixel blocks by a low-resolution sensor."""
-
-    system: Literal["p2c2"] = "p2c2"
-    spatial_factor: Annotated[int, Field(ge=1, le=16)] = 2
-    flow_iterations: Annotated[int, Field(ge=0, le=10)] = 2
-    mask_offset: MaskOffset = None
-    bayer: Bayer = None
-
-    required_roles: ClassVar[tuple[str, ...]] = ("measurements", "mask")
-    optional_roles: ClassVar[tuple[str, ...]] = ("ground_truth", "bad_pixels")
-    # each role's canonical axis order, one per accepted rank (api_schemas.layout)
-    role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
-        "measurements": ("KHW", "HW"),
-        "mask": ("THW",),
-        "ground_truth": ("THW", "THWC"),
-        "bad_pixels": ("HW",),
-    }
-
-    def result_shape(self, shapes: dict[str, Shape]) -> Shape:
-        mask = tuple(shapes["mask"])
-        meas = tuple(shapes["measurements"])
-        s = self.spatial_factor
-        if len(mask) != 3:
-            raise InputProblem(f"mask must be 3-D (T, H, W); got shape {list(mask)}.", role="mask")
-        if mask[1] % s or mask[2] % s:
-            raise InputProblem(
-                f"mask frames are {mask[1]}x{mask[2]}, not divisible by spatial_factor {s}.",
-                role="mask",
-            )
-        if len(meas) == 2:
-            meas = (1, *meas)
-        expected = (mask[1] // s, mask[2] // s)
-        if len(meas) != 3 or meas[1:] != expected:
-            raise InputProblem(
-                f"measurements must be (K, {expected[0]}, {expected[1]}): the mask's "
-                f"{mask[1]}x{mask[2]} divided by spatial_factor {s}; got shape "
-                f"{list(shapes['measurements'])}.",
-                role="measurements",
-            )
-        result = (meas[0] * mask[0], mask[1], mask[2])
-        if self.bayer is None:
-            return _check_truth(shapes, result, "(K*T, H, W)")
-        return _bayer_result(shapes, result, expected)
-
-    def check_values(self, inputs: dict[str, np.ndarray]) -> None:
-        check_mask_values(inputs["mask"])
-        check_bad_pixels(inputs)
-
-
-def _bayer_result(shapes: dict[str, Shape], result: Shape, sensor: tuple[int, int]) -> Shape:
-    """A colour capture's result shape, once the sensor's frames hold whole 2x2 cells."""
-    if sensor[0] % 2 or sensor[1] % 2:
-        raise InputProblem(
-            f"a Bayer mosaic has whole 2x2 cells; the sensor's frames {sensor[0]}x{sensor[1]} "
-            "are not even on both sides: crop a row or column.",
-            role="measurements",
-        )
-    return _check_truth(shapes, (*result, 3), "(K*T, H, W, 3), linear RGB")
-
-
-SensingModel = Annotated[
-    CodedExposureModel
-    | FlexibleVoxelsModel
-    | P2C2Model
-    | CodedStrobingModel
-    | MultiExposureModel
-    | CsLdsModel
-    | SinglePixelModel
-    | StructuredLightModel,
-    Field(discriminator="system"),
-]
-SYSTEMS: dict[str, type[_Strict]] = {
-    "coded_exposure": CodedExposureModel,
-    "flexible_voxels": FlexibleVoxelsModel,
-    "p2c2": P2C2Model,
-    "coded_strobing": CodedStrobingModel,
-    "multi_exposure": MultiExposureModel,
-    "cs_lds": CsLdsModel,
-    "single_pixel": SinglePixelModel,
-    "structured_light": StructuredLightModel,
-}
+# one descriptor per system, found in api_schemas.systems: the discriminated union of them all
+SensingModel = Annotated[Union[tuple(SYSTEMS.values())], Field(discriminator="system")]  # noqa: UP007
 
 
 def system_roles(model: type[_Strict]) -> dict:
@@ -263,6 +35,13 @@ def system_roles(model: type[_Strict]) -> dict:
 
 
 SATURATION_SYSTEMS = ("coded_exposure", "p2c2")  # honour recon.saturation_level, bad_pixels
+# values besides the default that ask a system for nothing it would have to do
+INERT_RECON_VALUES = {"saturation_level": (None,), "noise_sigma": (0.0,)}
+
+
+def honoured_recon_options(model: type[_Strict]) -> tuple[str, ...]:
+    """The recon options a sensing model's system reads (its JSON Schema says the same)."""
+    return tuple(model.model_config["json_schema_extra"]["honoured_recon_options"])
 
 
 class ReconOptions(_Strict):
@@ -362,7 +141,24 @@ class JobSpec(_Strict):
                 f"recon.saturation_level is for {' and '.join(SATURATION_SYSTEMS)}; system "
                 f"{self.system!r} does not model clipping, so leave it out"
             )
+        self._check_honoured()
         return self
+
+    def _check_honoured(self) -> None:
+        """Every recon option set to something but its inert value is one the system reads."""
+        honoured = honoured_recon_options(type(self.model))
+        for name, field in ReconOptions.model_fields.items():
+            value = getattr(self.recon, name)
+            if (
+                name in honoured
+                or value == field.default
+                or value in INERT_RECON_VALUES.get(name, ())
+            ):
+                continue
+            raise ValueError(
+                f"recon.{name} is not used by system {self.system!r}, so it would be ignored: "
+                f"leave it out (this system honours recon.{', recon.'.join(sorted(honoured))})"
+            )
 
     def _check_quality(self) -> None:
         recon, quality = self.recon, self.recon.quality

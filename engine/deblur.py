@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
 def frequencies(shape: tuple[int, int], dtype) -> tuple[jax.Array, jax.Array]:
@@ -93,8 +93,13 @@ def _divergence_adjoint(p0, p1):
     return (jnp.roll(p0, 1, axis=0) - p0) + (jnp.roll(p1, 1, axis=1) - p1)
 
 
+def _first(state):
+    return state[0]
+
+
 @functools.cache
 def _admm_step():
+    @stable_kernel
     def step(state, data):
         _, d0, d1, u0, u1 = state
         rhs_hat, data_gram, grad_symbol, weight, rho = data
@@ -141,7 +146,7 @@ def tv_deconvolve(
     (x, *_), trace = run_iterations(
         "admm_tv_fourier",
         _admm_step(),
-        lambda s: s[0],
+        _first,
         state,
         data,
         max_iter=max_iter,

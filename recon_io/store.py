@@ -160,18 +160,3 @@ class JobStore:
         if not out.is_dir():
             return []
         return sorted(p.name for p in out.iterdir() if p.is_file() and not p.name.startswith("."))
-
-
-def open_store(
-    root: str | Path | None = None, url: str | None = None, options: dict | None = None
-) -> JobStore:
-    """The local store at `root`, or, with a URL (RECON_STORE_URL: s3://bucket/prefix or any
-    fsspec URL), that object store with `root` as this machine's cache."""
-    url = url if url is not None else os.environ.get("RECON_STORE_URL") or None
-    if url is None:
-        return JobStore(root)
-    from recon_io.remote_store import RemoteJobStore
-
-    if options is None:
-        options = json.loads(os.environ.get("RECON_STORE_OPTIONS") or "{}")
-    return RemoteJobStore(url, root, options)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from api_schemas.cs_lds import MatricesGenerator, generate_matrices
+from api_schemas.systems.cs_lds import MatricesGenerator, generate_matrices
 
 
 def _observation_columns(kind, state_dim, height, width, support, rng, wavelet) -> np.ndarray:

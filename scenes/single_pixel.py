@@ -30,7 +30,7 @@ def simulate_single_pixel(
     patterns_generator (a dict); M = round(ratio * H * W)."""
     import jax.numpy as jnp
 
-    from api_schemas.single_pixel import PatternsGenerator
+    from api_schemas.systems.single_pixel import PatternsGenerator
     from engine import runtime
 
     runtime.configure()
@@ -68,7 +68,7 @@ def simulate_single_pixel_video(
     (F, H, W), patterns_generator (dict)."""
     import jax.numpy as jnp
 
-    from api_schemas.single_pixel import DualScaleGenerator
+    from api_schemas.systems.single_pixel import DualScaleGenerator
     from engine import runtime
     from scenes.textured import textured_moving_scene
 

@@ -137,7 +137,7 @@ def _fastest_interpretation(meas: np.ndarray, tiled: np.ndarray, block: int) -> 
 def single_pixel(member: Member, size: int = 32, ratio: float = 0.16) -> Case:
     import jax.numpy as jnp
 
-    from api_schemas.single_pixel import PatternsGenerator
+    from api_schemas.systems.single_pixel import PatternsGenerator
     from engine import runtime
     from scenes.single_pixel import _generated_operator
 
@@ -290,7 +290,7 @@ LDS_KINDS = {"natural": "wavelet", "shapes": "blocks", "smooth": "dct"}
 def cs_lds(member: Member, frames: int = 60, size: int = 64, compression: float = 20.0) -> Case:
     """A dynamic texture per zoo family (its observation matrix C wavelet-sparse, piecewise
     constant, or DCT-sparse; scenes.cs_lds) through generated +-1 matrices at 20x."""
-    from api_schemas.cs_lds import generate_matrices
+    from api_schemas.systems.cs_lds import generate_matrices
     from scenes.cs_lds import simulate_cs_lds
 
     capture = simulate_cs_lds(

@@ -52,7 +52,7 @@ from jobqueue.connection import (
 )
 from jobqueue.job_index import JobIndex
 from jobqueue.reaper import Sweeper, settle_if_abandoned
-from recon_io.store import open_store
+from recon_io.stores import open_store
 from service.auth import ANONYMOUS, check_rate, load_keys, owner_of
 from service.limits import BodyLimitMiddleware, BodyTooLarge
 from service.listing import MAX_PAGE, after_token, decode_token, encode_token, newest_first

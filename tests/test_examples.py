@@ -14,7 +14,7 @@ from pathlib import Path
 from fastapi.testclient import TestClient
 from redis import Redis
 
-from recon_io.store import open_store
+from recon_io.stores import open_store
 from scenes import simulate_structured_light
 from service.app import create_app
 from service.settings import Settings

@@ -17,7 +17,8 @@ from api_schemas import InputProblem, JobState, parse_spec
 from jobqueue.connection import alive_key, cancel_key, finish_key, live_preview_key
 from jobqueue.durations import record_durations
 from jobqueue.job_index import JobIndex
-from recon_io.store import JobStore, open_store
+from recon_io.store import JobStore
+from recon_io.stores import open_store
 from workers.pipeline import run_files
 
 HEARTBEAT_S, ALIVE_TTL_S, CANCEL_CHECK_S = 2.0, 10, 0.2

@@ -75,8 +75,8 @@ class DensePatterns(_Windows):
 
 
 class DualScalePatterns(_Windows):
-    """CS-MUVI's dual-scale patterns (api_schemas.single_pixel.DualScaleGenerator) without the
-    (M, N) matrix: pattern m is low[m, k] * codes[choice[m, k]] on block k, so
+    """CS-MUVI's dual-scale patterns (api_schemas.systems.single_pixel.DualScaleGenerator)
+    without the (M, N) matrix: pattern m is low[m, k] * codes[choice[m, k]] on block k, so
     y_m = sum_k low[m, k] (X_k . codes[choice[m, k]]) with X_k the block's b*b pixels: one small
     product with the 2b^2 codes, then a gather of M * N_L numbers (the adjoint scatters)."""
 
@@ -123,7 +123,11 @@ def _sample_hadamard(rng, dtype):
 
 @register_operator("single_pixel_dual_scale")
 def _sample_dual_scale(rng, dtype):
-    from api_schemas.single_pixel import DualScaleGenerator, dual_scale_parts, low_resolution_signs
+    from api_schemas.systems.single_pixel import (
+        DualScaleGenerator,
+        dual_scale_parts,
+        low_resolution_signs,
+    )
 
     gen = DualScaleGenerator(type="dual_scale", seed=int(rng.integers(1000)), block=2)
     parts = dual_scale_parts(gen, 12, (4, 8))

@@ -14,7 +14,13 @@ voxel is the density of the voxels passed plus half its own (the midpoint rule),
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
+import numpy as np
+
+from engine.operators.base import LinearOperator, register_operator
 
 # which axis of (..., D, H, W) the projector's light travels along, and whether it enters at
 # the far end of that axis
@@ -59,3 +65,120 @@ def render(rho, patterns, sigma_t: float = 0.0, projector_from="left"):
         mine = jnp.asarray([i == g for i in index], rho.dtype)[:, None, None]
         images = images + mine * jnp.einsum("kd,...dhw->...khw", patterns, lit)
     return images
+
+
+class Sided(NamedTuple):
+    """Attenuation when the patterns come from several sides: pattern k's light reaches voxel
+    d of a ray with factors[..., g, d] for the side g it comes from (sides[g, k] = 1)."""
+
+    factors: jax.Array  # (T, R, G, D)
+    sides: jax.Array  # (G, m) one-hot: which side each pattern is projected from
+
+
+def ray_forward(patterns, attenuation, x):
+    """Every camera ray through the same patterns: x (..., D) -> (..., m), with attenuation
+    None, factors (..., D) or Sided."""
+    if isinstance(attenuation, Sided):
+        return sum(
+            ((x * attenuation.factors[..., g, :]) @ patterns.T) * attenuation.sides[g]
+            for g in range(attenuation.sides.shape[0])
+        )
+    if attenuation is not None:
+        x = x * attenuation
+    return x @ patterns.T
+
+
+def ray_adjoint(patterns, attenuation, y):
+    """The adjoint of ray_forward: (..., m) -> (..., D)."""
+    if isinstance(attenuation, Sided):
+        return sum(
+            ((y * attenuation.sides[g]) @ patterns) * attenuation.factors[..., g, :]
+            for g in range(attenuation.sides.shape[0])
+        )
+    x = y @ patterns
+    return x if attenuation is None else x * attenuation
+
+
+class RayPatterns(LinearOperator):
+    """The per-ray forward model as an operator: x (T, R, D) -> b (T, R, m)."""
+
+    def __init__(self, patterns, attenuation=None, frames: int = 1, rays: int = 1):
+        self.patterns = jnp.asarray(patterns)
+        self.attenuation = attenuation
+        self.dtype = np.dtype(self.patterns.dtype)
+        m, depth = self.patterns.shape
+        self.in_shape, self.out_shape = (frames, rays, depth), (frames, rays, m)
+
+    def forward(self, x):
+        return ray_forward(self.patterns, self.attenuation, x)
+
+    def adjoint(self, y):
+        return ray_adjoint(self.patterns, self.attenuation, y)
+
+
+def grid_differences(v, axes: tuple[int, ...]):
+    """Forward differences of a (T, H, W, D) grid along each of `axes` (Neumann ends)."""
+    return tuple(jnp.diff(v, axis=a) for a in axes)
+
+
+def grid_differences_adjoint(parts, axes: tuple[int, ...]):
+    """The adjoint of grid_differences (minus the divergence)."""
+    total = 0.0
+    for g, axis in zip(parts, axes, strict=True):
+        pad = [(0, 0)] * g.ndim
+        pad[axis] = (1, 1)
+        p = jnp.pad(g, pad)
+        n = p.shape[axis]
+        total = total + (
+            jax.lax.slice_in_dim(p, 0, n - 1, axis=axis) - jax.lax.slice_in_dim(p, 1, n, axis=axis)
+        )
+    return total
+
+
+class GridDifferences(LinearOperator):
+    """cs_3d's coupling K: a (T, H, W, D) grid -> its forward differences along `axes`,
+    stacked flat (the linearised split's operator, engine.solvers.volume_admm)."""
+
+    def __init__(self, shape: tuple[int, int, int, int], axes: tuple[int, ...], dtype):
+        self.shape, self.axes, self.dtype = tuple(shape), tuple(axes), np.dtype(dtype)
+        self.in_shape = self.shape
+        self._sizes = []
+        for a in self.axes:
+            part = list(self.shape)
+            part[a] -= 1
+            self._sizes.append(tuple(part))
+        self.out_shape = (int(sum(np.prod(p) for p in self._sizes)),)
+
+    def forward(self, x):
+        return jnp.concatenate([d.ravel() for d in grid_differences(x, self.axes)])
+
+    def adjoint(self, y):
+        parts, start = [], 0
+        for size in self._sizes:
+            n = int(np.prod(size))
+            parts.append(y[start : start + n].reshape(size))
+            start += n
+        return grid_differences_adjoint(tuple(parts), self.axes)
+
+
+@register_operator("structured_light_rays")
+def _sample_rays(rng, dtype):
+    return RayPatterns(rng.random((3, 5)).astype(dtype), None, frames=2, rays=4)
+
+
+@register_operator("structured_light_rays_attenuated")
+def _sample_attenuated(rng, dtype):
+    factors = jnp.asarray(rng.uniform(0.2, 1.0, (2, 4, 5)).astype(dtype))
+    return RayPatterns(rng.random((3, 5)).astype(dtype), factors, frames=2, rays=4)
+
+
+@register_operator("structured_light_rays_two_sided")
+def _sample_two_sided(rng, dtype):
+    factors = jnp.asarray(rng.uniform(0.2, 1.0, (2, 4, 2, 5)).astype(dtype))
+    sides = jnp.asarray(np.array([[1, 0, 1, 0], [0, 1, 0, 1]], dtype))
+    return RayPatterns(rng.random((4, 5)).astype(dtype), Sided(factors, sides), 2, 4)
+
+
+@register_operator("structured_light_grid_differences")
+def _sample_grid(rng, dtype):
+    return GridDifferences((2, 3, 4, 5), (0, 1, 2), dtype)

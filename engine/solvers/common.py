@@ -21,10 +21,14 @@ def data_misfit(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Array:
     return 0.5 * jnp.vdot(r, r).real
 
 
+def relative_to(norm, reference):
+    """norm / reference, and norm itself where the reference is 0 (an all-zero capture): never
+    a NaN."""
+    return jnp.where(reference > 0, norm / jnp.where(reference > 0, reference, 1.0), norm)
+
+
 def relative_residual(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Array:
-    y_norm = jnp.linalg.norm(y)
-    r = jnp.linalg.norm(op.forward(x) - y)
-    return jnp.where(y_norm > 0, r / jnp.where(y_norm > 0, y_norm, 1.0), r)
+    return relative_to(jnp.linalg.norm(op.forward(x) - y), jnp.linalg.norm(y))
 
 
 def cg_step(apply, state, tiny):

@@ -6,6 +6,10 @@ iterate (objective may be NaN where a solver has none). The problem's arrays tra
 as arguments, not as closed-over constants. Kernels built once per configuration (GAP-TV) ask
 for `reuse=True`: their compiled loop is kept per (kernel, shapes, dtypes) for the life of the
 process, so a worker compiles once per shape; JAX's persistent cache covers a new process.
+The key holds the kernel functions themselves, so reuse is refused for a kernel that is not
+stable (a lambda, or a closure not marked `stable_kernel` by the cached factory that builds it):
+a fresh function per job would add an entry per job, forever. The cache also keeps at most
+MAX_COMPILED loops, dropping the least recently used.
 The driver stops on max_iter, on relative change below tol, or on the time budget; with a time
 budget it returns the best iterate seen at a chunk boundary (lowest objective where there is one).
 Between chunks it shows the iterate to `engine.live`'s observer and stops when a finish is asked.
@@ -14,6 +18,7 @@ Between chunks it shows the iterate to `engine.live`'s observer and stops when a
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,12 +47,16 @@ class Trace:
     solve_s: float = 0.0
     notes: dict[str, Any] = field(default_factory=dict)
 
-    def absorb(self, other: Trace) -> None:
-        """Count another solve (a later round of the same reconstruction) in this trace."""
+    def absorb(self, other: Trace, earlier: bool = False) -> None:
+        """Count another solve of the same reconstruction in this trace: its iterations, its
+        times and every history, after this trace's (or before it, for a solve that ran
+        first)."""
         self.iterations += other.iterations
         self.compile_s += other.compile_s
         self.solve_s += other.solve_s
-        self.residual_history += other.residual_history
+        for name in ("residual_history", "objective_history", "change_history"):
+            mine, theirs = getattr(self, name), getattr(other, name)
+            setattr(self, name, theirs + mine if earlier else mine + theirs)
 
 
 def _chunk_loop(step, x_of, chunk: int):
@@ -78,7 +87,23 @@ def _chunk_loop(step, x_of, chunk: int):
     return advance
 
 
-_COMPILED: dict[tuple, Any] = {}
+MAX_COMPILED = 64  # compiled loops kept; a worker sees a few shapes per system
+_COMPILED: OrderedDict[tuple, Any] = OrderedDict()
+
+
+def stable_kernel(fn: Callable) -> Callable:
+    """Mark a kernel closure that its factory builds once per configuration (a cached
+    factory), so the compiled-loop cache may key on it."""
+    fn._stable_kernel = True  # type: ignore[attr-defined]
+    return fn
+
+
+def is_stable_kernel(fn: Callable) -> bool:
+    """A module-level function, or a closure marked by stable_kernel; never a lambda."""
+    if getattr(fn, "_stable_kernel", False):
+        return True
+    name = getattr(fn, "__qualname__", "<lambda>")
+    return "<lambda>" not in name and "<locals>" not in name
 
 
 def _signature(tree: Any) -> tuple:
@@ -88,8 +113,18 @@ def _signature(tree: Any) -> tuple:
 
 def _compiled_loop(step, x_of, chunk: int, state, data, tol_value, reuse: bool):
     """The compiled chunk loop for these shapes, and the seconds spent compiling it now."""
+    if reuse:
+        for role, fn in (("step", step), ("x_of", x_of)):
+            if not is_stable_kernel(fn):
+                raise ValueError(
+                    f"reuse=True keys the compiled-loop cache on the kernel, but this {role} "
+                    f"({getattr(fn, '__qualname__', fn)!r}) is built afresh per call: use a "
+                    "module-level function, or mark the closure of a cached factory with "
+                    "stable_kernel"
+                )
     key = (step, x_of, chunk, _signature(state), _signature(data))
     if reuse and key in _COMPILED:
+        _COMPILED.move_to_end(key)
         return _COMPILED[key], 0.0
     t0 = time.perf_counter()
     compiled = (
@@ -97,6 +132,8 @@ def _compiled_loop(step, x_of, chunk: int, state, data, tol_value, reuse: bool):
     )
     if reuse:
         _COMPILED[key] = compiled
+        while len(_COMPILED) > MAX_COMPILED:
+            _COMPILED.popitem(last=False)
     return compiled, time.perf_counter() - t0
 
 

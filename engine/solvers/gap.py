@@ -22,7 +22,7 @@ from engine.priors.base import L1
 from engine.priors.total_variation import TotalVariation
 from engine.priors.tv import tv_denoise_per_frame
 from engine.solvers.common import cg_fixed
-from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
 def _iterate(state):
@@ -162,6 +162,7 @@ def _gap_step(accelerate: bool, denoiser: str | None, inner: int, kind: tuple):
     It reports the relative residual ||y - A x|| / ||y|| of the iterate it starts from.
     """
 
+    @stable_kernel
     def step(state, data):
         x, y1 = state
         mask, y, gram, weight, y_norm, extra, terms = data

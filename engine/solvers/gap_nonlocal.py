@@ -18,7 +18,13 @@ import numpy as np
 
 from engine import live
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
-from engine.solvers.driver import FINISHED_EARLY, ProgressCallback, Trace, run_iterations
+from engine.solvers.driver import (
+    FINISHED_EARLY,
+    ProgressCallback,
+    Trace,
+    run_iterations,
+    stable_kernel,
+)
 from engine.solvers.gap import _operator, data_terms, gap_push, projection_gram
 
 DEFAULT_CONFIG = NonlocalConfig()
@@ -55,6 +61,7 @@ def _compiled_matcher(x: jax.Array, frames: int, config: NonlocalConfig):
 
 @functools.cache
 def _step(config: NonlocalConfig, kind: tuple, pinned: bool, noisy: bool):
+    @stable_kernel
     def step(state, data):
         x, y1, k = state
         mask, y, gram, sigmas, y_norm, groups, counts, terms, static, value, noise2 = data
@@ -157,11 +164,9 @@ def gap_nonlocal_lowrank(
         )
         done += 1
         level = float(sigmas[-1] * ratio) if left > 1 else float(sigmas[-1])
-        trace.iterations += part.iterations
-        trace.residual_history += part.residual_history
-        trace.change_history += part.change_history
-        trace.compile_s += part.compile_s + compile_s
-        trace.solve_s += part.solve_s + match_s
+        trace.absorb(part)
+        trace.compile_s += compile_s  # the matcher's, beside the rounds'
+        trace.solve_s += match_s
         if progress is not None:
             progress(done / planned)
         per_round = max(match_s + part.solve_s, 1e-9)  # compilation excluded

@@ -31,7 +31,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+from engine.operators.structured_light import Sided, ray_adjoint, ray_forward
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 # ADMM converges for a fixed penalty; balancing it only early keeps that guarantee
 BALANCE_EVERY, BALANCE_RATIO, BALANCE_FACTOR, BALANCE_UNTIL = 10, 10.0, 2.0, 100
@@ -70,14 +71,6 @@ def _pseudo_inverse_eig(s: np.ndarray) -> np.ndarray:
     """Eigenvalues below round-off of the largest are dropped (a rank-deficient A)."""
     cutoff = s.max(axis=-1, keepdims=True) * s.shape[-1] * 1e-12
     return np.where(s > cutoff, s, 0.0)
-
-
-class Sided(NamedTuple):
-    """Attenuation when the patterns come from several sides: pattern k's light reaches voxel
-    d of a ray with factors[..., g, d] for the side g it comes from (sides[g, k] = 1)."""
-
-    factors: jax.Array  # (T, R, G, D)
-    sides: jax.Array  # (G, m) one-hot: which side each pattern is projected from
 
 
 def _as_array(attenuation, dtype):
@@ -161,27 +154,12 @@ def make_x_step(patterns, m_matrix, attenuation, dtype, fused_b=None) -> XStep:
 
 def forward(xs: XStep, x):
     """A_a x for every ray: (..., D) -> (..., m)."""
-    att = xs.attenuation
-    if isinstance(att, Sided):
-        return sum(
-            ((x * att.factors[..., g, :]) @ xs.a.T) * att.sides[g]
-            for g in range(att.sides.shape[0])
-        )
-    if att is not None:
-        x = x * att
-    return x @ xs.a.T
+    return ray_forward(xs.a, xs.attenuation, x)
 
 
 def adjoint(xs: XStep, lam):
     """A_a^T lam for every ray: (..., m) -> (..., D)."""
-    att = xs.attenuation
-    if isinstance(att, Sided):
-        return sum(
-            ((lam * att.sides[g]) @ xs.a) * att.factors[..., g, :]
-            for g in range(att.sides.shape[0])
-        )
-    x = lam @ xs.a
-    return x if att is None else x * att
+    return ray_adjoint(xs.a, xs.attenuation, lam)
 
 
 def _inverse_s(xs: XStep, q, eps):
@@ -234,6 +212,7 @@ def soft_threshold(v, t):
 def _admm_step(coupled: bool, penalised: bool):
     """One step function per configuration, so its compiled loop is reused across calls."""
 
+    @stable_kernel
     def step(state: AdmmState, data):
         b, xs, w1, w2, w3, tau, b_norm = data
         r = (state.z1 - state.u1) + diff_depth_adjoint(state.z2 - state.u2)
@@ -372,6 +351,7 @@ def nnls_rays(
     tol: float | None,
     x0: jax.Array | None = None,
     progress: ProgressCallback | None = None,
+    time_budget_s: float | None = None,
 ) -> tuple[jax.Array, Trace]:
     """min ||A_a x - b||^2, x >= 0, per ray: FISTA with the nonnegativity projection, from 0
     (or x0). Step 1 / ||A||^2: valid for every ray, as a <= 1."""
@@ -391,6 +371,7 @@ def nnls_rays(
         max_iter=max_iter,
         tol=tol,
         progress=progress,
+        time_budget_s=time_budget_s,
         reuse=True,
         has_objective=True,
     )

@@ -56,18 +56,12 @@ def l1_continuation(
     total = Trace(solver=f"{solver}_l1_continuation")
     for weight in weights:
         x, trace = _stage(solver, op, y, weight, iterations_per_stage, tol, x, transform)
-        total.iterations += trace.iterations
-        total.residual_history += trace.residual_history
-        total.objective_history += trace.objective_history
-        total.compile_s += trace.compile_s
-        total.solve_s += trace.solve_s
+        total.absorb(trace)
         total.step_size = trace.step_size
     total.stop_reason = f"{len(weights)} continuation stages down to weight {weights[-1]:.3g}"
     total.notes["weights"] = weights
     if debias_result and float(jnp.max(jnp.abs(x))) > 0:
         x, trace = debias(op, y, x)
-        total.iterations += trace.iterations
-        total.solve_s += trace.solve_s
-        total.compile_s += trace.compile_s
+        total.absorb(trace)
         total.stop_reason += ", then least squares on the support"
     return x, total

@@ -30,8 +30,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.operators.structured_light import grid_differences, grid_differences_adjoint
 from engine.solvers import per_ray
-from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
 @dataclass(frozen=True)
@@ -54,18 +55,6 @@ def coupling_norm_sq(shape: tuple[int, ...], axes: tuple[int, ...]) -> float:
     """||K||^2 for K the stacked forward differences along `axes`: K^T K is a Kronecker sum of
     path-graph Laplacians, so its largest eigenvalue is the sum of theirs, exactly."""
     return float(sum(per_ray.time_difference_norm_sq(shape[a]) for a in axes))
-
-
-def _diff(v, axis: int):
-    return jnp.diff(v, axis=axis)
-
-
-def _diff_adjoint(g, axis: int):
-    pad = [(0, 0)] * g.ndim
-    pad[axis] = (1, 1)
-    p = jnp.pad(g, pad)
-    n = p.shape[axis]
-    return jax.lax.slice_in_dim(p, 0, n - 1, axis=axis) - jax.lax.slice_in_dim(p, 1, n, axis=axis)
 
 
 class VolumeState(NamedTuple):
@@ -96,14 +85,14 @@ def _volume_step(grid: tuple[int, int], axes: tuple[int, ...], penalised: bool):
         return v.reshape(v.shape[0], h * w, v.shape[-1])
 
     def couple(v):
-        g = as_grid(v)
-        return tuple(_diff(g, a) for a in axes)
+        return grid_differences(as_grid(v), axes)
 
     def couple_adjoint(parts):
         if not parts:  # no coupling: the per-ray problem
             return 0.0
-        return as_rays(sum(_diff_adjoint(p, a) for p, a in zip(parts, axes, strict=True)))
+        return as_rays(grid_differences_adjoint(parts, axes))
 
+    @stable_kernel
     def step(state: VolumeState, data):
         b, xs, w1, w2, w3, tau, b_norm = data
         rho = state.rho
@@ -188,7 +177,7 @@ def volume_admm(
     b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
     x_init = jnp.zeros((frames, rays, depth), dtype) if x0 is None else jnp.asarray(x0, dtype)
     grid_init = x_init.reshape(shape)
-    z3 = tuple(_diff(grid_init, a) for a in axes)
+    z3 = grid_differences(grid_init, axes)
     top = max(weights.value, weights.along, weights.across, weights.time) * scale
     state = VolumeState(
         x=x_init,

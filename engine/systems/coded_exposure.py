@@ -215,10 +215,7 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, dat
             x0=x,
             terms=data_terms,
         )
-        trace.iterations += more.iterations
-        trace.compile_s += more.compile_s
-        trace.solve_s += more.solve_s
-        trace.residual_history += more.residual_history
+        trace.absorb(more)
         rounds.append(
             {"trusted_flow_fraction": float((jnp.mean(motion[2]) + jnp.mean(motion[5])) / 2)}
         )
@@ -265,11 +262,7 @@ def _nonlocal_rounds(
         noise_sigma=noise_sigma,
     )
     remember_round(plan.level, shape, trace.notes["seconds_per_round"])
-    trace.iterations += gap_tv_trace.iterations
-    trace.compile_s += gap_tv_trace.compile_s
-    trace.solve_s += gap_tv_trace.solve_s
-    trace.residual_history = gap_tv_trace.residual_history + trace.residual_history
-    trace.change_history = gap_tv_trace.change_history + trace.change_history
+    trace.absorb(gap_tv_trace, earlier=True)
     trace.stop_reason = f"GAP-TV ({gap_tv_trace.stop_reason}), then {trace.stop_reason}"
     budget_note = "" if budget is None else f", within the {budget:g} s budget"
     return (

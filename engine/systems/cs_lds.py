@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from api_schemas.cs_lds import generate_matrices
+from api_schemas.systems.cs_lds import generate_matrices
 from engine.operators.transforms import DCT, Wavelet
 from engine.solvers.common import cg_fixed
 from engine.solvers.driver import ProgressCallback, Trace

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from api_schemas.single_pixel import (
+from api_schemas.systems.single_pixel import (
     dual_scale_parts,
     hadamard_indices,
     low_resolution_signs,

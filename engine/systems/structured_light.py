@@ -28,6 +28,7 @@ import numpy as np
 from api_schemas import JobSpec
 from engine.operators.structured_light import attenuation_factors, pattern_sides
 from engine.solvers import per_ray
+from engine.solvers.common import relative_to
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.volume_admm import VolumeWeights, volume_admm
 from engine.systems.common import SystemOutcome, data_scale
@@ -86,8 +87,11 @@ def to_volume(rays, shape) -> np.ndarray:
     return np.asarray(rays).reshape(t, h, w, d).transpose(0, 3, 1, 2)
 
 
-def solve_rays(settings: Settings, patterns, b, attenuation=None, x0=None, progress=None):
-    """One reconstruction of every ray: b (T, R, m) -> x (T, R, D), and its trace."""
+def solve_rays(
+    settings: Settings, patterns, b, attenuation=None, x0=None, progress=None, budget_s=None
+):
+    """One reconstruction of every ray: b (T, R, m) -> x (T, R, D), and its trace; budget_s
+    (None: none) the wall-clock seconds the iterative methods may take."""
     dtype = settings.dtype
     depth = patterns.shape[1]
     if settings.method == "ls":
@@ -98,7 +102,9 @@ def solve_rays(settings: Settings, patterns, b, attenuation=None, x0=None, progr
         return x, trace
     if settings.method == "nnls":
         xs = per_ray.patterns_only(patterns, attenuation, dtype)
-        return per_ray.nnls_rays(xs, b, settings.max_iter, settings.tol, x0, progress)
+        return per_ray.nnls_rays(
+            xs, b, settings.max_iter, settings.tol, x0, progress, time_budget_s=budget_s
+        )
     weights = settings.weights
     if settings.method == "cs_3d":
         return volume_admm(
@@ -110,6 +116,7 @@ def solve_rays(settings: Settings, patterns, b, attenuation=None, x0=None, progr
             settings.max_iter,
             settings.tol,
             x0=x0,
+            time_budget_s=budget_s,
             progress=progress,
         )
     frames = b.shape[0]
@@ -118,7 +125,14 @@ def solve_rays(settings: Settings, patterns, b, attenuation=None, x0=None, progr
     fuse = attenuation is None and weights.data is None
     xs = per_ray.make_x_step(patterns, metric, attenuation, dtype, fused_b=b if fuse else None)
     return per_ray.cs_admm(
-        xs, b, weights, settings.max_iter, settings.tol, x0=x0, progress=progress
+        xs,
+        b,
+        weights,
+        settings.max_iter,
+        settings.tol,
+        x0=x0,
+        time_budget_s=budget_s,
+        progress=progress,
     )
 
 
@@ -358,6 +372,15 @@ def solve(
     settings_of = _settings_factory(spec, dtype, penalty)
 
     t0 = time.perf_counter()
+    budget = spec.recon.time_budget_s
+
+    def remaining(share: float = 1.0) -> float | None:
+        """What is left of recon.time_budget_s (None: no budget); a solve always runs at least
+        its first chunk of iterations."""
+        if budget is None:
+            return None
+        return max(share * (budget - (time.perf_counter() - t0)), 1e-3)
+
     report: dict = {"system": "structured_light", "patterns": m, "depth": depth}
     if model.method == "auto":
         method, method_reason, scores = choose_method(settings_of, patterns, b, (h, w))
@@ -380,7 +403,11 @@ def solve(
     pilot, pilot_trace, first_stage = None, None, 0
     if method == "cs_3d":
         pilot, pilot_trace = solve_rays(
-            settings_of(CS_3D_START, frames), patterns, b, progress=stage_progress(0)
+            settings_of(CS_3D_START, frames),
+            patterns,
+            b,
+            progress=stage_progress(0),
+            budget_s=remaining(0.5),  # the start gets half of what is left, the volume the rest
         )
         across, across_reason = across_weight(pilot, (h, w))
         report.update(across_weight=across, across_weight_reason=across_reason)
@@ -402,7 +429,14 @@ def solve(
             else "independent"
         ),
     )
-    x, trace = solve_rays(settings, patterns, b, x0=pilot, progress=stage_progress(first_stage))
+    x, trace = solve_rays(
+        settings,
+        patterns,
+        b,
+        x0=pilot,
+        progress=stage_progress(first_stage),
+        budget_s=remaining(),
+    )
     if pilot_trace is not None:
         pilot_trace.absorb(trace)
         pilot_trace.stop_reason, pilot_trace.notes = trace.stop_reason, trace.notes
@@ -435,9 +469,21 @@ def solve(
         factors_of = attenuation_of(sigma_int, att.projector_from, shape, m)
         history, history_start = [], x
         for i in range(att.iterations):
+            if budget is not None and time.perf_counter() - t0 >= budget:
+                warnings.append(
+                    f"recon.time_budget_s ({budget:g} s) was spent after {i} of "
+                    f"{att.iterations} attenuation passes; the density is that of pass {i}."
+                )
+                break
             a = factors_of(x)
             x_new, tr = solve_rays(
-                settings, patterns, b, a, x0=x, progress=stage_progress(first_stage + i + 1)
+                settings,
+                patterns,
+                b,
+                a,
+                x0=x,
+                progress=stage_progress(first_stage + i + 1),
+                budget_s=remaining(),
             )
             trace.absorb(tr)
             change = float(jnp.linalg.norm(x_new - x) / jnp.maximum(jnp.linalg.norm(x_new), 1e-30))
@@ -446,7 +492,7 @@ def solve(
             entry = {
                 "iteration": i + 1,
                 "relative_change": change,
-                "residual": float(jnp.linalg.norm(consistent - b) / jnp.linalg.norm(b)),
+                "residual": float(relative_to(jnp.linalg.norm(consistent - b), jnp.linalg.norm(b))),
             }
             if truth is not None:
                 entry["nrmse"] = _nrmse(x, truth)
@@ -466,7 +512,7 @@ def solve(
     solve_s = time.perf_counter() - t0
     trace.solve_s = max(trace.solve_s, solve_s - trace.compile_s)
     xs = per_ray.patterns_only(patterns, final_factors, dtype)
-    residual = float(jnp.linalg.norm(per_ray.forward(xs, x) - b) / jnp.linalg.norm(b))
+    residual = float(relative_to(jnp.linalg.norm(per_ray.forward(xs, x) - b), jnp.linalg.norm(b)))
     report.update(data_scale=scale, data_scale_reason=scale_reason)
     volume = to_volume(x, shape) * scale
     if single:

@@ -71,3 +71,15 @@ def test_daubechies_filters_are_orthonormal_with_vanishing_moments(moments: int)
     k = np.arange(len(h))
     for p in range(moments):  # the high-pass filter kills polynomials of degree < N
         assert np.dot(g, k**p) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_every_operator_module_registers_a_sample() -> None:
+    """A forward model outside the registry gets no adjointness test: every module of
+    engine.operators (but the algebra's own) registers at least one operator."""
+    import pkgutil
+
+    import engine.operators as package
+
+    registering = {factory.__module__.rsplit(".", 1)[-1] for factory in OPERATOR_REGISTRY.values()}
+    modules = {m.name for m in pkgutil.iter_modules(package.__path__)}
+    assert modules - registering == set()

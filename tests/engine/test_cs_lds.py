@@ -7,7 +7,7 @@ import pytest
 
 import engine
 from api_schemas import InputProblem
-from api_schemas.cs_lds import generate_matrices
+from api_schemas.systems.cs_lds import generate_matrices
 from scenes import simulate_cs_lds
 
 

@@ -8,7 +8,7 @@ import pytest
 
 import engine
 from api_schemas import InputProblem
-from api_schemas.single_pixel import (
+from api_schemas.systems.single_pixel import (
     DualScaleGenerator,
     PatternsGenerator,
     dual_scale_parts,

@@ -161,3 +161,11 @@ def test_cs_3d_takes_attenuation_time_and_noise() -> None:
 def test_rays_round_trip() -> None:
     v = np.random.default_rng(0).random((2, 5, 3, 4))
     np.testing.assert_array_equal(to_volume(to_rays(v), v.shape), v)
+
+
+@pytest.mark.parametrize("method", ["ls", "nnls", "cs_both", "cs_3d"])
+def test_an_all_zero_capture_gives_zero_and_a_finite_residual(method: str) -> None:
+    arrays = {"measurements": np.zeros((8, 4, 4)), "patterns": np.ones((8, 16))}
+    result = engine.reconstruct({"model": {"system": "structured_light", "method": method}}, arrays)
+    assert result.report.residual == 0.0
+    assert not result.array.any()

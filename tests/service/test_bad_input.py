@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from redis import Redis
 
+from api_schemas import SYSTEMS
 from jobqueue import job_queue
 from scenes import simulate_coded_exposure
 from tests.conftest import RunningService
@@ -86,8 +87,7 @@ CASES = {
     "unknown system": (
         {"spec": json.dumps({"model": {"system": "holography"}})},
         [GOOD_MEAS, GOOD_MASK],
-        "unknown system 'holography'; known systems: coded_exposure, coded_strobing, cs_lds, "
-        "flexible_voxels, multi_exposure, p2c2, single_pixel, structured_light.",
+        f"unknown system 'holography'; known systems: {', '.join(sorted(SYSTEMS))}.",
         None,
     ),
     "unreadable part": (

@@ -141,13 +141,13 @@ def _owns(client, job_id: str, key: str) -> bool:
 
 
 def app_store_records(settings: Settings) -> list[dict]:
-    from recon_io.store import open_store
+    from recon_io.stores import open_store
 
     return open_store(settings.data_dir).records()
 
 
 def _final(settings: Settings):
-    from recon_io.store import open_store
+    from recon_io.stores import open_store
 
     store = open_store(settings.data_dir)
     return lambda job_id: (store.load_final(job_id) or {}).get("state")

@@ -8,7 +8,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from api_schemas.errors import InputProblem
-from api_schemas.model_base import Shape, Strict, check_truth
+from api_schemas.model_base import Shape, Strict, check_truth, honouring
 
 
 class MatricesGenerator(Strict):
@@ -37,6 +37,8 @@ def generate_matrices(gen: MatricesGenerator, frames: int, m: int, frame_shape) 
 class CsLdsModel(Strict):
     """z_t = [phi_common; phi_innovation_t] y_t, y_t frame t flattened row-major; the video
     follows a linear dynamical system y_t = C x_t with a d-dimensional state."""
+
+    model_config = honouring("data_scale")
 
     system: Literal["cs_lds"] = "cs_lds"
     frame_shape: tuple[Annotated[int, Field(ge=1)], Annotated[int, Field(ge=1)]]

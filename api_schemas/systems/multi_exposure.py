@@ -7,7 +7,7 @@ from typing import Annotated, ClassVar, Literal
 from pydantic import Field, model_validator
 
 from api_schemas.errors import InputProblem
-from api_schemas.model_base import Shape, Strict, check_truth
+from api_schemas.model_base import Shape, Strict, check_truth, honouring
 
 
 class MultiExposureModel(Strict):
@@ -15,6 +15,8 @@ class MultiExposureModel(Strict):
     blur_lengths_px[k] along direction_deg (its exposure times the speed), brightness
     normalised per frame. The frames need not be registered: each box may sit anywhere along
     the motion (frame_offsets_px), and the scene goes on past the frame's border."""
+
+    model_config = honouring("max_iter", "tol", "time_budget_s", "weight", "data_scale")
 
     system: Literal["multi_exposure"] = "multi_exposure"
     blur_lengths_px: list[Annotated[float, Field(ge=0, le=1000)]] | Literal["estimate"]

@@ -8,7 +8,7 @@ import numpy as np
 from pydantic import Field
 
 from api_schemas.errors import InputProblem
-from api_schemas.model_base import Shape, Strict, check_truth
+from api_schemas.model_base import Shape, Strict, check_truth, honouring
 
 
 class PatternsGenerator(Strict):
@@ -91,6 +91,8 @@ def rademacher_patterns(gen: PatternsGenerator, m: int, shape) -> np.ndarray:
 
 class SinglePixelModel(Strict):
     """y_m = <pattern_m, x_t(m)>: measurement m sees frame t(m) = m // (M / F)."""
+
+    model_config = honouring("max_iter", "tol", "time_budget_s", "weight", "data_scale")
 
     system: Literal["single_pixel"] = "single_pixel"
     image_shape: tuple[Annotated[int, Field(ge=1)], Annotated[int, Field(ge=1)]]

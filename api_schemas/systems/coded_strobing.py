@@ -8,12 +8,14 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from api_schemas.errors import InputProblem
-from api_schemas.model_base import Shape, Strict, check_truth
+from api_schemas.model_base import Shape, Strict, check_truth, honouring
 
 
 class CodedStrobingModel(Strict):
     """Frame i integrates slots i*L .. (i+1)*L-1, each weighted by the binary `code`; the scene
     is periodic, so each pixel's slot series is a sum of harmonics of one fundamental."""
+
+    model_config = honouring("data_scale")
 
     system: Literal["coded_strobing"] = "coded_strobing"
     slots_per_frame: Annotated[int, Field(ge=1, le=100_000)]

@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from api_schemas.errors import InputProblem
-from api_schemas.model_base import Shape, Strict, check_truth
+from api_schemas.model_base import Shape, Strict, check_truth, honouring
 
 Side = Literal["left", "right", "top", "bottom"]
 OPPOSITE = {"left": "right", "right": "left", "top": "bottom", "bottom": "top"}
@@ -39,6 +39,15 @@ class StructuredLightModel(Strict):
     """b_k(h, w) = sum_d patterns[k, d] * a(d, h, w) * rho(d, h, w): each camera ray crosses the
     D depth slices, slice 0 nearest the camera; pattern k lights slice d with patterns[k, d];
     a = 1 without attenuation. Result: rho (D, H, W), or (T, D, H, W) for (T, m, H, W)."""
+
+    model_config = honouring(
+        "max_iter",
+        "tol",
+        "time_budget_s",
+        "weight",
+        "noise_sigma",
+        "data_scale",
+    )
 
     system: Literal["structured_light"] = "structured_light"
     method: Literal["auto", "ls", "nnls", "cs_value", "cs_gradient", "cs_both", "cs_3d"] = Field(

@@ -1,0 +1,58 @@
+"""The compiled-loop cache (engine.solvers.driver): one entry per kernel and shape however many
+identical jobs a long-lived worker runs, a refusal for kernels built afresh per call, and a
+bound on its size."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import pytest
+
+import engine
+from engine.solvers import driver
+from scenes import simulate_multi_exposure
+
+
+def _step(state, data):
+    return state + data, jnp.asarray(0.0), jnp.asarray(0.0)
+
+
+def _x_of(state):
+    return state
+
+
+def test_identical_jobs_add_no_entries_after_the_first() -> None:
+    capture = simulate_multi_exposure(blur_lengths_px=(3.0, 6.0), height=32, width=32, seed=0)
+    spec = {"model": {"system": "multi_exposure", "blur_lengths_px": [3.0, 6.0]}}
+    engine.reconstruct(spec, capture)
+    after_first = len(driver._COMPILED)
+    for _ in range(3):
+        engine.reconstruct(spec, capture)
+    assert len(driver._COMPILED) == after_first
+
+
+def test_reuse_refuses_a_kernel_built_per_call() -> None:
+    state, data = jnp.zeros(3), jnp.ones(3)
+    with pytest.raises(ValueError, match=r"this x_of .* is built afresh per call"):
+        driver.run_iterations("t", _step, lambda s: s, state, data, max_iter=2, reuse=True)
+
+    def local_step(st, dt):
+        return _step(st, dt)
+
+    with pytest.raises(ValueError, match="this step"):
+        driver.run_iterations("t", local_step, _x_of, state, data, max_iter=2, reuse=True)
+    # without reuse nothing is cached, so a closure is fine
+    before = len(driver._COMPILED)
+    driver.run_iterations("t", local_step, _x_of, state, data, max_iter=2)
+    assert len(driver._COMPILED) == before
+    # a closure its cached factory marks is accepted
+    marked = driver.stable_kernel(local_step)
+    driver.run_iterations("t", marked, _x_of, state, data, max_iter=2, reuse=True)
+
+
+def test_the_cache_keeps_at_most_max_compiled_loops(monkeypatch) -> None:
+    monkeypatch.setattr(driver, "MAX_COMPILED", 2)
+    for n in range(4):  # four shapes: four keys
+        driver.run_iterations(
+            "t", _step, _x_of, jnp.zeros(n + 1), jnp.ones(n + 1), max_iter=1, reuse=True
+        )
+    assert len(driver._COMPILED) <= 2
