@@ -14,38 +14,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.operators.multi_exposure import blur, frequencies
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
-
-
-def frequencies(shape: tuple[int, int], dtype) -> tuple[jax.Array, jax.Array]:
-    fy = jnp.fft.fftfreq(shape[0]).astype(dtype)[:, None]
-    fx = jnp.fft.fftfreq(shape[1]).astype(dtype)[None, :]
-    return fy, fx
-
-
-def box_otf(shape, lengths: jax.Array, direction_deg, dtype, offsets=None) -> jax.Array:
-    """(K, H, W) transfer functions of boxes of the given lengths (px) along the direction
-    (degrees counter-clockwise from +x; rows grow downwards); with `offsets` (px along the
-    motion) each box's centre is moved by its offset, and the transfer function is complex."""
-    fy, fx = frequencies(shape, dtype)
-    theta = jnp.deg2rad(jnp.asarray(direction_deg, dtype))
-    along = fx * jnp.cos(theta) - fy * jnp.sin(theta)
-    otf = jnp.sinc(jnp.asarray(lengths, dtype)[:, None, None] * along[None])
-    if offsets is None:
-        return otf
-    phase = -2 * jnp.pi * jnp.asarray(offsets, dtype)[:, None, None] * along[None]
-    return otf * jnp.exp(1j * phase)
 
 
 def gradient_symbol(shape, dtype) -> jax.Array:
     """|F(forward differences)|^2 summed over the two axes (periodic)."""
     fy, fx = frequencies(shape, dtype)
     return 4 * jnp.sin(jnp.pi * fy) ** 2 + 4 * jnp.sin(jnp.pi * fx) ** 2
-
-
-def blur(image: jax.Array, otf: jax.Array) -> jax.Array:
-    """The K blurred frames of one image."""
-    return jnp.real(jnp.fft.ifft2(jnp.fft.fft2(image)[None] * otf)).astype(image.dtype)
 
 
 def gram(otf: jax.Array) -> jax.Array:

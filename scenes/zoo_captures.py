@@ -166,7 +166,8 @@ def single_pixel(member: Member, size: int = 32, ratio: float = 0.16) -> Case:
 
 def _box_otf(shape, lengths, direction_deg: float, offsets) -> np.ndarray:
     """(K, H, W) transfer functions of boxes of the given lengths along the direction, each
-    centred at its offset (px along the motion); numpy, as engine.deblur.box_otf."""
+    centred at its offset (px along the motion); numpy, as
+    engine.operators.multi_exposure.box_otf."""
     fy = np.fft.fftfreq(shape[0])[:, None]
     fx = np.fft.fftfreq(shape[1])[None, :]
     theta = np.deg2rad(direction_deg)

@@ -38,6 +38,20 @@ from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stabl
 BALANCE_EVERY, BALANCE_RATIO, BALANCE_FACTOR, BALANCE_UNTIL = 10, 10.0, 2.0, 100
 
 
+def balancing_step(k: jax.Array) -> jax.Array:
+    """Whether step k rebalances the penalty: every BALANCE_EVERY steps, only early on."""
+    return ((k % BALANCE_EVERY) == BALANCE_EVERY - 1) & (k < BALANCE_UNTIL)
+
+
+def penalty_factor(primal_sq, dual_sq, dtype):
+    """Residual balancing (Boyd et al. 2011, 3.4.1): the factor on the penalty, from the
+    squared primal and dual residuals: up when the primal one is over BALANCE_RATIO times the
+    dual, down the other way, else 1."""
+    up = primal_sq > BALANCE_RATIO**2 * dual_sq
+    down = dual_sq > BALANCE_RATIO**2 * primal_sq
+    return jnp.where(up, BALANCE_FACTOR, jnp.where(down, 1.0 / BALANCE_FACTOR, 1.0)).astype(dtype)
+
+
 def diff_depth(x: jax.Array) -> jax.Array:
     return x[..., 1:] - x[..., :-1]
 
@@ -237,12 +251,9 @@ def _admm_step(coupled: bool, penalised: bool):
                 primal = primal + _ray_sum(tx - z3)
                 dual_vec = dual_vec + diff_time_adjoint(z3 - state.z3)
             dual = state.rho**2 * _ray_sum(dual_vec)
-            up = primal > BALANCE_RATIO**2 * dual
-            down = dual > BALANCE_RATIO**2 * primal
-            factor = jnp.where(up, BALANCE_FACTOR, jnp.where(down, 1.0 / BALANCE_FACTOR, 1.0))
-            return factor.astype(state.rho.dtype)
+            return penalty_factor(primal, dual, state.rho.dtype)
 
-        balance = ((state.k % BALANCE_EVERY) == BALANCE_EVERY - 1) & (state.k < BALANCE_UNTIL)
+        balance = balancing_step(state.k)
         # the residuals cost several passes over the volume: only on the steps that use them
         factor = jax.lax.cond(balance, balance_factor, lambda: jnp.ones_like(state.rho))
         u1, u2, u3 = u1 / factor, u2 / factor, u3 / factor

@@ -122,15 +122,9 @@ def _volume_step(grid: tuple[int, int], axes: tuple[int, ...], penalised: bool):
                 + couple_adjoint(tuple(z - zo for z, zo in zip(z3, state.z3, strict=True)))
             )
             dual = rho**2 * jnp.sum(dual_vec * dual_vec)
-            up = primal > per_ray.BALANCE_RATIO**2 * dual
-            down = dual > per_ray.BALANCE_RATIO**2 * primal
-            factor = jnp.where(
-                up, per_ray.BALANCE_FACTOR, jnp.where(down, 1.0 / per_ray.BALANCE_FACTOR, 1.0)
-            )
-            return factor.astype(rho.dtype)
+            return per_ray.penalty_factor(primal, dual, rho.dtype)
 
-        every, until = per_ray.BALANCE_EVERY, per_ray.BALANCE_UNTIL
-        balance = ((state.k % every) == every - 1) & (state.k < until)
+        balance = per_ray.balancing_step(state.k)
         factor = jax.lax.cond(balance, balance_factor, lambda: jnp.ones_like(rho))
         u1, u2 = u1 / factor, u2 / factor
         u3 = tuple(u / factor for u in u3)

@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +25,7 @@ import numpy as np
 
 from api_schemas import JobSpec
 from api_schemas.systems.cs_lds import generate_matrices
+from engine.operators.cs_lds import lds_adjoint, lds_forward
 from engine.operators.transforms import DCT, Wavelet
 from engine.solvers.common import cg_fixed
 from engine.solvers.driver import ProgressCallback, Trace
@@ -48,23 +50,10 @@ def choose_state_dim(singular_values: np.ndarray, limit: int) -> tuple[int, str]
 
 
 def _operators(psi, shape):
-    """A(Theta; data) = [phi_t C x_t]_t with C = Psi(Theta), and its adjoint; the matrices
-    and states come as arguments (data), so a compiled step does not embed them."""
-    h, w = shape
-
-    def forward(theta, data):  # (d, H, W) coefficients of C's columns -> (T, M)
-        phi_c, phi_i, states = data
-        c = psi.adjoint(theta).reshape(theta.shape[0], h * w)  # rows: C^T
-        frames = states.T @ c  # (T, N): y_t = C x_t
-        return jnp.concatenate([frames @ phi_c.T, jnp.einsum("tmn,tn->tm", phi_i, frames)], 1)
-
-    def adjoint(r, data):  # (T, M) -> (d, H, W)
-        phi_c, phi_i, states = data
-        mc = phi_c.shape[0]
-        back = r[:, :mc] @ phi_c + jnp.einsum("tmn,tm->tn", phi_i, r[:, mc:])  # (T, N)
-        return psi.forward((states @ back).reshape(states.shape[0], h, w))
-
-    return forward, adjoint
+    """A(Theta; data) and its adjoint (engine.operators.cs_lds), with the basis and the frame
+    shape bound; the matrices and states come as arguments (data), so a compiled step does not
+    embed them."""
+    return partial(lds_forward, psi, shape), partial(lds_adjoint, psi, shape)
 
 
 def cosamp_rows(forward, adjoint, z, data, shape_theta, k: int, iterations: int, steps: int):

@@ -16,6 +16,7 @@ import numpy as np
 from api_schemas import JobSpec
 from engine import deblur
 from engine.auto import estimate_noise_mad
+from engine.operators.multi_exposure import blur, box_otf
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
@@ -49,7 +50,7 @@ def _estimate(frames, model, dtype) -> dict:
     shape = padded.shape[1:]
 
     def score(speed, direction):
-        otf = deblur.box_otf(shape, speed * exposures, direction, dtype)
+        otf = box_otf(shape, speed * exposures, direction, dtype)
         return float(deblur.joint_residual(padded, otf, weight, pad=pad))
 
     tried = [(score(s, d), s, d) for d in directions for s in speeds]
@@ -97,7 +98,7 @@ def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarr
     lengths = jnp.asarray(lengths, dtype)
 
     def score(offsets):
-        otf = deblur.box_otf(shape, lengths, direction, dtype, offsets=offsets)
+        otf = box_otf(shape, lengths, direction, dtype, offsets=offsets)
         return float(deblur.joint_residual(padded, otf, weight, pad=pad))
 
     offsets = np.zeros(len(lengths))
@@ -150,7 +151,7 @@ def solve(
         offsets = np.asarray(model.frame_offsets_px, float)
     pad = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets)))) + PAD_SLACK_PX
     padded = deblur.pad_frames(frames, pad)
-    otf = deblur.box_otf(padded.shape[1:], jnp.asarray(lengths, dtype), direction, dtype, offsets)
+    otf = box_otf(padded.shape[1:], jnp.asarray(lengths, dtype), direction, dtype, offsets)
     # weighted least squares by scaling frame k and its transfer function by sqrt(w_k)
     weights, frame_noise = _frame_weights(model, lengths, frames)
     root = jnp.asarray(np.sqrt(weights), dtype)[:, None, None]
@@ -184,7 +185,7 @@ def solve(
         trace.solve_s += time.perf_counter() - t0
 
     x = x[pad:-pad, pad:-pad]
-    otf = deblur.box_otf(shape, jnp.asarray(lengths, dtype), direction, dtype, offsets)
+    otf = box_otf(shape, jnp.asarray(lengths, dtype), direction, dtype, offsets)
     worst, where = deblur.shared_null(np.asarray(otf), lengths, direction)
     warnings = []
     if worst < NULL_LEVEL:
@@ -195,7 +196,7 @@ def solve(
             "lengths whose nulls m/L do not coincide (e.g. co-prime exposures)."
         )
     y_norm = float(jnp.linalg.norm(frames))
-    residual = float(jnp.linalg.norm(deblur.blur(x, otf) - frames)) / max(y_norm, 1e-30)
+    residual = float(jnp.linalg.norm(blur(x, otf) - frames)) / max(y_norm, 1e-30)
     report_model = {
         "system": "multi_exposure",
         "frames": int(frames.shape[0]),
