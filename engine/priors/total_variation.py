@@ -9,6 +9,7 @@ import jax.numpy as jnp
 
 from engine.operators.transforms import FiniteDifference
 from engine.priors.base import Prior
+from engine.solvers.common import fista_momentum
 
 
 class TotalVariation(Prior):
@@ -50,8 +51,7 @@ class TotalVariation(Prior):
             p_new = self._project(
                 r + d.forward(x - safe_lam * d.adjoint(r)) / (lipschitz * safe_lam)
             )
-            t_new = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
-            r = p_new + ((t - 1.0) / t_new) * (p_new - p)
+            r, t_new = fista_momentum(p_new, p, t)
             return p_new, r, t_new
 
         p0 = jnp.zeros(d.out_shape, x.dtype)

@@ -21,6 +21,13 @@ def data_misfit(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Array:
     return 0.5 * jnp.vdot(r, r).real
 
 
+def fista_momentum(x_new, x_old, t):
+    """FISTA's extrapolation (Beck and Teboulle 2009): the next point to step from,
+    x_new + ((t - 1) / t_next) (x_new - x_old), and t_next."""
+    t_next = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
+    return x_new + ((t - 1.0) / t_next) * (x_new - x_old), t_next
+
+
 def relative_to(norm, reference):
     """norm / reference, and norm itself where the reference is 0 (an all-zero capture): never
     a NaN."""

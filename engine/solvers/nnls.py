@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from engine.operators.base import LinearOperator
 from engine.priors.base import NonNegative
+from engine.solvers.common import fista_momentum
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.proximal_gradient import fista
 
@@ -41,8 +42,8 @@ def nnls_batched(a: jax.Array, y: jax.Array, iterations: int = 500) -> jax.Array
     def body(_, carry):
         x, z, t = carry
         x_new = jnp.maximum(z - step * (gram @ z - aty), 0.0)
-        t_new = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
-        return x_new, x_new + ((t - 1.0) / t_new) * (x_new - x), t_new
+        z_new, t_new = fista_momentum(x_new, x, t)
+        return x_new, z_new, t_new
 
     x0 = jnp.zeros((a.shape[1], y.shape[1]), a.dtype)
     return jax.lax.fori_loop(0, iterations, body, (x0, x0, jnp.asarray(1.0, a.dtype)))[0]

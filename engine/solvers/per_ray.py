@@ -32,6 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine.operators.structured_light import Sided, ray_adjoint, ray_forward
+from engine.priors.base import soft_threshold
+from engine.solvers.common import fista_momentum
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 # ADMM converges for a fixed penalty; balancing it only early keeps that guarantee
@@ -218,10 +220,6 @@ def _ray_sum(v):
     return jnp.sum(v * v, axis=(0, 2), keepdims=True)
 
 
-def soft_threshold(v, t):
-    return jnp.sign(v) * jnp.maximum(jnp.abs(v) - t, 0.0)
-
-
 @cache
 def _admm_step(coupled: bool, penalised: bool):
     """One step function per configuration, so its compiled loop is reused across calls."""
@@ -345,8 +343,7 @@ def _nnls_step(state, data):
     b, xs, step_size, b_norm = data
     x, z, t = state
     x_new = jnp.maximum(z - step_size * adjoint(xs, forward(xs, z) - b), 0.0)
-    t_new = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
-    z_new = x_new + ((t - 1.0) / t_new) * (x_new - x)
+    z_new, t_new = fista_momentum(x_new, x, t)
     res = jnp.linalg.norm(forward(xs, x_new) - b) / b_norm
     return (x_new, z_new, t_new), res, 0.5 * res**2
 

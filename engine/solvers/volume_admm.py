@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine.operators.structured_light import grid_differences, grid_differences_adjoint
+from engine.priors.base import soft_threshold
 from engine.solvers import per_ray
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
@@ -103,11 +104,10 @@ def _volume_step(grid: tuple[int, int], axes: tuple[int, ...], penalised: bool):
         x = per_ray.x_step_apply(xs, r, b, rho if penalised else 0.0)
         dx = per_ray.diff_depth(x)
         z1 = jnp.maximum(x + state.u1 - w1 / rho, 0.0)
-        z2 = per_ray.soft_threshold(dx + state.u2, w2 / rho)
+        z2 = soft_threshold(dx + state.u2, w2 / rho)
         kx = couple(x)
         z3 = tuple(
-            per_ray.soft_threshold(k + u, wk / rho)
-            for k, u, wk in zip(kx, state.u3, w3, strict=True)
+            soft_threshold(k + u, wk / rho) for k, u, wk in zip(kx, state.u3, w3, strict=True)
         )
         u1, u2 = state.u1 + x - z1, state.u2 + dx - z2
         u3 = tuple(u + k - z for u, k, z in zip(state.u3, kx, z3, strict=True))
