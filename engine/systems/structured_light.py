@@ -55,8 +55,9 @@ SIGMA_OPTICAL_DEPTHS = np.geomspace(
     0.05, 5.0, 7
 )  # the largest optical depth each tried value gives
 SIGMA_LINES, SIGMA_PASSES = 4, 4
-# golden-section steps after the coarse grid: its neighbours are 2.15x apart, and 6 steps
-# narrow that bracket to within 10% (0.618^6 of the log-width)
+# golden-section steps after the coarse grid: the bracket around the best value spans two
+# neighbours 2.15x apart (a log-width of 1.53), and 8 steps narrow it to 0.618^8 of that (0.03,
+# a few per cent)
 SIGMA_REFINE = 8
 SIGMA_FLAT = 1.05  # held-out errors within 5% of the best: sigma_t is not pinned down
 # passes stop once the density changes by less than 1%: past that a pass moves the error by
