@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from engine.solvers.gap import _operator, gap_denoise
+from engine.solvers.gap import gap_denoise, gap_operator
 
 SEARCH_PX = 3  # the drift range: a pixel or two, with a margin
 # A fractional misalignment of a random code costs as much as it looks: the residual's minimum
@@ -101,7 +101,7 @@ def estimate_mask_offset(
             kind=kind,
             terms=terms_crop,
         )
-        op = _operator(kind, used, k)
+        op = gap_operator(kind, used, k)
         return float(jnp.linalg.norm((op.forward(x) - y_crop) * scored)) / y_norm
 
     offsets = range(-SEARCH_PX, SEARCH_PX + 1)

@@ -9,8 +9,10 @@ import numpy as np
 from engine.operators.base import LinearOperator, register_operator
 
 
+@jax.tree_util.register_pytree_node_class
 class CodedExposure(LinearOperator):
-    """K snapshots, each the mask-weighted sum of T consecutive sub-frames; no normalisation."""
+    """K snapshots, each the mask-weighted sum of T consecutive sub-frames; no normalisation.
+    A pytree (the mask its leaf, the snapshot count static), so solvers take it as data."""
 
     def __init__(self, mask: jax.Array, snapshots: int) -> None:
         self.mask = jnp.asarray(mask)
@@ -32,6 +34,18 @@ class CodedExposure(LinearOperator):
 
     def adjoint(self, y: jax.Array) -> jax.Array:
         return (y[:, None] * self.mask[None]).reshape(self.in_shape)
+
+    def tree_flatten(self):
+        aux = (self.snapshots, self.frames_per_snapshot, self.in_shape, self.out_shape, self.dtype)
+        return (self.mask,), aux
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        # not through __init__: JAX unflattens with placeholder leaves while it traces
+        op = object.__new__(cls)
+        op.mask = children[0]
+        op.snapshots, op.frames_per_snapshot, op.in_shape, op.out_shape, op.dtype = aux
+        return op
 
     def gram_diagonal(self) -> jax.Array:
         """A A^T is diagonal here: sum_t mask_t^2 at each pixel, shape (H, W)."""

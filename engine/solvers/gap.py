@@ -106,7 +106,9 @@ def _denoise(
     return out.reshape(x.shape)
 
 
-def _operator(kind: tuple, mask: jax.Array, snapshots: int):
+def gap_operator(kind: tuple, mask: jax.Array, snapshots: int):
+    """The operator GAP projects with, by kind: ("coded_exposure",) or ("p2c2", s); both are
+    pytrees, so GAP's compiled loop takes the operator as data and keys on its structure."""
     if kind[0] == "p2c2":
         return P2C2(mask, snapshots=snapshots, factor=kind[1])
     return CodedExposure(mask, snapshots=snapshots)
@@ -156,7 +158,7 @@ def projection_gram(op) -> jax.Array:
 
 
 @functools.cache
-def _gap_step(accelerate: bool, denoiser: str | None, inner: int, kind: tuple):
+def _gap_step(accelerate: bool, denoiser: str | None, inner: int):
     """One GAP iteration then the denoiser (None: no denoiser, weight 0).
 
     It reports the relative residual ||y - A x|| / ||y|| of the iterate it starts from.
@@ -165,13 +167,12 @@ def _gap_step(accelerate: bool, denoiser: str | None, inner: int, kind: tuple):
     @stable_kernel
     def step(state, data):
         x, y1 = state
-        mask, y, gram, weight, y_norm, extra, terms = data
-        op = _operator(kind, mask, y.shape[0])
+        op, y, gram, weight, y_norm, extra, terms = data
         yb = op.forward(x)
         residual, y1, push = gap_push(y, yb, y1, terms, accelerate)
         x = x + op.adjoint(push / gram)
         if denoiser is not None:
-            x = _denoise(denoiser, inner, x, weight, mask.shape[0], extra)
+            x = _denoise(denoiser, inner, x, weight, op.mask.shape[0], extra)
         return (x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
@@ -200,14 +201,14 @@ def gap_denoise(
     they say and the prior fills the rest."""
     if denoiser not in DENOISERS:
         raise ValueError(f"unknown GAP denoiser {denoiser!r}; known: {', '.join(DENOISERS)}")
-    op = _operator(kind, mask, y.shape[0])
+    op = gap_operator(kind, mask, y.shape[0])
     gram = projection_gram(op)
-    step = _gap_step(accelerate, denoiser if weight > 0 else None, inner, kind)
+    step = _gap_step(accelerate, denoiser if weight > 0 else None, inner)
     terms = data_terms(terms, y)
     y_norm = jnp.linalg.norm(y * (terms != 0))
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
     weight = jnp.asarray(weight if weight > 0 else 1.0, y.dtype)
-    data = (op.mask, y, gram, weight, y_norm, extra, terms)
+    data = (op, y, gram, weight, y_norm, extra, terms)
     (x, _), trace = run_iterations(
         "gap_accelerated" if accelerate else "gap",
         step,

@@ -25,7 +25,7 @@ from engine.solvers.driver import (
     run_iterations,
     stable_kernel,
 )
-from engine.solvers.gap import _operator, data_terms, gap_push, projection_gram
+from engine.solvers.gap import data_terms, gap_operator, gap_push, projection_gram
 
 DEFAULT_CONFIG = NonlocalConfig()
 
@@ -60,12 +60,11 @@ def _compiled_matcher(x: jax.Array, frames: int, config: NonlocalConfig):
 
 
 @functools.cache
-def _step(config: NonlocalConfig, kind: tuple, pinned: bool, noisy: bool):
+def _step(config: NonlocalConfig, pinned: bool, noisy: bool):
     @stable_kernel
     def step(state, data):
         x, y1, k = state
-        mask, y, gram, sigmas, y_norm, groups, counts, terms, static, value, noise2 = data
-        op = _operator(kind, mask, y.shape[0])
+        op, y, gram, sigmas, y_norm, groups, counts, terms, static, value, noise2 = data
         yb = op.forward(x)
         sigma = sigmas[jnp.minimum(k, sigmas.shape[0] - 1)]
         if noisy:
@@ -82,7 +81,7 @@ def _step(config: NonlocalConfig, kind: tuple, pinned: bool, noisy: bool):
             x = jnp.where(static, value, x)
         blocks = jax.lax.map(
             lambda a: lowrank_denoise(a[0], a[1], a[2], sigma, config),
-            (_blocks(x, mask.shape[0]), groups, counts),
+            (_blocks(x, op.mask.shape[0]), groups, counts),
         )
         x = blocks.reshape(x.shape)
         if pinned:
@@ -115,7 +114,7 @@ def gap_nonlocal_lowrank(
     """Accelerated GAP from x0 (a GAP-TV result) with group low-rank shrinkage; the noise
     level runs geometrically from sigma_start to sigma_end over all iterations (internal
     [0, 1] scale). static = (mask (H, W), value (H, W)) pins pixels known to be constant."""
-    op = _operator(kind, mask, y.shape[0])
+    op = gap_operator(kind, mask, y.shape[0])
     gram = projection_gram(op)
     terms = data_terms(terms, y)  # as gap_denoise: linear, clipped or left out
     y_norm = jnp.linalg.norm(y * (terms != 0))
@@ -124,7 +123,7 @@ def gap_nonlocal_lowrank(
     pinned = static is not None
     if static is None:
         static = (jnp.zeros(y.shape[-2:], bool), jnp.zeros(y.shape[-2:], y.dtype))
-    step = _step(config, kind, pinned, bool(noise_sigma))
+    step = _step(config, pinned, bool(noise_sigma))
     noise2 = jnp.asarray((noise_sigma or 0.0) ** 2, y.dtype)
 
     trace = Trace(solver="gap_accelerated_nonlocal_lowrank")
@@ -141,7 +140,7 @@ def gap_nonlocal_lowrank(
         groups, counts = jax.block_until_ready(matcher(x))
         match_s = time.perf_counter() - t0
         data = (
-            op.mask,
+            op,
             y,
             gram,
             jnp.asarray(sigmas, y.dtype),

@@ -56,3 +56,26 @@ def test_the_cache_keeps_at_most_max_compiled_loops(monkeypatch) -> None:
             "t", _step, _x_of, jnp.zeros(n + 1), jnp.ones(n + 1), max_iter=1, reuse=True
         )
     assert len(driver._COMPILED) <= 2
+
+
+def test_gap_operators_are_pytrees_that_solvers_take_as_data() -> None:
+    import jax
+    import numpy as np
+
+    from engine.operators.coded_exposure import CodedExposure
+    from engine.operators.p2c2 import P2C2
+
+    rng = np.random.default_rng(0)
+    mask = jnp.asarray(rng.random((4, 6, 8)), jnp.float32)
+    for op in (CodedExposure(mask, snapshots=2), P2C2(mask, snapshots=2, factor=2)):
+        leaves, treedef = jax.tree_util.tree_flatten(op)
+        again = jax.tree_util.tree_unflatten(treedef, leaves)
+        assert type(again) is type(op) and again.in_shape == op.in_shape
+        x = jnp.asarray(rng.random(op.in_shape), jnp.float32)
+        np.testing.assert_allclose(
+            jax.jit(lambda o, v: o.forward(v))(op, x), op.forward(x), rtol=1e-6
+        )
+    # the structure, not just the leaves' shapes, tells two operators apart
+    same_leaves = [P2C2(mask, snapshots=2, factor=f) for f in (1, 2)]
+    treedefs = {jax.tree_util.tree_structure(op) for op in same_leaves}
+    assert len(treedefs) == 2
