@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from engine.operators.structured_light import attenuation_factors, pattern_sides
+from engine.operators.structured_light import Sided, attenuation_factors, pattern_sides
 from engine.solvers import per_ray
 from engine.solvers.common import relative_to
 from engine.solvers.driver import ProgressCallback, Trace
@@ -263,7 +263,7 @@ def _penalty_weight(spec: JobSpec, patterns: np.ndarray, scale: float):
 
 def attenuation_of(sigma_int: float, projector_from, shape, m: int):
     """x (T, R, D) -> the factors its density puts on every voxel: (T, R, D) when every pattern
-    comes from one side, per_ray.Sided (one set of factors per side) when they do not."""
+    comes from one side, Sided (one set of factors per side) when they do not."""
     sides, index = pattern_sides(projector_from, m)
     one_hot = np.zeros((len(sides), m))
     one_hot[index, np.arange(m)] = 1.0
@@ -277,13 +277,13 @@ def attenuation_of(sigma_int: float, projector_from, shape, m: int):
         if len(sides) == 1:
             return per_side[0].astype(x_rays.dtype)
         factors = jnp.stack(per_side, axis=-2).astype(x_rays.dtype)  # (T, R, G, D)
-        return per_ray.Sided(factors, jnp.asarray(one_hot, x_rays.dtype))
+        return Sided(factors, jnp.asarray(one_hot, x_rays.dtype))
 
     return factors_of
 
 
 def lowest_transmission(factors) -> float:
-    values = factors.factors if isinstance(factors, per_ray.Sided) else factors
+    values = factors.factors if isinstance(factors, Sided) else factors
     return float(jnp.min(values))
 
 
