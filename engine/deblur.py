@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.operators.differences import difference, difference_adjoint
 from engine.operators.multi_exposure import blur, frequencies
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
@@ -61,12 +62,12 @@ def pad_frames(frames: jax.Array, pad: int) -> jax.Array:
 
 
 def _gradient(x):
-    return jnp.roll(x, -1, axis=0) - x, jnp.roll(x, -1, axis=1) - x
+    return difference(x, 0, "periodic"), difference(x, 1, "periodic")
 
 
 def _divergence_adjoint(p0, p1):
     """The adjoint of _gradient: -div."""
-    return (jnp.roll(p0, 1, axis=0) - p0) + (jnp.roll(p1, 1, axis=1) - p1)
+    return difference_adjoint(p0, 0, "periodic") + difference_adjoint(p1, 1, "periodic")
 
 
 def _first(state):

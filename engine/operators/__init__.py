@@ -21,7 +21,8 @@ from engine.operators.base import (
     stack,
 )
 from engine.operators.coded_exposure import CodedExposure
-from engine.operators.transforms import DCT, FiniteDifference, Wavelet, daubechies_lowpass
+from engine.operators.differences import FiniteDifference
+from engine.operators.transforms import DCT, Wavelet, daubechies_lowpass
 
 for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")

@@ -116,51 +116,6 @@ class RayPatterns(LinearOperator):
         return ray_adjoint(self.patterns, self.attenuation, y)
 
 
-def grid_differences(v, axes: tuple[int, ...]):
-    """Forward differences of a (T, H, W, D) grid along each of `axes` (Neumann ends)."""
-    return tuple(jnp.diff(v, axis=a) for a in axes)
-
-
-def grid_differences_adjoint(parts, axes: tuple[int, ...]):
-    """The adjoint of grid_differences (minus the divergence)."""
-    total = 0.0
-    for g, axis in zip(parts, axes, strict=True):
-        pad = [(0, 0)] * g.ndim
-        pad[axis] = (1, 1)
-        p = jnp.pad(g, pad)
-        n = p.shape[axis]
-        total = total + (
-            jax.lax.slice_in_dim(p, 0, n - 1, axis=axis) - jax.lax.slice_in_dim(p, 1, n, axis=axis)
-        )
-    return total
-
-
-class GridDifferences(LinearOperator):
-    """cs_3d's coupling K: a (T, H, W, D) grid -> its forward differences along `axes`,
-    stacked flat (the linearised split's operator, engine.solvers.volume_admm)."""
-
-    def __init__(self, shape: tuple[int, int, int, int], axes: tuple[int, ...], dtype):
-        self.shape, self.axes, self.dtype = tuple(shape), tuple(axes), np.dtype(dtype)
-        self.in_shape = self.shape
-        self._sizes = []
-        for a in self.axes:
-            part = list(self.shape)
-            part[a] -= 1
-            self._sizes.append(tuple(part))
-        self.out_shape = (int(sum(np.prod(p) for p in self._sizes)),)
-
-    def forward(self, x):
-        return jnp.concatenate([d.ravel() for d in grid_differences(x, self.axes)])
-
-    def adjoint(self, y):
-        parts, start = [], 0
-        for size in self._sizes:
-            n = int(np.prod(size))
-            parts.append(y[start : start + n].reshape(size))
-            start += n
-        return grid_differences_adjoint(tuple(parts), self.axes)
-
-
 @register_operator("structured_light_rays")
 def _sample_rays(rng, dtype):
     return RayPatterns(rng.random((3, 5)).astype(dtype), None, frames=2, rays=4)
@@ -177,8 +132,3 @@ def _sample_two_sided(rng, dtype):
     factors = jnp.asarray(rng.uniform(0.2, 1.0, (2, 4, 2, 5)).astype(dtype))
     sides = jnp.asarray(np.array([[1, 0, 1, 0], [0, 1, 0, 1]], dtype))
     return RayPatterns(rng.random((4, 5)).astype(dtype), Sided(factors, sides), 2, 4)
-
-
-@register_operator("structured_light_grid_differences")
-def _sample_grid(rng, dtype):
-    return GridDifferences((2, 3, 4, 5), (0, 1, 2), dtype)

@@ -1,5 +1,5 @@
-"""Orthonormal sparsifying transforms (DCT, Haar and Daubechies wavelets) and finite
-differences for TV. The orthonormal ones have adjoint == inverse, which the priors rely on."""
+"""Orthonormal sparsifying transforms (DCT, Haar and Daubechies wavelets): adjoint == inverse,
+which the priors rely on. (Finite differences for TV: engine.operators.differences.)"""
 
 from __future__ import annotations
 
@@ -121,41 +121,6 @@ class Wavelet(LinearOperator):
         return y
 
 
-class FiniteDifference(LinearOperator):
-    """Forward differences along the last `ndim` axes (zero at the far edge), stacked on a new
-    leading axis: the gradient that TV measures. ndim 1: along the last axis; 2: per frame; 3:
-    spatio-temporal."""
-
-    def __init__(self, shape: Shape, ndim: int, dtype=np.float32) -> None:
-        self.in_shape = tuple(shape)
-        self.axes = tuple(range(len(shape) - ndim, len(shape)))
-        self.out_shape = (ndim, *shape)
-        self.dtype = np.dtype(dtype)
-
-    def forward(self, x):
-        parts = []
-        for a in self.axes:
-            d = jnp.diff(x, axis=a)
-            pad = [(0, 0)] * x.ndim
-            pad[a] = (0, 1)
-            parts.append(jnp.pad(d, pad))
-        return jnp.stack(parts)
-
-    def adjoint(self, y):
-        out = jnp.zeros(self.in_shape, y.dtype)
-        for i, a in enumerate(self.axes):
-            p = y[i]
-            n = p.shape[a]
-            head = jnp.take(p, jnp.arange(0, n - 1), axis=a)
-            pad_lo = [(0, 0)] * p.ndim
-            pad_lo[a] = (1, 0)
-            pad_hi = [(0, 0)] * p.ndim
-            pad_hi[a] = (0, 1)
-            # -div: D^T p = p_{i-1} - p_i on interior, with p_{n-1} taken as zero
-            out = out + jnp.pad(head, pad_lo) - jnp.pad(head, pad_hi)
-        return out
-
-
 @register_operator("dct_1d")
 def _dct1(rng, dtype):
     return DCT((3, 10), 1, dtype)
@@ -184,18 +149,3 @@ def _db4_2(rng, dtype):
 @register_operator("wavelet_db2_3d")
 def _db2_3(rng, dtype):
     return Wavelet((8, 8, 16), 3, "db2", levels=2, dtype=dtype)
-
-
-@register_operator("finite_difference_1d")
-def _fd1(rng, dtype):
-    return FiniteDifference((3, 9), 1, dtype)
-
-
-@register_operator("finite_difference_2d")
-def _fd2(rng, dtype):
-    return FiniteDifference((2, 5, 7), 2, dtype)
-
-
-@register_operator("finite_difference_3d")
-def _fd3(rng, dtype):
-    return FiniteDifference((4, 5, 6), 3, dtype)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from engine.operators.transforms import FiniteDifference
+from engine.operators.differences import FiniteDifference
 from engine.priors.base import Prior
 from engine.solvers.common import fista_momentum
 

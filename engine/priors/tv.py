@@ -14,28 +14,19 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from engine.operators.differences import difference, difference_adjoint
+
 _TAU = 0.25  # 1 / (2 * ndim) for 2-D: the largest step for which the projection converges
 
 
 def _gradient(u: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Forward differences along rows and columns, zero in the last row / column."""
-    zero_row = jnp.zeros_like(u[..., :1, :])
-    zero_col = jnp.zeros_like(u[..., :, :1])
-    g0 = jnp.concatenate([u[..., 1:, :] - u[..., :-1, :], zero_row], axis=-2)
-    g1 = jnp.concatenate([u[..., :, 1:] - u[..., :, :-1], zero_col], axis=-1)
-    return g0, g1
+    return difference(u, -2, "zero"), difference(u, -1, "zero")
 
 
 def _negative_divergence(p0: jax.Array, p1: jax.Array) -> jax.Array:
     """The adjoint of `_gradient`, applied to the dual field (p0, p1)."""
-    zero_row = jnp.zeros_like(p0[..., :1, :])
-    zero_col = jnp.zeros_like(p1[..., :, :1])
-    return (
-        jnp.concatenate([zero_row, p0[..., :-1, :]], axis=-2)
-        - p0
-        + jnp.concatenate([zero_col, p1[..., :, :-1]], axis=-1)
-        - p1
-    )
+    return difference_adjoint(p0, -2, "zero") + difference_adjoint(p1, -1, "zero")
 
 
 def tv_denoise_per_frame(

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.operators.differences import difference, difference_adjoint, difference_norm_sq
 from engine.operators.structured_light import Sided, ray_adjoint, ray_forward
 from engine.priors.base import soft_threshold
 from engine.solvers.common import fista_momentum
@@ -55,27 +56,19 @@ def penalty_factor(primal_sq, dual_sq, dtype):
 
 
 def diff_depth(x: jax.Array) -> jax.Array:
-    return x[..., 1:] - x[..., :-1]
+    return difference(x, -1, "valid")
 
 
 def diff_depth_adjoint(g: jax.Array) -> jax.Array:
-    pad = jnp.pad(g, [(0, 0)] * (g.ndim - 1) + [(1, 1)])
-    return pad[..., :-1] - pad[..., 1:]
+    return difference_adjoint(g, -1, "valid")
 
 
 def diff_time(x: jax.Array) -> jax.Array:
-    return x[1:] - x[:-1]
+    return difference(x, 0, "valid")
 
 
 def diff_time_adjoint(g: jax.Array) -> jax.Array:
-    pad = jnp.pad(g, [(1, 1)] + [(0, 0)] * (g.ndim - 1))
-    return pad[:-1] - pad[1:]
-
-
-def time_difference_norm_sq(frames: int) -> float:
-    """||D_t||^2 for forward differences over `frames` steps: the path graph's largest
-    Laplacian eigenvalue, 2 - 2 cos(pi (T - 1) / T) (< 4), exactly."""
-    return 0.0 if frames < 2 else float(2.0 - 2.0 * np.cos(np.pi * (frames - 1) / frames))
+    return difference_adjoint(g, 0, "valid")
 
 
 def depth_gram(depth: int) -> np.ndarray:
@@ -279,7 +272,7 @@ def cs_admm(
     progress: ProgressCallback | None = None,
 ) -> tuple[jax.Array, Trace]:
     """b (T, R, m) -> x (T, R, D) >= 0; see the module docstring. With weights.time > 0 and
-    T > 1, xs must be built with M = (1 + tau) I + D^T D, tau = time_difference_norm_sq(T)."""
+    T > 1, xs must be built with M = (1 + tau) I + D^T D, tau = ||D_t||^2 (difference_norm_sq)."""
     dtype = b.dtype
     frames, rays = b.shape[:2]
     depth = xs.a.shape[1]
@@ -289,7 +282,7 @@ def cs_admm(
     w1, w2, w3 = (
         jnp.asarray(w * scale, dtype) for w in (weights.value, weights.gradient, weights.time)
     )
-    tau = jnp.asarray(time_difference_norm_sq(frames) if coupled else 0.0, dtype)
+    tau = jnp.asarray(difference_norm_sq(frames, "valid") if coupled else 0.0, dtype)
     b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
     x_init = jnp.zeros((frames, rays, depth), dtype) if x0 is None else jnp.asarray(x0, dtype)
     z3 = diff_time(x_init) if coupled else jnp.zeros((0, rays, depth), dtype)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine.operators.base import LinearOperator, stack
-from engine.operators.transforms import FiniteDifference
+from engine.operators.differences import FiniteDifference
 from engine.priors.base import Prior, soft_threshold
 from engine.solvers.common import NORM_SAFETY, cg_fixed, data_misfit, relative_residual
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations

@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.operators.structured_light import grid_differences, grid_differences_adjoint
+from engine.operators.differences import FiniteDifference
 from engine.priors.base import soft_threshold
 from engine.solvers import per_ray
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
@@ -52,12 +52,6 @@ def coupling_axes(shape: tuple[int, int, int, int], weights: VolumeWeights) -> t
     return tuple((axis, w) for axis, w in pairs if w > 0 and shape[axis] > 1)
 
 
-def coupling_norm_sq(shape: tuple[int, ...], axes: tuple[int, ...]) -> float:
-    """||K||^2 for K the stacked forward differences along `axes`: K^T K is a Kronecker sum of
-    path-graph Laplacians, so its largest eigenvalue is the sum of theirs, exactly."""
-    return float(sum(per_ray.time_difference_norm_sq(shape[a]) for a in axes))
-
-
 class VolumeState(NamedTuple):
     x: jax.Array  # (T, R, D)
     z1: jax.Array
@@ -74,6 +68,12 @@ def _sum_sq(parts) -> jax.Array:
     return sum(jnp.sum(p * p) for p in parts)
 
 
+def _coupling(rays_shape, grid, axes, dtype) -> FiniteDifference:
+    """K: the differences that couple rays, on the (T, H, W, D) grid of a (T, R, D) volume."""
+    frames, _, depth = rays_shape
+    return FiniteDifference((frames, *grid, depth), dtype=dtype, axes=axes, boundary="valid")
+
+
 @cache
 def _volume_step(grid: tuple[int, int], axes: tuple[int, ...], penalised: bool):
     """One step function per configuration, so its compiled loop is reused across calls."""
@@ -86,12 +86,13 @@ def _volume_step(grid: tuple[int, int], axes: tuple[int, ...], penalised: bool):
         return v.reshape(v.shape[0], h * w, v.shape[-1])
 
     def couple(v):
-        return grid_differences(as_grid(v), axes)
+        return _coupling(v.shape, grid, axes, v.dtype).parts(as_grid(v))
 
     def couple_adjoint(parts):
         if not parts:  # no coupling: the per-ray problem
             return 0.0
-        return as_rays(grid_differences_adjoint(parts, axes))
+        shape = (parts[0].shape[0], h * w, parts[0].shape[-1])
+        return as_rays(_coupling(shape, grid, axes, parts[0].dtype).parts_adjoint(parts))
 
     @stable_kernel
     def step(state: VolumeState, data):
@@ -162,7 +163,8 @@ def volume_admm(
     shape = (frames, h, w, depth)
     pairs = coupling_axes(shape, weights)
     axes = tuple(a for a, _ in pairs)
-    tau = coupling_norm_sq(shape, axes)
+    coupling = FiniteDifference(shape, dtype=dtype, axes=axes, boundary="valid")
+    tau = coupling.exact_norm_sq()
     metric = (1.0 + tau) * np.eye(depth) + per_ray.depth_gram(depth)
     fuse = attenuation is None and weights.data is None
     xs = per_ray.make_x_step(patterns, metric, attenuation, dtype, fused_b=b if fuse else None)
@@ -171,7 +173,7 @@ def volume_admm(
     b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
     x_init = jnp.zeros((frames, rays, depth), dtype) if x0 is None else jnp.asarray(x0, dtype)
     grid_init = x_init.reshape(shape)
-    z3 = grid_differences(grid_init, axes)
+    z3 = coupling.parts(grid_init)
     top = max(weights.value, weights.along, weights.across, weights.time) * scale
     state = VolumeState(
         x=x_init,

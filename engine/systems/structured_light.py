@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
+from engine.operators.differences import difference_norm_sq
 from engine.operators.structured_light import Sided, attenuation_factors, pattern_sides
 from engine.solvers import per_ray
 from engine.solvers.common import relative_to
@@ -121,7 +122,7 @@ def solve_rays(
             progress=progress,
         )
     frames = b.shape[0]
-    tau = per_ray.time_difference_norm_sq(frames) if weights.time > 0 else 0.0
+    tau = difference_norm_sq(frames, "valid") if weights.time > 0 else 0.0
     metric = (1.0 + tau) * np.eye(depth) + per_ray.depth_gram(depth)
     fuse = attenuation is None and weights.data is None
     xs = per_ray.make_x_step(patterns, metric, attenuation, dtype, fused_b=b if fuse else None)

@@ -10,8 +10,9 @@ import pytest
 
 import engine
 from engine import runtime
+from engine.operators.differences import FiniteDifference
 from engine.solvers import per_ray
-from engine.solvers.volume_admm import VolumeWeights, coupling_norm_sq, volume_admm
+from engine.solvers.volume_admm import VolumeWeights, volume_admm
 from engine.systems.structured_light import to_rays, to_volume
 from scenes.structured_light import smoke_volume, stripe_patterns
 
@@ -86,21 +87,8 @@ def test_coupled_solution_is_feasible_and_beats_every_per_ray_one_on_its_objecti
     truth = _objective(capture["ground_truth"], weights)
     assert coupled < alone
     assert coupled < truth * (1 + 1e-3)
-    assert trace.notes["coupling_norm_sq"] == pytest.approx(
-        coupling_norm_sq((1, 10, 10, 24), (1, 2))
-    )
-
-
-def test_coupling_norm_is_the_largest_eigenvalue() -> None:
-    shape = (3, 5, 4, 2)
-    eye = [np.eye(n) for n in shape[:3]]
-    grams = []
-    for axis in range(3):
-        d = np.diff(np.eye(shape[axis]), axis=0)
-        mats = [d.T @ d if a == axis else eye[a] for a in range(3)]
-        grams.append(np.kron(np.kron(mats[0], mats[1]), mats[2]))
-    largest = np.linalg.eigvalsh(sum(grams)).max()
-    assert coupling_norm_sq(shape, (0, 1, 2)) == pytest.approx(largest)
+    coupling = FiniteDifference((1, 10, 10, 24), axes=(1, 2), boundary="valid")
+    assert trace.notes["coupling_norm_sq"] == pytest.approx(coupling.exact_norm_sq())
 
 
 def test_cs_3d_beats_least_squares_and_cs_both_on_every_member() -> None:
