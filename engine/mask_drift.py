@@ -12,10 +12,17 @@ kept unless the fraction scores clearly better.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jax.numpy as jnp
 import numpy as np
 
-from engine.solvers.gap import gap_denoise, gap_operator
+from engine.operators.base import LinearOperator
+from engine.solvers.gap import gap_denoise
+
+# The system's operator for a mask (T, H, W) and a number of snapshots: CodedExposure, or P2C2
+# with its binning factor; the binning is read from the mask's and the measurements' widths.
+OperatorFor = Callable[[jnp.ndarray, int], LinearOperator]
 
 SEARCH_PX = 3  # the issue's drift range: a pixel or two, with a margin
 # A fractional misalignment of a random code costs as much as it looks: the residual's minimum
@@ -68,10 +75,10 @@ def _crop(h: int, w: int, factor: int) -> tuple[slice, slice]:
 
 
 def estimate_mask_offset(
-    mask: np.ndarray, y: np.ndarray, kind: tuple, terms: np.ndarray | None
+    mask: np.ndarray, y: np.ndarray, operator_for: OperatorFor, terms: np.ndarray | None
 ) -> tuple[tuple[float, float], dict]:
     """The (dy, dx) whose shifted mask best explains y (internal scale), and the report."""
-    factor = kind[1] if kind[0] == "p2c2" else 1
+    factor = mask.shape[-1] // y.shape[-1]  # the sensor's binning (P2C2), 1 for coded exposure
     rows, cols = _crop(*mask.shape[-2:], factor)
     sensor_rows = slice(rows.start // factor, rows.stop // factor)
     sensor_cols = slice(cols.start // factor, cols.stop // factor)
@@ -91,17 +98,16 @@ def estimate_mask_offset(
 
     def score(dy: float, dx: float) -> float:
         used = jnp.asarray(shifted_mask(mask, dy, dx)[:, rows, cols])
+        op = operator_for(used, k)
         x, _ = gap_denoise(
-            used,
+            op,
             y_crop,
             "tv_per_frame",
             SCORE_TV_WEIGHT,
             5,
             max_iter=SCORE_ITERATIONS,
-            kind=kind,
             terms=terms_crop,
         )
-        op = gap_operator(kind, used, k)
         return float(jnp.linalg.norm((op.forward(x) - y_crop) * scored)) / y_norm
 
     offsets = range(-SEARCH_PX, SEARCH_PX + 1)
@@ -187,13 +193,13 @@ def _v_vertex(scores: np.ndarray, i: int) -> float:
 
 
 def resolve_mask_offset(
-    option, mask: np.ndarray, y: np.ndarray, kind: tuple, terms: np.ndarray | None
+    option, mask: np.ndarray, y: np.ndarray, operator_for: OperatorFor, terms: np.ndarray | None
 ) -> tuple[np.ndarray, dict]:
     """The mask to use under `model.mask_offset`, and what the report says of it."""
     if option is None:
         return mask, {"mask_offset": None, "mask_offset_reason": "null: the mask as given"}
     if option == "estimate":
-        (dy, dx), report = estimate_mask_offset(mask, y, kind, terms)
+        (dy, dx), report = estimate_mask_offset(mask, y, operator_for, terms)
     else:
         dy, dx = float(option[0]), float(option[1])
         report = {"mask_offset": [dy, dx], "mask_offset_reason": "given by model.mask_offset"}

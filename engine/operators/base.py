@@ -17,6 +17,31 @@ import numpy as np
 Shape = tuple[int, ...]
 
 
+def array_pytree(*leaves: str):
+    """Register an operator class as a JAX pytree: the named array attributes are its leaves,
+    every other public attribute static. A solver then takes the operator as data (no solver
+    builds an operator by name) and the compile cache keys on its structure, not its values."""
+
+    def register(cls):
+        def flatten(op):
+            static = tuple(
+                sorted((k, v) for k, v in vars(op).items() if k not in leaves and k[0] != "_")
+            )
+            return tuple(getattr(op, name) for name in leaves), static
+
+        def unflatten(static, children):
+            # not through __init__: JAX unflattens with placeholder leaves while it traces
+            op = object.__new__(cls)
+            op.__dict__.update(static)
+            op.__dict__.update(zip(leaves, children, strict=True))
+            return op
+
+        jax.tree_util.register_pytree_node(cls, flatten, unflatten)
+        return cls
+
+    return register
+
+
 class LinearOperator(ABC):
     """A matrix-free linear map A: in_shape -> out_shape."""
 
@@ -93,6 +118,7 @@ class Identity(LinearOperator):
         return y
 
 
+@array_pytree("diagonal")
 class Diagonal(LinearOperator):
     """Elementwise multiplication by a fixed array (a mask, a weight map)."""
 
@@ -108,6 +134,7 @@ class Diagonal(LinearOperator):
         return jnp.conj(self.diagonal) * y
 
 
+@array_pytree("matrix")
 class Matrix(LinearOperator):
     """A dense matrix acting on the flattened input; stored once, used where the codes really are
     a dense matrix (single-pixel patterns, structured-light m x D codes)."""

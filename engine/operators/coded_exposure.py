@@ -6,10 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.operators.base import LinearOperator, register_operator
+from engine.operators.base import LinearOperator, array_pytree, register_operator
 
 
-@jax.tree_util.register_pytree_node_class
+@array_pytree("mask")
 class CodedExposure(LinearOperator):
     """K snapshots, each the mask-weighted sum of T consecutive sub-frames; no normalisation.
     A pytree (the mask its leaf, the snapshot count static), so solvers take it as data."""
@@ -34,18 +34,6 @@ class CodedExposure(LinearOperator):
 
     def adjoint(self, y: jax.Array) -> jax.Array:
         return (y[:, None] * self.mask[None]).reshape(self.in_shape)
-
-    def tree_flatten(self):
-        aux = (self.snapshots, self.frames_per_snapshot, self.in_shape, self.out_shape, self.dtype)
-        return (self.mask,), aux
-
-    @classmethod
-    def tree_unflatten(cls, aux, children):
-        # not through __init__: JAX unflattens with placeholder leaves while it traces
-        op = object.__new__(cls)
-        op.mask = children[0]
-        op.snapshots, op.frames_per_snapshot, op.in_shape, op.out_shape, op.dtype = aux
-        return op
 
     def gram_diagonal(self) -> jax.Array:
         """A A^T is diagonal here: sum_t mask_t^2 at each pixel, shape (H, W)."""

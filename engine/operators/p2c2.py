@@ -8,10 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.ndimage import map_coordinates
 
-from engine.operators.base import LinearOperator, register_operator
+from engine.operators.base import LinearOperator, array_pytree, register_operator
 
 
-@jax.tree_util.register_pytree_node_class
+@array_pytree("mask")
 class P2C2(LinearOperator):
     """x (K, T, H, W) -> y (K, H/s, W/s): y_k = bin_s(sum_t mask_t x_{k,t}). A pytree (the mask
     its leaf, snapshots and factor static), so solvers take it as data."""
@@ -23,6 +23,10 @@ class P2C2(LinearOperator):
         self.dtype = np.dtype(self.mask.dtype)
         self.in_shape = (snapshots, t, h, w)
         self.out_shape = (snapshots, h // factor, w // factor)
+
+    @property
+    def frames_per_snapshot(self) -> int:
+        return int(self.mask.shape[0])
 
     def forward(self, x):
         coded = x[:, 0] * self.mask[0]
@@ -36,17 +40,6 @@ class P2C2(LinearOperator):
         s = self.factor
         up = jnp.repeat(jnp.repeat(y, s, axis=1), s, axis=2)
         return up[:, None] * self.mask[None]
-
-    def tree_flatten(self):
-        return (self.mask,), (self.factor, self.in_shape, self.out_shape, self.dtype)
-
-    @classmethod
-    def tree_unflatten(cls, aux, children):
-        # not through __init__: JAX unflattens with placeholder leaves while it traces
-        op = object.__new__(cls)
-        op.mask = children[0]
-        op.factor, op.in_shape, op.out_shape, op.dtype = aux
-        return op
 
 
 class BrightnessConstancy(LinearOperator):

@@ -1,8 +1,10 @@
 """Generalized alternating projection (GAP) with a plug-in denoiser, plain or accelerated.
 
-For an operator whose A A^T is diagonal (coded exposure), the projection onto {x : A x = y}
-is exact: x + A^T ((y - A x) / diag(A A^T)). The accelerated form (Liu et al., PnP-SCI) adds
-the running sum of residuals back, y1 += y - A x, and projects onto y1 instead.
+For an operator whose A A^T is diagonal (coded exposure, P2C2, any other such operator that is
+a pytree), the projection onto {x : A x = y} is exact: x + A^T ((y - A x) / diag(A A^T)). The
+solvers take the operator itself, as data: they build none by name. The accelerated form (Liu
+et al., PnP-SCI) adds the running sum of residuals back, y1 += y - A x, and projects onto y1
+instead.
 """
 
 from __future__ import annotations
@@ -15,8 +17,7 @@ import numpy as np
 
 from engine.colour import tv_colour_3d
 from engine.flow import warp
-from engine.operators.coded_exposure import CodedExposure
-from engine.operators.p2c2 import P2C2, BrightnessConstancy
+from engine.operators.p2c2 import BrightnessConstancy
 from engine.operators.transforms import DCT, Wavelet
 from engine.priors.base import L1
 from engine.priors.total_variation import TotalVariation
@@ -106,12 +107,10 @@ def _denoise(
     return out.reshape(x.shape)
 
 
-def gap_operator(kind: tuple, mask: jax.Array, snapshots: int):
-    """The operator GAP projects with, by kind: ("coded_exposure",) or ("p2c2", s); both are
-    pytrees, so GAP's compiled loop takes the operator as data and keys on its structure."""
-    if kind[0] == "p2c2":
-        return P2C2(mask, snapshots=snapshots, factor=kind[1])
-    return CodedExposure(mask, snapshots=snapshots)
+def block_frames(op) -> int:
+    """How many frames a 3-D prior smooths together: one snapshot's sub-frames where the
+    operator says it has snapshots (`frames_per_snapshot`), else its whole leading axis."""
+    return int(getattr(op, "frames_per_snapshot", op.in_shape[0]))
 
 
 def data_terms(terms, y: jax.Array) -> jax.Array:
@@ -137,9 +136,22 @@ def gap_push(y, yb, y1, terms, accelerate: bool):
     return residual, y1, residual
 
 
+GRAM_PROBE_TOLERANCE = 1e-3  # float32 round-off of A A^T r against diag * r is ~1e-7
+
+
 def gram_diagonal(op) -> jax.Array:
-    """diag(A A^T) for the operators whose A A^T is diagonal (coded exposure, P2C2)."""
-    return op.forward(op.adjoint(jnp.ones(op.out_shape, op.dtype)))
+    """diag(A A^T), after checking on a random probe that A A^T is diagonal: GAP's exact
+    projection divides by it, so any other operator is refused, not solved wrongly."""
+    gram = op.forward(op.adjoint(jnp.ones(op.out_shape, op.dtype)))
+    probe = jnp.asarray(np.random.default_rng(0).standard_normal(op.out_shape), op.dtype)
+    expected = gram * probe
+    off = jnp.linalg.norm(op.forward(op.adjoint(probe)) - expected)
+    if float(off) > GRAM_PROBE_TOLERANCE * float(jnp.linalg.norm(expected)):
+        raise ValueError(
+            f"GAP needs an operator whose A A^T is diagonal; {type(op).__name__}'s is not "
+            "(use a proximal-gradient or ADMM solver for it)"
+        )
+    return gram
 
 
 # A pixel that (nearly) no sub-frame sees: a calibrated mask's leak or a sub-pixel shifted
@@ -172,14 +184,14 @@ def _gap_step(accelerate: bool, denoiser: str | None, inner: int):
         residual, y1, push = gap_push(y, yb, y1, terms, accelerate)
         x = x + op.adjoint(push / gram)
         if denoiser is not None:
-            x = _denoise(denoiser, inner, x, weight, op.mask.shape[0], extra)
+            x = _denoise(denoiser, inner, x, weight, block_frames(op), extra)
         return (x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
 
 
 def gap_denoise(
-    mask: jax.Array,
+    op,
     y: jax.Array,
     denoiser: str,
     weight: float,
@@ -189,19 +201,17 @@ def gap_denoise(
     tol: float | None = None,
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
-    kind: tuple = ("coded_exposure",),
     extra=(),
     x0=None,
     terms=None,
 ) -> tuple[jax.Array, Trace]:
     """GAP with a plug-in denoiser from DENOISERS (`inner`: its inner iterations), for an
-    operator `kind` whose A A^T is diagonal: ("coded_exposure",) or ("p2c2", s). `extra` is
+    operator `op` (a pytree) whose A A^T is diagonal, checked (gram_diagonal). `extra` is
     data the denoiser needs (the flow for tv_per_frame_motion). `terms` (see
     data_terms): which measurements are linear, clipped or left out; GAP projects onto what
     they say and the prior fills the rest."""
     if denoiser not in DENOISERS:
         raise ValueError(f"unknown GAP denoiser {denoiser!r}; known: {', '.join(DENOISERS)}")
-    op = gap_operator(kind, mask, y.shape[0])
     gram = projection_gram(op)
     step = _gap_step(accelerate, denoiser if weight > 0 else None, inner)
     terms = data_terms(terms, y)
@@ -227,7 +237,7 @@ def gap_denoise(
 
 
 def gap_tv(
-    mask: jax.Array,
+    op,
     y: jax.Array,
     weight: float,
     tv_iterations: int,
@@ -239,7 +249,7 @@ def gap_tv(
 ) -> tuple[jax.Array, Trace]:
     """The published GAP-TV: per-frame Chambolle TV (scikit-image's capped iteration)."""
     return gap_denoise(
-        mask,
+        op,
         y,
         "tv_per_frame",
         weight,

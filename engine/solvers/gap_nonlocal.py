@@ -25,7 +25,7 @@ from engine.solvers.driver import (
     run_iterations,
     stable_kernel,
 )
-from engine.solvers.gap import data_terms, gap_operator, gap_push, projection_gram
+from engine.solvers.gap import block_frames, data_terms, gap_push, projection_gram
 
 DEFAULT_CONFIG = NonlocalConfig()
 
@@ -81,7 +81,7 @@ def _step(config: NonlocalConfig, pinned: bool, noisy: bool):
             x = jnp.where(static, value, x)
         blocks = jax.lax.map(
             lambda a: lowrank_denoise(a[0], a[1], a[2], sigma, config),
-            (_blocks(x, op.mask.shape[0]), groups, counts),
+            (_blocks(x, block_frames(op)), groups, counts),
         )
         x = blocks.reshape(x.shape)
         if pinned:
@@ -96,7 +96,7 @@ def _iterate(state):
 
 
 def gap_nonlocal_lowrank(
-    mask: jax.Array,
+    op,
     y: jax.Array,
     x0: jax.Array,
     sigma_start: float,
@@ -106,7 +106,6 @@ def gap_nonlocal_lowrank(
     config: NonlocalConfig = DEFAULT_CONFIG,
     time_budget_s: float | None = None,
     progress: ProgressCallback | None = None,
-    kind: tuple = ("coded_exposure",),
     static: tuple | None = None,
     terms=None,
     noise_sigma: float | None = None,
@@ -114,12 +113,11 @@ def gap_nonlocal_lowrank(
     """Accelerated GAP from x0 (a GAP-TV result) with group low-rank shrinkage; the noise
     level runs geometrically from sigma_start to sigma_end over all iterations (internal
     [0, 1] scale). static = (mask (H, W), value (H, W)) pins pixels known to be constant."""
-    op = gap_operator(kind, mask, y.shape[0])
     gram = projection_gram(op)
     terms = data_terms(terms, y)  # as gap_denoise: linear, clipped or left out
     y_norm = jnp.linalg.norm(y * (terms != 0))
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
-    frames = mask.shape[0]
+    frames = block_frames(op)
     pinned = static is not None
     if static is None:
         static = (jnp.zeros(y.shape[-2:], bool), jnp.zeros(y.shape[-2:], y.dtype))

@@ -121,7 +121,7 @@ def _gap(
             denoiser = "tv_per_frame_static"
             extra = (jnp.asarray(static), jnp.asarray(value, y.dtype))
     x, trace = gap_denoise(
-        op.mask,
+        op,
         y,
         denoiser,
         weight,
@@ -205,7 +205,7 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, dat
         motion = jax.block_until_ready(consistent_flow(x))
         trace.solve_s += time.perf_counter() - t0  # the flow is part of the solve (its compile too)
         x, more = gap_denoise(
-            op.mask,
+            op,
             y,
             "tv_per_frame_motion",
             weight,
@@ -247,7 +247,7 @@ def _nonlocal_rounds(
         return x, trace, {"auto_reason": reason, "quality_mode": False, "quality": "fast"}
     gap_tv_trace = trace
     x, trace = gap_nonlocal_lowrank(
-        op.mask,
+        op,
         y,
         x,
         plan.sigma_start,
@@ -379,7 +379,7 @@ def solve(
     data_terms = None if linear.all() else jnp.asarray(terms)  # None: every measurement linear
     if spec.model.mask_offset is not None:  # the scale again, from the mask as used
         mask, drift = resolve_mask_offset(
-            spec.model.mask_offset, mask, np.asarray(y), ("coded_exposure",), terms
+            spec.model.mask_offset, mask, np.asarray(y), CodedExposure, terms
         )
         code_sum = np.sum(mask, axis=0)
         observed = code_sum > 0

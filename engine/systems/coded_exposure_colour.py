@@ -44,10 +44,10 @@ def solve_colour(
     recon, pattern = spec.recon, spec.model.bayer
     k = prepared.meas.shape[0]
     frames, h, w = prepared.mask.shape
-    expanded = jnp.asarray(colour_mask(prepared.mask, pattern))
+    op = CodedExposure(jnp.asarray(colour_mask(prepared.mask, pattern)), snapshots=k)
     weight = TV_WEIGHT if recon.weight is None else recon.weight
     x, trace = gap_denoise(
-        expanded,
+        op,
         prepared.y,
         DENOISER,
         weight,
@@ -58,7 +58,6 @@ def solve_colour(
         progress=progress,
         terms=prepared.terms,
     )
-    op = CodedExposure(expanded, snapshots=k)
     linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
     y_norm = float(jnp.linalg.norm(prepared.y * linear))
     r_norm = float(jnp.linalg.norm((op.forward(x) - prepared.y) * linear))

@@ -22,6 +22,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -58,13 +59,12 @@ def upsampled_level(level: np.ndarray, factor: int, frames: int) -> np.ndarray:
 
 
 def refine_along_flow(
-    mask: jax.Array,
+    op: P2C2,
     y: jax.Array,
     x: jax.Array,
     denoiser: str,
     weight: float,
     iterations: int,
-    kind: tuple,
     terms: jax.Array | None,
     flow_iterations: int,
     progress: ProgressCallback | None,
@@ -82,13 +82,12 @@ def refine_along_flow(
         motion = jax.block_until_ready((u, v, ok, jnp.asarray(CONSTANCY_STRENGTH, y.dtype)))
         total.solve_s += time.perf_counter() - t0  # the flow is part of the solve
         x, trace = gap_denoise(
-            mask,
+            op,
             y,
             denoiser,
             weight,
             TV_INNER,
             iterations,
-            kind=kind,
             extra=motion,
             x0=x,
             terms=terms,
@@ -156,7 +155,7 @@ def read_capture(spec: JobSpec, arrays: dict[str, np.ndarray], dtype: np.dtype) 
     scale, scale_reason = data_scale(recon.data_scale, level, observed & (terms == 1))
     y = jnp.asarray(meas / np.asarray(scale, dtype))
     mask, drift = resolve_mask_offset(
-        model_spec.mask_offset, mask, np.asarray(y), ("p2c2", s), terms
+        model_spec.mask_offset, mask, np.asarray(y), partial(P2C2, factor=s), terms
     )
     fields = {"data_scale": scale, "data_scale_reason": scale_reason, **drift, **validity}
     return Capture(mask, level, y, terms, scale, fields)
@@ -188,32 +187,29 @@ def reconstruct_mono(
     op = P2C2(jnp.asarray(capture.mask), snapshots=k, factor=s)
     iterations = recon.max_iter or GAP_ITERATIONS
     weight = TV_WEIGHT if recon.weight is None else recon.weight
-    kind = ("p2c2", s)
 
     total = Trace(solver="p2c2_gap_tv3d_then_flow")
     start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
     start = jnp.asarray(start, dtype)
     first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
     x, trace = gap_denoise(
-        op.mask,
+        op,
         y,
         "tv_3d",
         first_weight,
         TV_INNER,
         iterations,
-        kind=kind,
         x0=start,
         terms=data_terms,
     )
     total.absorb(trace)
     x, rounds = refine_along_flow(
-        op.mask,
+        op,
         y,
         x,
         "tv_per_frame_constancy",
         weight,
         iterations,
-        kind,
         data_terms,
         model_spec.flow_iterations,
         progress,

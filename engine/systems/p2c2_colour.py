@@ -59,19 +59,18 @@ def solve_colour(
     start = rgb.reshape(k, t, h, w, 3).transpose(0, 1, 4, 2, 3).reshape(k, 3 * t, h, w)
     start = jnp.asarray(start / np.asarray(capture.scale, dtype), dtype)
 
-    expanded = jnp.asarray(colour_mask(capture.mask, pattern, s))
+    op = P2C2(jnp.asarray(colour_mask(capture.mask, pattern, s)), snapshots=k, factor=s)
     weight = REFINE_WEIGHT if recon.weight is None else recon.weight
     iterations = recon.max_iter or REFINE_ITERATIONS
     if progress is not None:
         progress(4 / 5)
     x, trace = gap_denoise(
-        expanded,
+        op,
         capture.y,
         "tv_colour_3d",
         weight,
         TV_INNER,
         iterations,
-        kind=("p2c2", s),
         x0=start,
         terms=capture.data_terms,
     )
@@ -82,7 +81,6 @@ def solve_colour(
     )
     if progress is not None:
         progress(1.0)
-    op = P2C2(expanded, snapshots=k, factor=s)
     video = np.asarray(x).reshape(k * t, 3, h, w).transpose(0, 2, 3, 1)
     model = {
         "system": "p2c2",

@@ -231,11 +231,12 @@ def test_plain_gap_also_recovers(capture) -> None:
     """GAP without acceleration (the other published variant) through the solver API."""
     import jax.numpy as jnp
 
+    from engine.operators import CodedExposure
     from engine.solvers import gap_tv
 
-    mask = jnp.asarray(capture["mask"])
     y = jnp.asarray(capture["measurements"] / 255.0)
-    plain, trace = gap_tv(mask, y, 0.3, 5, max_iter=80, accelerate=False)
+    op = CodedExposure(jnp.asarray(capture["mask"]), snapshots=y.shape[0])
+    plain, trace = gap_tv(op, y, 0.3, 5, max_iter=80, accelerate=False)
     truth = capture["ground_truth"] / 255.0
     psnr = 10 * np.log10(truth.max() ** 2 / np.mean((np.asarray(plain) - truth) ** 2))
     assert trace.solver == "gap"
