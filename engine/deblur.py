@@ -9,6 +9,7 @@ a set of lengths without a common m/L leaves no frequency unseen.
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +17,7 @@ import numpy as np
 
 from engine.operators.differences import difference, difference_adjoint
 from engine.operators.multi_exposure import blur, frequencies
+from engine.solvers.common import x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
@@ -70,15 +72,19 @@ def _divergence_adjoint(p0, p1):
     return difference_adjoint(p0, 0, "periodic") + difference_adjoint(p1, 1, "periodic")
 
 
-def _first(state):
-    return state[0]
+class TvDeconvolutionState(NamedTuple):
+    x: jax.Array
+    d0: jax.Array  # the split d = grad x, both directions
+    d1: jax.Array
+    u0: jax.Array  # their scaled duals
+    u1: jax.Array
 
 
 @functools.cache
 def _admm_step():
     @stable_kernel
-    def step(state, data):
-        _, d0, d1, u0, u1 = state
+    def step(state: TvDeconvolutionState, data):
+        d0, d1, u0, u1 = state.d0, state.d1, state.u0, state.u1
         rhs_hat, data_gram, grad_symbol, weight, rho = data
         # x: the quadratic in x is diagonal in Fourier
         v_hat = jnp.fft.fft2(_divergence_adjoint(d0 - u0, d1 - u1))
@@ -92,7 +98,7 @@ def _admm_step():
         u0, u1 = a0 - d0, a1 - d1
         primal = jnp.sqrt(jnp.sum((g0 - d0) ** 2 + (g1 - d1) ** 2))
         scale = jnp.maximum(jnp.sqrt(jnp.sum(g0**2 + g1**2)), 1e-30)
-        return (x_new, d0, d1, u0, u1), primal / scale, jnp.nan
+        return TvDeconvolutionState(x_new, d0, d1, u0, u1), primal / scale, jnp.nan
 
     return step
 
@@ -118,12 +124,12 @@ def tv_deconvolve(
     x0 = tikhonov(frames, otf, jnp.asarray(1e-2, dtype))
     zeros = jnp.zeros(shape, dtype)
     g0, g1 = _gradient(x0)
-    state = (x0, g0, g1, zeros, zeros)
+    state = TvDeconvolutionState(x0, g0, g1, zeros, zeros)
     data = (rhs_hat, data_gram, grad_symbol, jnp.asarray(weight, dtype), rho)
-    (x, *_), trace = run_iterations(
+    final, trace = run_iterations(
         "admm_tv_fourier",
         _admm_step(),
-        _first,
+        x_of,
         state,
         data,
         max_iter=max_iter,
@@ -133,7 +139,7 @@ def tv_deconvolve(
         reuse=True,
     )
     trace.step_size = float(rho)
-    return x, trace
+    return final.x, trace
 
 
 def shared_null(

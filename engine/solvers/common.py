@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -21,6 +23,25 @@ def data_misfit(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Array:
     return 0.5 * jnp.vdot(r, r).real
 
 
+def x_of(state) -> jax.Array:
+    """The iterate of any solver state with an `x` field: the driver's x_of for them all (one
+    module-level function, so a compiled loop that uses it can be reused)."""
+    return state.x
+
+
+# Residual balancing (Boyd et al. 2011, 3.4.1): the penalty doubles when the primal residual is
+# over 10x the dual one and halves the other way round.
+BALANCE_RATIO, BALANCE_FACTOR = 10.0, 2.0
+
+
+def penalty_factor(primal_sq, dual_sq, dtype):
+    """The factor on an ADMM penalty from the squared primal and dual residuals: up when the
+    primal one is over BALANCE_RATIO times the dual, down the other way, else 1."""
+    up = primal_sq > BALANCE_RATIO**2 * dual_sq
+    down = dual_sq > BALANCE_RATIO**2 * primal_sq
+    return jnp.where(up, BALANCE_FACTOR, jnp.where(down, 1.0 / BALANCE_FACTOR, 1.0)).astype(dtype)
+
+
 def fista_momentum(x_new, x_old, t):
     """FISTA's extrapolation (Beck and Teboulle 2009): the next point to step from,
     x_new + ((t - 1) / t_next) (x_new - x_old), and t_next."""
@@ -38,19 +59,29 @@ def relative_residual(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Arr
     return relative_to(jnp.linalg.norm(op.forward(x) - y), jnp.linalg.norm(y))
 
 
-def cg_step(apply, state, tiny):
-    """One conjugate-gradient step for apply(x) = b, state (x, r, p, r.r)."""
-    x, r, p, rr = state
-    ap = apply(p)
-    alpha = rr / jnp.maximum(jnp.vdot(p, ap).real, tiny)
-    x, r = x + alpha * p, r - alpha * ap
+class CgState(NamedTuple):
+    x: jax.Array
+    r: jax.Array  # the residual b - apply(x)
+    p: jax.Array  # the search direction
+    rr: jax.Array  # r . r
+
+
+def cg_start(apply, rhs, x0) -> CgState:
+    r = rhs - apply(x0)
+    return CgState(x0, r, r, jnp.vdot(r, r).real)
+
+
+def cg_step(apply, state: CgState, tiny) -> CgState:
+    """One conjugate-gradient step for apply(x) = b."""
+    ap = apply(state.p)
+    alpha = state.rr / jnp.maximum(jnp.vdot(state.p, ap).real, tiny)
+    x, r = state.x + alpha * state.p, state.r - alpha * ap
     rr_new = jnp.vdot(r, r).real
-    return x, r, r + (rr_new / jnp.maximum(rr, tiny)) * p, rr_new
+    return CgState(x, r, r + (rr_new / jnp.maximum(state.rr, tiny)) * state.p, rr_new)
 
 
 def cg_fixed(apply, rhs, x0, steps: int):
     """A fixed number of warm-started CG steps (an inexact inner solve), jit-friendly."""
     tiny = jnp.finfo(x0.dtype).tiny
-    r = rhs - apply(x0)
-    start = (x0, r, r, jnp.vdot(r, r).real)
-    return jax.lax.fori_loop(0, steps, lambda _, c: cg_step(apply, c, tiny), start)[0]
+    start = cg_start(apply, rhs, x0)
+    return jax.lax.fori_loop(0, steps, lambda _, c: cg_step(apply, c, tiny), start).x

@@ -10,6 +10,7 @@ instead.
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -22,12 +23,13 @@ from engine.operators.transforms import DCT, Wavelet
 from engine.priors.base import L1
 from engine.priors.total_variation import TotalVariation
 from engine.priors.tv import tv_denoise_per_frame
-from engine.solvers.common import cg_fixed
+from engine.solvers.common import cg_fixed, x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
-def _iterate(state):
-    return state[0]
+class GapState(NamedTuple):
+    x: jax.Array
+    y1: jax.Array  # accelerated GAP's running sum of residuals (unused by plain GAP)
 
 
 DENOISERS = (
@@ -177,15 +179,14 @@ def _gap_step(accelerate: bool, denoiser: str | None, inner: int):
     """
 
     @stable_kernel
-    def step(state, data):
-        x, y1 = state
+    def step(state: GapState, data):
         op, y, gram, weight, y_norm, extra, terms = data
-        yb = op.forward(x)
-        residual, y1, push = gap_push(y, yb, y1, terms, accelerate)
-        x = x + op.adjoint(push / gram)
+        yb = op.forward(state.x)
+        residual, y1, push = gap_push(y, yb, state.y1, terms, accelerate)
+        x = state.x + op.adjoint(push / gram)
         if denoiser is not None:
             x = _denoise(denoiser, inner, x, weight, block_frames(op), extra)
-        return (x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
+        return GapState(x, y1), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
 
@@ -219,11 +220,11 @@ def gap_denoise(
     y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
     weight = jnp.asarray(weight if weight > 0 else 1.0, y.dtype)
     data = (op, y, gram, weight, y_norm, extra, terms)
-    (x, _), trace = run_iterations(
+    final, trace = run_iterations(
         "gap_accelerated" if accelerate else "gap",
         step,
-        _iterate,
-        (op.adjoint(y) if x0 is None else jnp.asarray(x0, y.dtype), jnp.zeros_like(y)),
+        x_of,
+        GapState(op.adjoint(y) if x0 is None else jnp.asarray(x0, y.dtype), jnp.zeros_like(y)),
         data,
         max_iter=max_iter,
         tol=tol,
@@ -233,7 +234,7 @@ def gap_denoise(
     )
     trace.step_size = 1.0  # exact projection: (A A^T)^{-1} is applied, no step to choose
     trace.notes["denoiser"] = denoiser
-    return x, trace
+    return final.x, trace
 
 
 def gap_tv(

@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +19,7 @@ import numpy as np
 
 from engine import live
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
+from engine.solvers.common import x_of
 from engine.solvers.driver import (
     FINISHED_EARLY,
     ProgressCallback,
@@ -59,11 +61,17 @@ def _compiled_matcher(x: jax.Array, frames: int, config: NonlocalConfig):
     return _MATCHERS[key], time.perf_counter() - t0
 
 
+class NonlocalState(NamedTuple):
+    x: jax.Array
+    y1: jax.Array  # accelerated GAP's running sum of residuals
+    k: jax.Array  # the iteration within the round: which noise level of the schedule
+
+
 @functools.cache
 def _step(config: NonlocalConfig, pinned: bool, noisy: bool):
     @stable_kernel
-    def step(state, data):
-        x, y1, k = state
+    def step(state: NonlocalState, data):
+        x, y1, k = state.x, state.y1, state.k
         op, y, gram, sigmas, y_norm, groups, counts, terms, static, value, noise2 = data
         yb = op.forward(x)
         sigma = sigmas[jnp.minimum(k, sigmas.shape[0] - 1)]
@@ -86,13 +94,9 @@ def _step(config: NonlocalConfig, pinned: bool, noisy: bool):
         x = blocks.reshape(x.shape)
         if pinned:
             x = jnp.where(static, value, x)
-        return (x, y1, k + 1), jnp.linalg.norm(residual) / y_norm, jnp.nan
+        return NonlocalState(x, y1, k + 1), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
-
-
-def _iterate(state):
-    return state[0]
 
 
 def gap_nonlocal_lowrank(
@@ -149,16 +153,17 @@ def gap_nonlocal_lowrank(
             *static,
             noise2,
         )
-        (x, y1, _), part = run_iterations(
+        final, part = run_iterations(
             trace.solver,
             step,
-            _iterate,
-            (x, y1, jnp.asarray(0)),
+            x_of,
+            NonlocalState(x, y1, jnp.asarray(0)),
             data,
             max_iter=iterations_per_round,
             chunk=iterations_per_round,
             reuse=True,
         )
+        x, y1 = final.x, final.y1
         done += 1
         level = float(sigmas[-1] * ratio) if left > 1 else float(sigmas[-1])
         trace.absorb(part)

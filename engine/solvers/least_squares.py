@@ -3,11 +3,13 @@ debiasing on a support (least squares restricted to the nonzeros a sparse solver
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
 from engine.operators.base import LinearOperator
-from engine.solvers.common import cg_step, relative_residual
+from engine.solvers.common import cg_start, cg_step, relative_residual, x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
 
 
@@ -32,19 +34,17 @@ def cg_normal(
         return restrict(op.adjoint(op.forward(restrict(v)))) + damp**2 * v
 
     x = jnp.zeros(op.in_shape, op.dtype) if x0 is None else restrict(jnp.asarray(x0, op.dtype))
-    r = restrict(op.adjoint(y)) - normal(x)
     tiny = jnp.finfo(op.dtype).tiny
 
     def step(state, data):
         state = cg_step(normal, state, tiny)
-        return state, relative_residual(op, state[0], data), jnp.sqrt(state[3])
+        return state, relative_residual(op, state.x, data), jnp.sqrt(state.rr)
 
-    rr0 = jnp.vdot(r, r).real
-    (x, *_), trace = run_iterations(
+    final, trace = run_iterations(
         "cg",
         step,
-        lambda st: st[0],
-        (x, r, r, rr0),
+        x_of,
+        cg_start(normal, restrict(op.adjoint(y)), x),
         y,
         max_iter=max_iter,
         tol=tol,
@@ -52,7 +52,17 @@ def cg_normal(
         has_objective=True,
     )
     trace.notes["objective"] = "norm of the normal-equation residual"
-    return x, trace
+    return final.x, trace
+
+
+class LsqrState(NamedTuple):
+    x: jax.Array
+    u: jax.Array  # the Golub-Kahan vectors
+    v: jax.Array
+    w: jax.Array  # the search direction
+    alpha: jax.Array
+    phibar: jax.Array  # the residual norm estimate
+    rhobar: jax.Array
 
 
 def lsqr(
@@ -75,18 +85,11 @@ def lsqr(
     v = op.adjoint(u)
     alpha = jnp.linalg.norm(v)
     v = safe_div(v, alpha)
-    state = (
-        jnp.zeros(op.in_shape, op.dtype),
-        u,
-        v,
-        v,
-        alpha,
-        beta,
-        alpha,
-    )  # x,u,v,w,a,phibar,rhobar
+    state = LsqrState(jnp.zeros(op.in_shape, op.dtype), u, v, v, alpha, beta, alpha)
 
-    def step(state, data):
-        x, u, v, w, alpha, phibar, rhobar = state
+    def step(state: LsqrState, data):
+        x, u, v, w = state.x, state.u, state.v, state.w
+        alpha, phibar, rhobar = state.alpha, state.phibar, state.rhobar
         u = op.forward(v) - alpha * u
         beta = jnp.linalg.norm(u)
         u = safe_div(u, beta)
@@ -103,12 +106,13 @@ def lsqr(
         phibar = s * phibar
         x = x + safe_div(phi, rho) * w
         w = v_next - safe_div(theta, rho) * w
-        return (x, u, v_next, w, alpha_next, phibar, rhobar), relative_residual(op, x, data), phibar
+        state = LsqrState(x, u, v_next, w, alpha_next, phibar, rhobar)
+        return state, relative_residual(op, x, data), phibar
 
-    (x, *_), trace = run_iterations(
+    final, trace = run_iterations(
         "lsqr",
         step,
-        lambda st: st[0],
+        x_of,
         state,
         y,
         max_iter=max_iter,
@@ -117,7 +121,7 @@ def lsqr(
         has_objective=True,
     )
     trace.notes["objective"] = "LSQR's estimate of the residual norm"
-    return x, trace
+    return final.x, trace
 
 
 def debias(op: LinearOperator, y, x, relative_threshold: float = 1e-3, max_iter: int = 200):

@@ -34,25 +34,16 @@ import numpy as np
 from engine.operators.differences import difference, difference_adjoint, difference_norm_sq
 from engine.operators.structured_light import Sided, ray_adjoint, ray_forward
 from engine.priors.base import soft_threshold
-from engine.solvers.common import fista_momentum
+from engine.solvers.common import fista_momentum, penalty_factor, x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 # ADMM converges for a fixed penalty; balancing it only early keeps that guarantee
-BALANCE_EVERY, BALANCE_RATIO, BALANCE_FACTOR, BALANCE_UNTIL = 10, 10.0, 2.0, 100
+BALANCE_EVERY, BALANCE_UNTIL = 10, 100
 
 
 def balancing_step(k: jax.Array) -> jax.Array:
     """Whether step k rebalances the penalty: every BALANCE_EVERY steps, only early on."""
     return ((k % BALANCE_EVERY) == BALANCE_EVERY - 1) & (k < BALANCE_UNTIL)
-
-
-def penalty_factor(primal_sq, dual_sq, dtype):
-    """Residual balancing (Boyd et al. 2011, 3.4.1): the factor on the penalty, from the
-    squared primal and dual residuals: up when the primal one is over BALANCE_RATIO times the
-    dual, down the other way, else 1."""
-    up = primal_sq > BALANCE_RATIO**2 * dual_sq
-    down = dual_sq > BALANCE_RATIO**2 * primal_sq
-    return jnp.where(up, BALANCE_FACTOR, jnp.where(down, 1.0 / BALANCE_FACTOR, 1.0)).astype(dtype)
 
 
 def diff_depth(x: jax.Array) -> jax.Array:
@@ -332,17 +323,18 @@ def _initial_penalty(xs: XStep, b, weight: float):
     return jnp.broadcast_to(max(weight, 1e-12) / (0.1 * level), (1, rays, 1)).astype(b.dtype)
 
 
-def _nnls_step(state, data):
+class FistaState(NamedTuple):
+    x: jax.Array
+    z: jax.Array  # the extrapolated point the next step starts from
+    t: jax.Array
+
+
+def _nnls_step(state: FistaState, data):
     b, xs, step_size, b_norm = data
-    x, z, t = state
-    x_new = jnp.maximum(z - step_size * adjoint(xs, forward(xs, z) - b), 0.0)
-    z_new, t_new = fista_momentum(x_new, x, t)
+    x_new = jnp.maximum(state.z - step_size * adjoint(xs, forward(xs, state.z) - b), 0.0)
+    z_new, t_new = fista_momentum(x_new, state.x, state.t)
     res = jnp.linalg.norm(forward(xs, x_new) - b) / b_norm
-    return (x_new, z_new, t_new), res, 0.5 * res**2
-
-
-def _first(state):
-    return state[0]
+    return FistaState(x_new, z_new, t_new), res, 0.5 * res**2
 
 
 def nnls_rays(
@@ -366,8 +358,8 @@ def nnls_rays(
     final, trace = run_iterations(
         "per_ray_nnls_fista",
         _nnls_step,
-        _first,
-        (start, start, jnp.asarray(1.0, dtype)),
+        x_of,
+        FistaState(start, start, jnp.asarray(1.0, dtype)),
         (b, xs._replace(k=None, c=None), step_size, b_norm),
         max_iter=max_iter,
         tol=tol,
@@ -377,7 +369,7 @@ def nnls_rays(
         has_objective=True,
     )
     trace.step_size = float(step_size)
-    return final[0], trace
+    return final.x, trace
 
 
 def min_norm_least_squares(patterns, attenuation, b: jax.Array) -> jax.Array:

@@ -3,12 +3,20 @@ ProximalGradient doing the update and a fixed step 1/L from the power-iteration 
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
+import jax
 import jax.numpy as jnp
 
 from engine.operators.base import LinearOperator
 from engine.priors.base import Prior
-from engine.solvers.common import data_misfit, lipschitz, relative_residual
+from engine.solvers.common import data_misfit, lipschitz, relative_residual, x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+
+
+class JaxoptState(NamedTuple):
+    x: jax.Array
+    inner: Any  # jaxopt's ProximalGradientState (momentum, step, iteration count)
 
 
 def fista(
@@ -38,19 +46,18 @@ def fista(
     )
     x0 = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
 
-    def step(state, data):
-        params, opt_state = state
-        params, opt_state = solver.update(params, opt_state, None, data)
-        objective = data_misfit(op, params, data)
+    def step(state: JaxoptState, data):
+        x, inner = solver.update(state.x, state.inner, None, data)
+        objective = data_misfit(op, x, data)
         if prior is not None:
-            objective = objective + prior.value(params)
-        return (params, opt_state), relative_residual(op, params, data), objective
+            objective = objective + prior.value(x)
+        return JaxoptState(x, inner), relative_residual(op, x, data), objective
 
-    (x, _), trace = run_iterations(
+    final, trace = run_iterations(
         "fista" if accelerate else "ista",
         step,
-        lambda s: s[0],
-        (x0, solver.init_state(x0, None, y)),
+        x_of,
+        JaxoptState(x0, solver.init_state(x0, None, y)),
         y,
         max_iter=max_iter,
         tol=tol,
@@ -59,4 +66,4 @@ def fista(
         has_objective=True,
     )
     trace.step_size = step_size
-    return x, trace
+    return final.x, trace

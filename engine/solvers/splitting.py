@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,8 +17,41 @@ import numpy as np
 from engine.operators.base import LinearOperator, stack
 from engine.operators.differences import FiniteDifference
 from engine.priors.base import Prior, soft_threshold
-from engine.solvers.common import NORM_SAFETY, cg_fixed, data_misfit, relative_residual
+from engine.solvers.common import (
+    NORM_SAFETY,
+    cg_fixed,
+    data_misfit,
+    penalty_factor,
+    relative_residual,
+    x_of,
+)
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+
+
+class AdmmState(NamedTuple):
+    x: jax.Array
+    z: jax.Array  # the split copy the prior acts on
+    u: jax.Array  # the scaled dual
+    rho: jax.Array
+
+
+def _z_of(state: AdmmState) -> jax.Array:
+    return state.z
+
+
+class PdhgState(NamedTuple):
+    x: jax.Array
+    x_bar: jax.Array  # the over-relaxed primal point
+    v: jax.Array  # the dual, in K's range
+
+
+class TvL1State(NamedTuple):
+    x: jax.Array
+    z1: jax.Array  # the split D x
+    z2: jax.Array  # the split L x
+    u1: jax.Array  # their scaled duals
+    u2: jax.Array
+    rho: jax.Array
 
 
 def admm(
@@ -42,27 +77,25 @@ def admm(
     def x_update(x, rhs, rho):
         return cg_fixed(lambda v: op.adjoint(op.forward(v)) + rho * v, rhs, x, cg_steps)
 
-    def step(state, data):
-        x, z, u, rho = state
-        x = x_update(x, aty + rho * (z - u), rho)
-        z_old = z
-        z = prior.prox(x + u, 1.0 / rho)
-        u = u + x - z
-        primal = jnp.linalg.norm(x - z)
-        dual = rho * jnp.linalg.norm(z - z_old)
-        factor = jnp.where(primal > 10 * dual, 2.0, jnp.where(dual > 10 * primal, 0.5, 1.0))
-        rho_new = rho * factor
+    def step(state: AdmmState, data):
+        rho = state.rho
+        x = x_update(state.x, aty + rho * (state.z - state.u), rho)
+        z = prior.prox(x + state.u, 1.0 / rho)
+        u = state.u + x - z
+        primal_sq = jnp.sum((x - z) ** 2)
+        dual_sq = rho**2 * jnp.sum((z - state.z) ** 2)
+        factor = penalty_factor(primal_sq, dual_sq, rho.dtype)
         u = u / factor  # the scaled dual variable follows rho
         objective = data_misfit(op, z, data) + prior.value(z)
-        return (x, z, u, rho_new), relative_residual(op, z, data), objective
+        return AdmmState(x, z, u, rho * factor), relative_residual(op, z, data), objective
 
     zero = jnp.zeros(op.in_shape, op.dtype)
     start = zero if x0 is None else jnp.asarray(x0, op.dtype)
-    state = (start, start, zero, jnp.asarray(rho0, op.dtype))
-    (_, z, _, rho), trace = run_iterations(
+    state = AdmmState(start, start, zero, jnp.asarray(rho0, op.dtype))
+    final, trace = run_iterations(
         "admm",
         step,
-        lambda s: s[1],
+        _z_of,
         state,
         y,
         max_iter=max_iter,
@@ -71,10 +104,10 @@ def admm(
         progress=progress,
         has_objective=True,
     )
-    trace.step_size = 1.0 / float(rho)
+    trace.step_size = 1.0 / float(final.rho)
     trace.notes["rho_initial"] = rho0
-    trace.notes["rho_final"] = float(rho)
-    return z, trace
+    trace.notes["rho_final"] = float(final.rho)
+    return final.z, trace
 
 
 def pdhg(
@@ -142,21 +175,21 @@ def pdhg(
             value = value + tv_weight * jnp.sum(mag)
         return value
 
-    def step(state, data):
-        x, x_bar, v = state
-        v = dual_prox(v + sigma * k.forward(x_bar))
-        x_new = x - tau * k.adjoint(v)
+    def step(state: PdhgState, data):
+        v = dual_prox(state.v + sigma * k.forward(state.x_bar))
+        x_new = state.x - tau * k.adjoint(v)
         if nonnegative:
             x_new = jnp.maximum(x_new, 0.0)
-        x_bar = 2.0 * x_new - x
-        return (x_new, x_bar, v), relative_residual(op, x_new, data), objective(x_new, data)
+        x_bar = 2.0 * x_new - state.x
+        residual = relative_residual(op, x_new, data)
+        return PdhgState(x_new, x_bar, v), residual, objective(x_new, data)
 
     start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
-    state = (start, start, jnp.zeros(k.out_shape, op.dtype))
-    (x, _, _), trace = run_iterations(
+    state = PdhgState(start, start, jnp.zeros(k.out_shape, op.dtype))
+    final, trace = run_iterations(
         "pdhg",
         step,
-        lambda s: s[0],
+        x_of,
         state,
         y,
         max_iter=max_iter,
@@ -167,7 +200,7 @@ def pdhg(
     )
     trace.step_size = tau
     trace.notes["operator_norm"] = norm_k
-    return x, trace
+    return final.x, trace
 
 
 def admm_tv_l1(
@@ -202,35 +235,35 @@ def admm_tv_l1(
         norm = jnp.sqrt(jnp.sum(p * p, axis=0))[None]
         return p * jnp.maximum(1.0 - t / jnp.maximum(norm, jnp.finfo(p.dtype).tiny), 0.0)
 
-    def step(state, data):
-        x, z1, z2, u1, u2, rho = state
-        rhs = aty + rho * (diff.adjoint(z1 - u1) + l1_op.adjoint(z2 - u2))
-        x = cg_fixed(lambda v: normal(v, rho), rhs, x, cg_steps)
+    def step(state: TvL1State, data):
+        rho = state.rho
+        rhs = aty + rho * (diff.adjoint(state.z1 - state.u1) + l1_op.adjoint(state.z2 - state.u2))
+        x = cg_fixed(lambda v: normal(v, rho), rhs, state.x, cg_steps)
         dx, lx = diff.forward(x), l1_op.forward(x)
-        z1_old, z2_old = z1, z2
-        z1 = shrink_tv(dx + u1, tv_weight / rho)
-        z2 = soft_threshold(lx + u2, l1_weight / rho)
-        u1, u2 = u1 + dx - z1, u2 + lx - z2
-        primal = jnp.sqrt(jnp.sum((dx - z1) ** 2) + jnp.sum((lx - z2) ** 2))
-        dual = rho * jnp.sqrt(
-            jnp.sum(diff.adjoint(z1 - z1_old) ** 2) + jnp.sum(l1_op.adjoint(z2 - z2_old) ** 2)
+        z1 = shrink_tv(dx + state.u1, tv_weight / rho)
+        z2 = soft_threshold(lx + state.u2, l1_weight / rho)
+        u1, u2 = state.u1 + dx - z1, state.u2 + lx - z2
+        primal_sq = jnp.sum((dx - z1) ** 2) + jnp.sum((lx - z2) ** 2)
+        dual_sq = rho**2 * (
+            jnp.sum(diff.adjoint(z1 - state.z1) ** 2) + jnp.sum(l1_op.adjoint(z2 - state.z2) ** 2)
         )
-        factor = jnp.where(primal > 10 * dual, 2.0, jnp.where(dual > 10 * primal, 0.5, 1.0))
+        factor = penalty_factor(primal_sq, dual_sq, rho.dtype)
         objective = (
             data_misfit(op, x, data)
             + tv_weight * jnp.sum(jnp.sqrt(jnp.sum(dx * dx, axis=0)))
             + l1_weight * jnp.sum(jnp.abs(lx))
         )
-        state = (x, z1, z2, u1 / factor, u2 / factor, rho * factor)
+        state = TvL1State(x, z1, z2, u1 / factor, u2 / factor, rho * factor)
         return state, relative_residual(op, x, data), objective
 
     start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
     z1, z2 = diff.forward(start), l1_op.forward(start)
-    state = (start, z1, z2, jnp.zeros_like(z1), jnp.zeros_like(z2), jnp.asarray(rho0, op.dtype))
-    (x, *_, rho), trace = run_iterations(
+    rho = jnp.asarray(rho0, op.dtype)
+    state = TvL1State(start, z1, z2, jnp.zeros_like(z1), jnp.zeros_like(z2), rho)
+    final, trace = run_iterations(
         "admm_tv_l1",
         step,
-        lambda s: s[0],
+        x_of,
         state,
         y,
         max_iter=max_iter,
@@ -239,7 +272,7 @@ def admm_tv_l1(
         progress=progress,
         has_objective=True,
     )
-    trace.step_size = 1.0 / float(rho)
+    trace.step_size = 1.0 / float(final.rho)
     trace.notes["rho_initial"] = rho0
-    trace.notes["rho_final"] = float(rho)
-    return x, trace
+    trace.notes["rho_final"] = float(final.rho)
+    return final.x, trace

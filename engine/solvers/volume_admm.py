@@ -33,6 +33,7 @@ import numpy as np
 from engine.operators.differences import FiniteDifference
 from engine.priors.base import soft_threshold
 from engine.solvers import per_ray
+from engine.solvers.common import penalty_factor
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
@@ -123,7 +124,7 @@ def _volume_step(grid: tuple[int, int], axes: tuple[int, ...], penalised: bool):
                 + couple_adjoint(tuple(z - zo for z, zo in zip(z3, state.z3, strict=True)))
             )
             dual = rho**2 * jnp.sum(dual_vec * dual_vec)
-            return per_ray.penalty_factor(primal, dual, rho.dtype)
+            return penalty_factor(primal, dual, rho.dtype)
 
         balance = per_ray.balancing_step(state.k)
         factor = jax.lax.cond(balance, balance_factor, lambda: jnp.ones_like(rho))
