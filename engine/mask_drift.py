@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine.operators.base import LinearOperator
+from engine.solvers.common import relative_misfit
 from engine.solvers.gap import gap_denoise
 
 # The system's operator for a mask (T, H, W) and a number of snapshots: CodedExposure, or P2C2
@@ -94,7 +95,6 @@ def estimate_mask_offset(
         held = given == 1
         terms_crop = jnp.asarray(given)
         scored = jnp.asarray(held, y_crop.dtype)
-    y_norm = float(jnp.linalg.norm(y_crop * scored)) or 1.0
 
     def score(dy: float, dx: float) -> float:
         used = jnp.asarray(shifted_mask(mask, dy, dx)[:, rows, cols])
@@ -108,7 +108,7 @@ def estimate_mask_offset(
             max_iter=SCORE_ITERATIONS,
             terms=terms_crop,
         )
-        return float(jnp.linalg.norm((op.forward(x) - y_crop) * scored)) / y_norm
+        return float(relative_misfit(op.forward(x), y_crop, scored))
 
     offsets = range(-SEARCH_PX, SEARCH_PX + 1)
     grid = np.array([[score(float(dy), float(dx)) for dx in offsets] for dy in offsets])

@@ -14,12 +14,20 @@ import jax.numpy as jnp
 import numpy as np
 
 
-def dictionary(f0: jax.Array, harmonics: int, slots: int, slot_seconds: float, dtype):
-    """(slots, 1 + 2*harmonics): DC, then cos and sin of each harmonic, in that order."""
-    t = (jnp.arange(slots, dtype=dtype) + 0.5) * slot_seconds
-    h = jnp.arange(1, harmonics + 1, dtype=dtype)
-    phase = 2 * jnp.pi * f0 * t[:, None] * h[None, :]
-    return jnp.concatenate([jnp.ones((slots, 1), dtype), jnp.cos(phase), jnp.sin(phase)], axis=1)
+def dictionary(f0, harmonics: int, slots: int, slot_seconds: float, dtype):
+    """(slots, 1 + 2*harmonics): DC, then cos and sin of each harmonic, in that order, in dtype.
+
+    The phases alone are computed in float64 and reduced to one cycle before the cos and sin:
+    a harmonic near the slots' Nyquist rate runs through slots / 2 cycles, and float32 would
+    lose 2 pi (slots / 2) 2^-24 rad of phase (0.01 rad at 16 000 slots, growing with the
+    capture); everything after (frame sums, least squares, the period search) is in dtype."""
+    f = jnp.asarray(f0, jnp.float64) * slot_seconds  # cycles per slot
+    n = jnp.arange(slots, dtype=jnp.float64) + 0.5
+    h = jnp.arange(1, harmonics + 1, dtype=jnp.float64)
+    cycles = f * n[:, None] * h[None, :]
+    phase = 2 * jnp.pi * (cycles - jnp.floor(cycles))
+    waves = jnp.concatenate([jnp.cos(phase), jnp.sin(phase)], axis=1).astype(dtype)
+    return jnp.concatenate([jnp.ones((slots, 1), dtype), waves], axis=1)
 
 
 def frame_sums(code: jax.Array, columns: jax.Array, slots_per_frame: int) -> jax.Array:
@@ -88,7 +96,7 @@ def fit(
     """Least-squares coefficients (p, P) of the kept harmonics (all when keep is None) for
     measurements y (M, P), and the dictionary columns they belong to."""
     dtype = y.dtype
-    d = dictionary(jnp.asarray(f0, dtype), harmonics, code.shape[0], slot_seconds, dtype)
+    d = dictionary(f0, harmonics, code.shape[0], slot_seconds, dtype)
     cols = np.arange(1 + 2 * harmonics) if keep is None else columns_of(np.asarray(keep), harmonics)
     a = frame_sums(code, d[:, cols], slots_per_frame)
     coef, *_ = jnp.linalg.lstsq(a, y)

@@ -7,8 +7,8 @@ from engine.priors.base import (
     Support,
     soft_threshold,
 )
+from engine.priors.chambolle_tv import tv_denoise_per_frame
 from engine.priors.total_variation import TotalVariation
-from engine.priors.tv import tv_denoise_per_frame
 
 __all__ = [
     "L1",

@@ -1,6 +1,7 @@
 """Total variation, anisotropic or isotropic, along 1, 2 (per frame) or 3 (spatio-temporal)
 trailing axes, with its prox by the fast gradient projection on the dual (Beck & Teboulle 2009),
-a convergent inner solver."""
+a convergent inner solver. (The capped per-frame denoiser GAP-TV plugs in is
+engine.priors.chambolle_tv.)"""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ from engine.solvers.driver import Trace, run_iterations
 from engine.solvers.gap import gap_denoise, gap_tv
 from engine.solvers.greedy import cosamp, iht, omp
 from engine.solvers.least_squares import cg_normal, debias, lsqr
-from engine.solvers.nnls import nnls, nnls_batched
+from engine.solvers.nnls import nnls
 from engine.solvers.proximal_gradient import fista
 from engine.solvers.sparse import l1_continuation
 from engine.solvers.splitting import admm, admm_tv_l1, pdhg
@@ -23,7 +23,6 @@ __all__ = [
     "l1_continuation",
     "lsqr",
     "nnls",
-    "nnls_batched",
     "omp",
     "pdhg",
     "run_iterations",

@@ -49,14 +49,23 @@ def fista_momentum(x_new, x_old, t):
     return x_new + ((t - 1.0) / t_next) * (x_new - x_old), t_next
 
 
-def relative_to(norm, reference):
-    """norm / reference, and norm itself where the reference is 0 (an all-zero capture): never
-    a NaN."""
-    return jnp.where(reference > 0, norm / jnp.where(reference > 0, reference, 1.0), norm)
+def reference_norm(y) -> jax.Array:
+    """||y||, or 1 where y is all zero (an all-zero capture): what every relative residual
+    divides by, so none is ever a NaN; the residual of a zero target is then its absolute one."""
+    norm = jnp.linalg.norm(y)
+    return jnp.where(norm > 0, norm, jnp.ones_like(norm))
+
+
+def relative_misfit(prediction, target, weights=None) -> jax.Array:
+    """||(prediction - target) w|| / ||target w|| (w: which entries count, or their weights;
+    None: all), guarded by reference_norm. The one relative residual of the engine."""
+    if weights is not None:
+        prediction, target = prediction * weights, target * weights
+    return jnp.linalg.norm(prediction - target) / reference_norm(target)
 
 
 def relative_residual(op: LinearOperator, x: jax.Array, y: jax.Array) -> jax.Array:
-    return relative_to(jnp.linalg.norm(op.forward(x) - y), jnp.linalg.norm(y))
+    return relative_misfit(op.forward(x), y)
 
 
 class CgState(NamedTuple):

@@ -21,9 +21,9 @@ from engine.flow import warp
 from engine.operators.p2c2 import BrightnessConstancy
 from engine.operators.transforms import DCT, Wavelet
 from engine.priors.base import L1
+from engine.priors.chambolle_tv import tv_denoise_per_frame
 from engine.priors.total_variation import TotalVariation
-from engine.priors.tv import tv_denoise_per_frame
-from engine.solvers.common import cg_fixed, x_of
+from engine.solvers.common import cg_fixed, reference_norm, x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
@@ -216,8 +216,7 @@ def gap_denoise(
     gram = projection_gram(op)
     step = _gap_step(accelerate, denoiser if weight > 0 else None, inner)
     terms = data_terms(terms, y)
-    y_norm = jnp.linalg.norm(y * (terms != 0))
-    y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
+    y_norm = reference_norm(y * (terms != 0))
     weight = jnp.asarray(weight if weight > 0 else 1.0, y.dtype)
     data = (op, y, gram, weight, y_norm, extra, terms)
     final, trace = run_iterations(

@@ -19,7 +19,7 @@ import numpy as np
 
 from engine import live
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
-from engine.solvers.common import x_of
+from engine.solvers.common import reference_norm, x_of
 from engine.solvers.driver import (
     FINISHED_EARLY,
     ProgressCallback,
@@ -119,8 +119,7 @@ def gap_nonlocal_lowrank(
     [0, 1] scale). static = (mask (H, W), value (H, W)) pins pixels known to be constant."""
     gram = projection_gram(op)
     terms = data_terms(terms, y)  # as gap_denoise: linear, clipped or left out
-    y_norm = jnp.linalg.norm(y * (terms != 0))
-    y_norm = jnp.where(y_norm > 0, y_norm, jnp.ones_like(y_norm))
+    y_norm = reference_norm(y * (terms != 0))
     frames = block_frames(op)
     pinned = static is not None
     if static is None:

@@ -34,7 +34,7 @@ import numpy as np
 from engine.operators.differences import difference, difference_adjoint, difference_norm_sq
 from engine.operators.structured_light import Sided, ray_adjoint, ray_forward
 from engine.priors.base import soft_threshold
-from engine.solvers.common import fista_momentum, penalty_factor, x_of
+from engine.solvers.common import fista_momentum, penalty_factor, reference_norm, x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 # ADMM converges for a fixed penalty; balancing it only early keeps that guarantee
@@ -274,7 +274,7 @@ def cs_admm(
         jnp.asarray(w * scale, dtype) for w in (weights.value, weights.gradient, weights.time)
     )
     tau = jnp.asarray(difference_norm_sq(frames, "valid") if coupled else 0.0, dtype)
-    b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
+    b_norm = reference_norm(b)
     x_init = jnp.zeros((frames, rays, depth), dtype) if x0 is None else jnp.asarray(x0, dtype)
     z3 = diff_time(x_init) if coupled else jnp.zeros((0, rays, depth), dtype)
     top = max(weights.value, weights.gradient, weights.time) * scale
@@ -353,7 +353,7 @@ def nnls_rays(
     # power-iteration loop would for every job
     norm_sq = float(np.linalg.norm(np.asarray(xs.a, np.float64), 2)) ** 2
     step_size = jnp.asarray(1.0 / max(norm_sq, float(np.finfo(np.float64).tiny)), dtype)
-    b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
+    b_norm = reference_norm(b)
     start = jnp.zeros((*b.shape[:-1], xs.a.shape[1]), dtype) if x0 is None else x0
     final, trace = run_iterations(
         "per_ray_nnls_fista",

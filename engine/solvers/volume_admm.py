@@ -33,7 +33,7 @@ import numpy as np
 from engine.operators.differences import FiniteDifference
 from engine.priors.base import soft_threshold
 from engine.solvers import per_ray
-from engine.solvers.common import penalty_factor
+from engine.solvers.common import penalty_factor, reference_norm
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
@@ -171,7 +171,7 @@ def volume_admm(
     xs = per_ray.make_x_step(patterns, metric, attenuation, dtype, fused_b=b if fuse else None)
     penalised = weights.data is not None
     scale = 1.0 if weights.data is None else float(weights.data)
-    b_norm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(dtype).tiny)
+    b_norm = reference_norm(b)
     x_init = jnp.zeros((frames, rays, depth), dtype) if x0 is None else jnp.asarray(x0, dtype)
     grid_init = x_init.reshape(shape)
     z3 = coupling.parts(grid_init)

@@ -28,6 +28,7 @@ from engine.measurement_validity import data_terms_of, excluded_warnings
 from engine.noise_estimate import estimate_coded_noise
 from engine.operators import CodedExposure, Diagonal
 from engine.solvers import gap_denoise, pdhg
+from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
@@ -421,10 +422,8 @@ def solve(
     else:
         x, trace, chosen = _gap(spec, op, y, progress, sigma, data_terms)
 
-    weights = jnp.asarray(linear, y.dtype)  # the residual over the linear measurements
-    y_norm = float(jnp.linalg.norm(y * weights))
-    r_norm = float(jnp.linalg.norm((op.forward(x) - y) * weights))
-    residual = r_norm / y_norm if y_norm > 0 else r_norm
+    # the residual over the linear measurements
+    residual = float(relative_misfit(op.forward(x), y, jnp.asarray(linear, y.dtype)))
 
     warnings = excluded_warnings(validity)
     if unobserved:

@@ -13,6 +13,7 @@ from engine.colour import CHROMA_WEIGHT_FACTOR, colour_mask
 from engine.measurement_validity import excluded_warnings
 from engine.operators import CodedExposure
 from engine.solvers import gap_denoise
+from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback
 from engine.systems.common import SystemOutcome
 
@@ -59,8 +60,7 @@ def solve_colour(
         terms=prepared.terms,
     )
     linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
-    y_norm = float(jnp.linalg.norm(prepared.y * linear))
-    r_norm = float(jnp.linalg.norm((op.forward(x) - prepared.y) * linear))
+    residual = float(relative_misfit(op.forward(x), prepared.y, linear))
     video = np.asarray(x).reshape(k * frames, 3, h, w).transpose(0, 2, 3, 1)
     model = {
         "system": "coded_exposure",
@@ -88,7 +88,7 @@ def solve_colour(
     return SystemOutcome(
         x=video * np.asarray(prepared.scale, video.dtype),
         trace=trace,
-        residual=r_norm / y_norm if y_norm > 0 else r_norm,
+        residual=residual,
         model=model,
         warnings=excluded_warnings(prepared.model),
     )

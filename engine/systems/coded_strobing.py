@@ -19,10 +19,10 @@ import numpy as np
 
 from api_schemas import JobSpec
 from engine import periodic
+from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
-SEARCH_DTYPE = jnp.float64  # phases over thousands of slots need it; the search is cheap
 GRID_DENSITY = 4  # coarse points per residual dip of the highest harmonic
 REFINE_DIPS, REFINE_POINTS, REFINE_PASSES = 8, 21, 3
 MAX_CANDIDATES = 200_000
@@ -147,15 +147,18 @@ def solve(
         (open_per_frame > 0).reshape(level.shape[:1] + (1,) * len(pixel_shape)), level.shape
     )
     scale, scale_reason = data_scale(spec.recon.data_scale, level, observed)
-    y64 = jnp.asarray(meas.reshape(frames, -1) / scale, SEARCH_DTYPE)
-    code64 = jnp.asarray(code_np, SEARCH_DTYPE)
+    # The fit and the result are in the requested precision; the period search scores each
+    # candidate as ||Y||^2 - ||Q^T Y||^2, differences of nearly equal energies, so it is float64
+    # numpy whatever the precision (engine.periodic.residuals), and so are the phases.
+    y_np = meas.reshape(frames, -1) / scale
+    y = jnp.asarray(y_np, dtype)
+    code = jnp.asarray(code_np, dtype)
 
     trace = Trace(solver="harmonic_least_squares")
     search = {}
     if model.period_seconds is None:
-        u, s, _ = np.linalg.svd(np.asarray(y64), full_matrices=False)
-        y_basis = jnp.asarray(u * s, SEARCH_DTYPE)
-        search = _search(model, code64, y_basis, frames, total, trace)
+        u, s, _ = np.linalg.svd(y_np, full_matrices=False)
+        search = _search(model, code_np, u * s, frames, total, trace)
         f0 = search["f0"]
     else:
         f0 = 1.0 / model.period_seconds
@@ -164,17 +167,12 @@ def solve(
 
     q, notes = _harmonics(model, f0, frames)
     t0 = time.perf_counter()
-    coef, cols, a, keep, sigma2, factor = _select_harmonics(f0, code64, y64, q, model, frames)
-    d = periodic.dictionary(
-        jnp.asarray(f0, SEARCH_DTYPE), q, slots, model.slot_seconds, SEARCH_DTYPE
-    )
+    coef, cols, a, keep, sigma2, factor = _select_harmonics(f0, code, y, q, model, frames)
+    d = periodic.dictionary(f0, q, slots, model.slot_seconds, dtype)
     series = np.asarray(d[:, cols] @ coef)  # (N, P)
     period_slots = max(2, round(1.0 / (f0 * model.slot_seconds)))
     one_period = np.asarray(
-        periodic.dictionary(
-            jnp.asarray(f0, SEARCH_DTYPE), q, period_slots, model.slot_seconds, SEARCH_DTYPE
-        )[:, cols]
-        @ coef
+        periodic.dictionary(f0, q, period_slots, model.slot_seconds, dtype)[:, cols] @ coef
     )
     trace.solve_s += time.perf_counter() - t0
     trace.iterations = 1 + (search.get("candidates", 0))
@@ -183,7 +181,7 @@ def solve(
         if search
         else "least squares at the given period"
     )
-    residual = float(jnp.linalg.norm(a @ coef - y64) / max(float(jnp.linalg.norm(y64)), 1e-300))
+    residual = float(relative_misfit(a @ coef, y))
     if progress is not None:
         progress(1.0)
 

@@ -27,7 +27,7 @@ from api_schemas import JobSpec
 from api_schemas.systems.cs_lds import generate_matrices
 from engine.operators.cs_lds import lds_adjoint, lds_forward
 from engine.operators.transforms import DCT, Wavelet
-from engine.solvers.common import cg_fixed
+from engine.solvers.common import cg_fixed, reference_norm, relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
@@ -135,13 +135,12 @@ def choose_basis(candidates, z, data, d, shape, k, mc: int) -> tuple[int, list[f
     z_fit = jnp.concatenate([z[:, :mc], z[:, mc:][:, kept]], axis=1)
     z_held = z[:, mc:][:, held]
     fit_data = (phi_c, phi_i[:, kept], states)
-    held_norm = float(jnp.linalg.norm(z_held)) or 1.0
     scores = []
     for candidate in candidates:
         psi, _, theta, _ = _fit(candidate, z_fit, fit_data, d, shape, k)
         frames = states.T @ psi.adjoint(theta).reshape(d, -1)  # (T, N)
         predicted = jnp.einsum("tmn,tn->tm", phi_i[:, held], frames)
-        scores.append(float(jnp.linalg.norm(predicted - z_held)) / held_norm)
+        scores.append(float(relative_misfit(predicted, z_held)))
     return int(np.argmin(scores)), scores
 
 
@@ -198,13 +197,12 @@ def solve(
     if progress is not None:
         progress(1.0)
 
-    z_norm = float(jnp.linalg.norm(z))
-    residual = float(jnp.linalg.norm(z - forward(theta, data))) / (z_norm or 1.0)
+    residual = float(relative_misfit(forward(theta, data), z))
     trace = Trace(
         solver="svd_states_then_model_based_cosamp",
         iterations=COSAMP_ITERATIONS,
         stop_reason=f"{COSAMP_ITERATIONS} CoSaMP iterations of {CG_STEPS} CG steps each",
-        residual_history=[r / max(float(jnp.linalg.norm(z)), 1e-30) for r in history],
+        residual_history=[float(r / reference_norm(z)) for r in history],
         solve_s=solve_s,
     )
     report_model = {

@@ -27,6 +27,7 @@ from jax.scipy.signal import convolve2d
 
 from api_schemas import JobSpec
 from engine.operators.flexible_voxels import FlexibleVoxelSampling, multiresolution_order
+from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome
 
@@ -149,8 +150,7 @@ def solve(
     if progress is not None:
         progress(1.0)
 
-    residual_norm = float(jnp.linalg.norm(op.forward(jnp.asarray(merged)) - y))
-    y_norm = float(jnp.linalg.norm(y))
+    residual = float(relative_misfit(op.forward(jnp.asarray(merged)), y))
     trace = Trace(
         solver="rebin_and_motion_aware_merge",
         iterations=0,
@@ -184,7 +184,7 @@ def solve(
     return SystemOutcome(
         x=merged,
         trace=trace,
-        residual=residual_norm / y_norm if y_norm > 0 else residual_norm,
+        residual=residual,
         model=model,
         extras=extras,
     )

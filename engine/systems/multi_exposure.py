@@ -17,6 +17,7 @@ from api_schemas import JobSpec
 from engine import deblur
 from engine.auto import estimate_noise_mad
 from engine.operators.multi_exposure import blur, box_otf
+from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
@@ -195,8 +196,7 @@ def solve(
             "box passes elsewhere at that frequency, so detail there is lost; choose blur "
             "lengths whose nulls m/L do not coincide (e.g. co-prime exposures)."
         )
-    y_norm = float(jnp.linalg.norm(frames))
-    residual = float(jnp.linalg.norm(blur(x, otf) - frames)) / max(y_norm, 1e-30)
+    residual = float(relative_misfit(blur(x, otf), frames))
     report_model = {
         "system": "multi_exposure",
         "frames": int(frames.shape[0]),

@@ -33,6 +33,7 @@ from engine.flow import CONSISTENCY_PX, consistent_flow
 from engine.mask_drift import resolve_mask_offset
 from engine.measurement_validity import data_terms_of, excluded_warnings
 from engine.operators.p2c2 import P2C2
+from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap import gap_denoise
 from engine.systems.common import SystemOutcome, data_scale
@@ -99,10 +100,7 @@ def refine_along_flow(
 
 def linear_residual(op: P2C2, x: jax.Array, y: jax.Array, linear: np.ndarray) -> float:
     """||A x - y|| / ||y|| over the linear measurements (clipped and bad ones left out)."""
-    weights = jnp.asarray(linear, y.dtype)
-    y_norm = float(jnp.linalg.norm(y * weights))
-    r_norm = float(jnp.linalg.norm((op.forward(x) - y) * weights))
-    return r_norm / y_norm if y_norm else r_norm
+    return float(relative_misfit(op.forward(x), y, jnp.asarray(linear, y.dtype)))
 
 
 @dataclass

@@ -25,6 +25,7 @@ from engine.operators.single_pixel import DensePatterns, DualScalePatterns, Hada
 from engine.operators.transforms import Wavelet
 from engine.priors.base import L1
 from engine.solvers import pdhg
+from engine.solvers.common import relative_misfit, relative_residual
 from engine.solvers.driver import ProgressCallback
 from engine.systems.common import SystemOutcome, data_scale
 from engine.systems.single_pixel_video import VideoSettings, flow_recovery, previews, upsample
@@ -96,8 +97,6 @@ def weight_by_hold_out(op, y, kwargs: dict, start, m: int, dtype) -> tuple[float
     keep = jnp.asarray(~held, dtype)
     fit_op = Diagonal(keep) @ op
     y_fit = y * keep
-    held_y = y * (1 - keep)
-    held_norm = float(jnp.linalg.norm(held_y)) or 1.0
     scores = {}
     norm = None  # the same operator stack under every candidate: power-iterated once
     for candidate in WEIGHT_CANDIDATES:
@@ -111,8 +110,7 @@ def weight_by_hold_out(op, y, kwargs: dict, start, m: int, dtype) -> tuple[float
             **{**kwargs, weight_key(kwargs): candidate},
         )
         norm = trace.notes["operator_norm"]
-        miss = (op.forward(x) - y) * (1 - keep)
-        scores[f"{candidate:g}"] = float(jnp.linalg.norm(miss)) / held_norm
+        scores[f"{candidate:g}"] = float(relative_misfit(op.forward(x), y, 1 - keep))
     best = min(scores, key=scores.get)
     return float(best), scores
 
@@ -196,7 +194,7 @@ def solve(
             x0=start,
             **kwargs,
         )
-    residual = float(jnp.linalg.norm(op.forward(x) - y) / max(float(jnp.linalg.norm(y)), 1e-30))
+    residual = float(relative_residual(op, x, y))
     report_model = {
         "system": "single_pixel",
         "image_shape": list(model.image_shape),

@@ -29,7 +29,7 @@ from api_schemas import JobSpec
 from engine.operators.differences import difference_norm_sq
 from engine.operators.structured_light import Sided, attenuation_factors, pattern_sides
 from engine.solvers import per_ray
-from engine.solvers.common import relative_to
+from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.volume_admm import VolumeWeights, volume_admm
 from engine.systems.common import SystemOutcome, data_scale
@@ -494,7 +494,7 @@ def solve(
             entry = {
                 "iteration": i + 1,
                 "relative_change": change,
-                "residual": float(relative_to(jnp.linalg.norm(consistent - b), jnp.linalg.norm(b))),
+                "residual": float(relative_misfit(consistent, b)),
             }
             if truth is not None:
                 entry["nrmse"] = _nrmse(x, truth)
@@ -514,7 +514,7 @@ def solve(
     solve_s = time.perf_counter() - t0
     trace.solve_s = max(trace.solve_s, solve_s - trace.compile_s)
     xs = per_ray.patterns_only(patterns, final_factors, dtype)
-    residual = float(relative_to(jnp.linalg.norm(per_ray.forward(xs, x) - b), jnp.linalg.norm(b)))
+    residual = float(relative_misfit(per_ray.forward(xs, x), b))
     report.update(data_scale=scale, data_scale_reason=scale_reason)
     volume = to_volume(x, shape) * scale
     if single:

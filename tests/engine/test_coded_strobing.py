@@ -126,3 +126,31 @@ def test_a_single_photodiode_series() -> None:
     # one pixel: the keep rule's threshold is 6x the noise energy, so no noise harmonic passes
     assert set(result.report.model["harmonics_kept"]) <= {0, 1, 2, 3}
     assert _snr(result.array, single["ground_truth"]) > 20.0
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_float32_is_computed_in_float32_and_agrees_with_float64(seed: int, monkeypatch) -> None:
+    """recon.precision is honoured: the fit runs in the dtype asked for (the phases and the
+    period search stay float64, see engine.periodic), and float32 loses nothing measurable."""
+    from engine import periodic
+
+    solved = []
+    lstsq = periodic.jnp.linalg.lstsq
+
+    def recording(a, b, *args, **kwargs):
+        solved.append(a.dtype)
+        return lstsq(a, b, *args, **kwargs)
+
+    monkeypatch.setattr(periodic.jnp.linalg, "lstsq", recording)
+    capture = simulate_coded_strobing(frames=50, period_seconds=PERIOD, harmonics=4, seed=seed)
+    capture.pop("noise_sigma")
+    truth = capture["ground_truth"]
+    errors = {}
+    for precision in ("float32", "float64"):
+        solved.clear()
+        result = engine.reconstruct(_spec(precision, period_seconds=PERIOD), capture)
+        assert solved and set(solved) == {np.dtype(precision)}
+        assert result.array.dtype == np.dtype(precision)
+        assert result.report.model["harmonics_kept"] == [0, 1, 2, 3, 4]
+        errors[precision] = np.linalg.norm(result.array - truth) / np.linalg.norm(truth)
+    assert abs(errors["float32"] - errors["float64"]) < 1e-4, errors

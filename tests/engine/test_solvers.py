@@ -3,6 +3,7 @@ L1/TV-regularised problems checked against cvxpy's optimum."""
 
 import cvxpy as cp
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -19,9 +20,9 @@ from engine.solvers import (
     iht,
     lsqr,
     nnls,
-    nnls_batched,
     omp,
     pdhg,
+    per_ray,
 )
 
 runtime.configure()
@@ -148,9 +149,10 @@ def test_nnls_matches_scipy_and_batches_over_rays() -> None:
     rng = np.random.default_rng(7)
     a = rng.random((12, 6))
     ys = rng.random((12, 30))
-    batched = np.asarray(nnls_batched(a, ys, iterations=20000))
+    xs = per_ray.make_x_step(a, np.eye(6), None, np.float64)
+    batched, _ = per_ray.nnls_rays(xs, jnp.asarray(ys.T[None]), max_iter=20000, tol=1e-15)
     for p in range(30):
-        np.testing.assert_allclose(batched[:, p], scipy_nnls(a, ys[:, p])[0], atol=1e-6)
+        np.testing.assert_allclose(batched[0, p], scipy_nnls(a, ys[:, p])[0], atol=1e-6)
     single, _ = nnls(Matrix(a), ys[:, 0], max_iter=20000, tol=1e-15)
     np.testing.assert_allclose(np.asarray(single), scipy_nnls(a, ys[:, 0])[0], atol=1e-6)
     assert np.all(np.asarray(single) >= 0)

@@ -1,4 +1,6 @@
-"""Isotropic 2-D total-variation denoising of each frame by Chambolle's projection algorithm.
+"""Isotropic 2-D total-variation denoising of each frame by Chambolle's projection algorithm,
+capped as published GAP-TV caps it: a denoiser for plug-and-play GAP, not a converged prox
+(that is engine.priors.total_variation.TotalVariation, for the proximal solvers).
 
 This is the same iteration as scikit-image's `denoise_tv_chambolle` (the published GAP-TV recipe
 uses it): forward differences with a zero last row/column, step 1/4, and its energy-based early
