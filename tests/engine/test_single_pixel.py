@@ -200,15 +200,16 @@ def test_previews_are_the_block_means_exactly() -> None:
 
 
 def test_cs_muvi_video_beats_frame_by_frame() -> None:
-    # float32 only: float64 runs the same flow recovery on the smaller video below (this one
-    # takes minutes on 2 cores)
+    # float32 only: float64 runs the same flow recovery on the smaller video below
     precision = "float32"
-    # 64x64x16, 256 dual-scale measurements per frame (6.25%), previews 16x16
-    capture = simulate_single_pixel_video(64, 64, frames=16, per_frame=256, block=4)
+    # 32x64x16, 128 dual-scale measurements per frame (6.25%), previews 8x16 (at 64x64, twice
+    # the time in the suite: 29.75 against 25.82 dB)
+    capture = simulate_single_pixel_video(32, 64, frames=16, per_frame=128, block=4)
     gen = capture.pop("patterns_generator")
-    model = {"system": "single_pixel", "image_shape": [64, 64], "frames": 16}
+    model = {"system": "single_pixel", "image_shape": [32, 64], "frames": 16}
     results = {}
-    # frame by frame at its better TV weight here (2e-3: 25.82 dB; the still-image 8e-3: 25.47)
+    # frame by frame at its better TV weight at 64x64 (2e-3: 25.82 dB; the still-image 8e-3:
+    # 25.47)
     for video, recon in (("flow", {}), ("independent", {"weight": 2e-3})):
         spec = {
             "model": {**model, "patterns_generator": gen, "video": video},
@@ -216,13 +217,13 @@ def test_cs_muvi_video_beats_frame_by_frame() -> None:
         }
         results[video] = engine.reconstruct(spec, capture)
     flow, alone = results["flow"].report, results["independent"].report
-    assert results["flow"].array.shape == (16, 64, 64)
+    assert results["flow"].array.shape == (16, 32, 64)
     assert results["flow"].array.dtype == np.dtype(precision)
     assert np.all(np.isfinite(results["flow"].array))
     assert flow.model["video"]["method"].startswith("CS-MUVI")
     assert len(flow.model["video"]["rounds"]) == 4
     assert alone.model["video"] == "each window recovered on its own"
-    assert flow.metrics.psnr > alone.metrics.psnr + 3.0  # measured 29.75 against 25.82
+    assert flow.metrics.psnr > alone.metrics.psnr + 3.0  # measured 28.80 against 25.22
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])

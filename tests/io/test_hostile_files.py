@@ -82,12 +82,14 @@ def test_declared_sizes_are_checked_before_allocating(tmp_path: Path, maker, wha
 
 @pytest.fixture(scope="module")
 def bombs(tmp_path_factory) -> dict[str, Path]:
-    """Half a megabyte each, 2^29 zero bytes inside (built once: a few seconds)."""
+    """2^26 zero bytes inside each, four times the 2^24-value limit these tests read under
+    (the service's own limit meets the 2^29-byte bombs in tests/service/test_hardening.py)."""
     root = tmp_path_factory.mktemp("bombs")
+    n = 1 << 26
     return {
-        "npz": hostile.npz_bomb(root / "bomb.npz"),
-        "hdf5": hostile.hdf5_bomb(root / "bomb.mat"),
-        "mat5": hostile.mat5_bomb(root / "bomb5.mat"),
+        "npz": hostile.npz_bomb(root / "bomb.npz", n),
+        "hdf5": hostile.hdf5_bomb(root / "bomb.mat", n),
+        "mat5": hostile.mat5_bomb(root / "bomb5.mat", n),
     }
 
 
@@ -96,7 +98,7 @@ def test_compression_bombs_are_refused_from_their_headers(bombs, kind: str) -> N
     assert bombs[kind].stat().st_size < 1 << 20
     tracemalloc.start()
     try:
-        _refused(bombs[kind], "536870912 values, over the limit of 16777216", 1 << 24)
+        _refused(bombs[kind], "67108864 values, over the limit of 16777216", 1 << 24)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
