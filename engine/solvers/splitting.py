@@ -54,6 +54,13 @@ class TvL1State(NamedTuple):
     rho: jax.Array
 
 
+def _report_penalty(trace: Trace, rho_initial: float, rho_final) -> None:
+    """ADMM's step is 1 / rho; the report says where the balanced penalty started and ended."""
+    trace.step_size = 1.0 / float(rho_final)
+    trace.notes["rho_initial"] = rho_initial
+    trace.notes["rho_final"] = float(rho_final)
+
+
 def admm(
     op: LinearOperator,
     y,
@@ -104,9 +111,7 @@ def admm(
         progress=progress,
         has_objective=True,
     )
-    trace.step_size = 1.0 / float(final.rho)
-    trace.notes["rho_initial"] = rho0
-    trace.notes["rho_final"] = float(final.rho)
+    _report_penalty(trace, rho0, final.rho)
     return final.z, trace
 
 
@@ -272,7 +277,5 @@ def admm_tv_l1(
         progress=progress,
         has_objective=True,
     )
-    trace.step_size = 1.0 / float(final.rho)
-    trace.notes["rho_initial"] = rho0
-    trace.notes["rho_final"] = float(final.rho)
+    _report_penalty(trace, rho0, final.rho)
     return final.x, trace
