@@ -33,6 +33,12 @@ def alive_key(job_id: str) -> str:
     return f"recon:alive:{job_id}"
 
 
+def beating_key(job_id: str) -> str:
+    """Which attempt's worker began its heartbeat: after that, a lapsed alive key means a dead
+    worker at once, without the grace a worker gets to reach its first heartbeat."""
+    return f"recon:beating:{job_id}"
+
+
 def connect(url: str | None = None, **options) -> Redis:
     url = url or os.environ.get("REDIS_URL")
     if not url:

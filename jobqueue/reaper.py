@@ -22,10 +22,10 @@ from rq.registry import FailedJobRegistry, StartedJobRegistry
 from rq.serializers import JSONSerializer
 
 from api_schemas import JobState
-from jobqueue.connection import alive_key, job_queue
+from jobqueue.connection import alive_key, beating_key, job_queue
 
 logger = logging.getLogger(__name__)
-GRACE_S = 15.0  # from the start of a job to its first heartbeat
+GRACE_S = 15.0  # from the start of a job to its first heartbeat (beating_key ends it sooner)
 MAX_ATTEMPTS = 2
 
 
@@ -33,8 +33,10 @@ def settle_if_abandoned(redis: Redis, job: Job, on_final=None) -> bool:
     """True when the job was abandoned and has now been requeued or failed."""
     if job.get_status(refresh=False) != RQStatus.STARTED or redis.exists(alive_key(job.id)):
         return False
+    attempts = int(job.meta.get("attempts", 1))
     started = job.started_at
-    if started is not None:
+    beating = redis.get(beating_key(job.id)) == str(attempts).encode()
+    if started is not None and not beating:
         if started.tzinfo is None:
             started = started.replace(tzinfo=UTC)
         if (datetime.now(UTC) - started).total_seconds() < GRACE_S:
@@ -43,7 +45,6 @@ def settle_if_abandoned(redis: Redis, job: Job, on_final=None) -> bool:
         return False  # another request is settling it
     queue = job_queue(redis, job.origin) if job.origin else job_queue(redis)
     StartedJobRegistry(queue=queue).remove_executions(job)
-    attempts = int(job.meta.get("attempts", 1))
     now = datetime.now(UTC).isoformat()
     if attempts < MAX_ATTEMPTS:
         job.meta.update(

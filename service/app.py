@@ -141,6 +141,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             redis,
             [QUEUE_NAME, GPU_QUEUE_NAME],
             save_final,
+            every_s=settings.sweep_every_s,
             reconcile=lambda: _reconcile(min_age_s=RECONCILE_MIN_AGE_S),
             reconcile_every_s=settings.reconcile_every_s,
         ).start()

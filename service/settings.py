@@ -49,6 +49,10 @@ class Settings:
     reconcile_every_s: float = field(
         default_factory=lambda: float(os.environ.get("RECON_RECONCILE_EVERY_S", "60"))
     )
+    # how often the API's sweeper looks for jobs whose worker's heartbeat lapsed
+    sweep_every_s: float = field(
+        default_factory=lambda: float(os.environ.get("RECON_SWEEP_EVERY_S", "5"))
+    )
     rate_limit_per_minute: int = field(
         default_factory=lambda: int(os.environ.get("RECON_RATE_LIMIT_PER_MINUTE", "0"))
     )

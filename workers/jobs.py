@@ -14,14 +14,21 @@ from rq import get_current_job
 from rq.timeouts import JobTimeoutException
 
 from api_schemas import InputProblem, JobState, parse_spec
-from jobqueue.connection import alive_key, cancel_key, finish_key, live_preview_key
+from jobqueue.connection import (
+    alive_key,
+    beating_key,
+    cancel_key,
+    finish_key,
+    live_preview_key,
+)
 from jobqueue.durations import record_durations
 from jobqueue.job_index import JobIndex
 from recon_io.store import JobStore
 from recon_io.stores import open_store
 from workers.pipeline import run_files
 
-HEARTBEAT_S, ALIVE_TTL_S, CANCEL_CHECK_S = 2.0, 10, 0.2
+CANCEL_CHECK_S = 0.2
+BEATING_TTL_S = 7 * 24 * 3600  # only so that a marker of a job Redis forgets does not linger
 LIVE_EVERY_S, LIVE_TTL_S, LIVE_RESIDUALS = 2.0, 3600, 200
 SERVER_PATH = re.compile(r"/[^\s'\"]+")
 
@@ -104,29 +111,48 @@ class _LiveWriter:
         return self.finish
 
 
+def alive_ttl_s() -> int:
+    """Seconds a worker's heartbeat key lives (RECON_WORKER_ALIVE_TTL_S, default 10): a killed
+    worker's job is noticed that much later; renewed three times per TTL, at most every 2 s."""
+    raw = os.environ.get("RECON_WORKER_ALIVE_TTL_S", "10")
+    try:
+        ttl = int(raw)
+    except ValueError:
+        ttl = 0
+    if ttl < 1:
+        raise ValueError(
+            f"RECON_WORKER_ALIVE_TTL_S must be a whole number of seconds >= 1, not {raw!r}"
+        )
+    return ttl
+
+
 class _Heartbeat:
     """While the job runs, a key with a short TTL says its worker is alive; a killed worker's
-    key lapses within ALIVE_TTL_S, and the service then retries or fails the job."""
+    key lapses within alive_ttl_s(), and the service then retries or fails the job."""
 
     def __init__(self, job) -> None:
         self.job = job
+        self.ttl = alive_ttl_s()
+        self.every_s = min(2.0, self.ttl / 3)
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._beat, daemon=True)
 
     def _beat(self) -> None:
         while not self.stop.is_set():
-            self.job.connection.set(alive_key(self.job.id), os.getpid(), ex=ALIVE_TTL_S)
-            self.stop.wait(HEARTBEAT_S)
+            self.job.connection.set(alive_key(self.job.id), os.getpid(), ex=self.ttl)
+            self.stop.wait(self.every_s)
 
     def __enter__(self) -> _Heartbeat:
-        self.job.connection.set(alive_key(self.job.id), os.getpid(), ex=ALIVE_TTL_S)
+        self.job.connection.set(alive_key(self.job.id), os.getpid(), ex=self.ttl)
+        attempt = int(self.job.meta.get("attempts", 1))
+        self.job.connection.set(beating_key(self.job.id), attempt, ex=BEATING_TTL_S)
         self.thread.start()
         return self
 
     def __exit__(self, *exc) -> None:
         self.stop.set()
         self.thread.join(timeout=5)
-        self.job.connection.delete(alive_key(self.job.id))
+        self.job.connection.delete(alive_key(self.job.id), beating_key(self.job.id))
 
 
 def run_job(job_id: str) -> dict:

@@ -64,6 +64,12 @@ def run_worker(
 ) -> None:
     """device: gpu serves the GPU queue first, then the shared one; cpu the shared one only;
     auto: gpu when JAX sees one."""
+    from workers.jobs import alive_ttl_s
+
+    try:
+        alive_ttl_s()  # a bad setting stops the worker here, not each job it takes
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
     connection = connect(redis_url)
     gpu = has_gpu() if device == "auto" else device == "gpu"
     queues = [job_queue(connection)]

@@ -47,8 +47,10 @@ def _files() -> list:
     ]
 
 
-def _worker(redis_url: str, data_dir: Path, log: Path, *extra: str) -> subprocess.Popen:
-    env = {**os.environ, "REDIS_URL": redis_url, "RECON_DATA_DIR": str(data_dir)}
+def _worker(
+    redis_url: str, data_dir: Path, log: Path, *extra: str, **environment: str
+) -> subprocess.Popen:
+    env = {**os.environ, "REDIS_URL": redis_url, "RECON_DATA_DIR": str(data_dir), **environment}
     return subprocess.Popen(
         [sys.executable, "-m", "recon_cli.main", "worker", *extra],
         env=env,
@@ -78,8 +80,8 @@ def _running(client, job_id: str) -> dict:
         time.sleep(0.2)
 
 
-def _client(redis_url: str, data_dir: Path) -> TestClient:
-    return TestClient(create_app(Settings(redis_url=redis_url, data_dir=data_dir)))
+def _client(redis_url: str, data_dir: Path, **settings) -> TestClient:
+    return TestClient(create_app(Settings(redis_url=redis_url, data_dir=data_dir, **settings)))
 
 
 def _fresh_db(redis_url: str, db: int) -> str:
@@ -118,11 +120,12 @@ def test_a_running_job_stops_when_canceled(redis_url: str, tmp_path: Path) -> No
 def test_a_killed_worker_is_retried_once_then_system_error(redis_url: str, tmp_path: Path) -> None:
     url = _fresh_db(redis_url, 14)
     log = tmp_path / "worker.log"
-    # as a context manager the app runs its lifespan: the sweeper that settles dead jobs
-    with _client(url, tmp_path / "store") as client:
+    # as a context manager the app runs its lifespan: the sweeper that settles dead jobs (here
+    # every second, and the heartbeat lapses 3 s after a kill: the defaults are 5 s and 10 s)
+    with _client(url, tmp_path / "store", sweep_every_s=1.0) as client:
         job_id = _submit(client, LONG_SPEC)
         for attempt in (1, 2):
-            worker = _worker(url, tmp_path / "store", log)
+            worker = _worker(url, tmp_path / "store", log, RECON_WORKER_ALIVE_TTL_S="3")
             try:
                 _running(client, job_id)
             finally:

@@ -39,3 +39,14 @@ def test_the_supervisor_replaces_a_dead_worker(monkeypatch) -> None:
     finally:
         supervisor.stop()
     assert all(w.poll() is not None for w in supervisor.workers)
+
+
+def test_a_worker_refuses_a_heartbeat_ttl_that_is_not_whole_seconds(
+    redis_url: str, tmp_path: Path
+) -> None:
+    log = tmp_path / "worker.log"
+    worker = _worker(redis_url, tmp_path / "store", log, RECON_WORKER_ALIVE_TTL_S="0.5")
+    assert worker.wait(timeout=60) == 1
+    assert "RECON_WORKER_ALIVE_TTL_S must be a whole number of seconds >= 1, not '0.5'" in (
+        log.read_text()
+    )
