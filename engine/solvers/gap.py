@@ -39,6 +39,7 @@ DENOISERS = (
     "tv_per_frame_motion",
     "tv_per_frame_constancy",
     "tv_3d",
+    "tv_3d_static",
     "dct_3d",
     "wavelet_3d",
 )
@@ -82,13 +83,15 @@ def _denoise(
         return tv_denoise_per_frame(x, weight, inner)
     if name == "tv_colour_3d":  # (sub-frame, colour) stacks of a Bayer capture: engine.colour
         return tv_colour_3d(x, weight, inner, frames // 3)
-    if name == "tv_per_frame_static":
+    if name in ("tv_per_frame_static", "tv_3d_static"):
         # static pixels (extra = (static (H, W) bool, value (H, W))) are modelled once: pinned
         # Pinned before the TV too: GAP's projection moves them off their value (their residual
         # is always zero, so the accelerated y1 stops tracking y there), and TV must not see that.
         static, value = extra
         x = jnp.where(static, value, x)
-        return jnp.where(static, value, tv_denoise_per_frame(x, weight, inner))
+        return jnp.where(
+            static, value, _denoise(name[: -len("_static")], inner, x, weight, frames, ())
+        )
     if name == "tv_per_frame_motion":
         flat = tv_denoise_per_frame(x, weight, inner).reshape(-1, *x.shape[-2:])
         return motion_average(flat, extra).reshape(x.shape)

@@ -7,8 +7,10 @@ Two recipes:
 - PDHG on 0.5||Ax - y||^2 + w TV(x), x >= 0, for noisy captures: with `noise_sigma` given the
   weight w is the discrepancy principle's, so the result fits the data only to the noise.
 - Quality mode (`prior: nonlocal_lowrank`, and `auto` unless the time budget is too short):
-  GAP-TV, then GAP rounds whose denoiser is DeSCI's non-local low-rank prior (block matching
-  and weighted singular-value shrinkage of patch groups) at a falling noise level.
+  GAP-TV or GAP with 3-D TV, whichever predicts held-out measurements better
+  (coded_exposure_start), then GAP rounds whose denoiser is DeSCI's non-local low-rank prior
+  (block matching and weighted singular-value shrinkage of patch groups) at a falling noise
+  level.
 `solver: auto` takes PDHG when a positive noise_sigma is given, else GAP.
 """
 
@@ -33,6 +35,7 @@ from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
 from engine.systems.coded_exposure_quality import choose_plan, remember_round
+from engine.systems.coded_exposure_start import Start, central_window, choose_start
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT = 0.3
@@ -147,6 +150,15 @@ def _gap(
         }
     elif quality:
         static = extra if denoiser == "tv_per_frame_static" else None
+        tv_3d, weight_3d, inner_3d, _ = GAP_PRIORS["tv_3d"]
+        starts = {
+            "tv": Start(denoiser, weight, inner),
+            "tv_3d": Start(
+                tv_3d if static is None else "tv_3d_static",
+                weight_3d if recon.weight is None else recon.weight,
+                inner_3d,
+            ),
+        }
         x, trace, quality_report = _nonlocal_rounds(
             op,
             y,
@@ -157,6 +169,7 @@ def _gap(
             _stage(progress, GAP_TV_SHARE, 1.0),
             data_terms,
             sigma,
+            starts,
         )
     if recon.prior == "auto":
         prior_reason = quality_report.pop("auto_reason")
@@ -183,7 +196,11 @@ def _gap(
     else:
         weight_reason = f"{origin}: {default_weight} on the internal [0, 1] scale"
     model = {
-        "prior": "gap_tv+nonlocal_lowrank" if quality_report.get("quality_mode") else denoiser,
+        "prior": (
+            f"gap_{quality_report['start']}+nonlocal_lowrank"
+            if quality_report.get("quality_mode")
+            else denoiser
+        ),
         "prior_reason": prior_reason,
         "solver": "gap_accelerated",
         "solver_reason": solver_reason,
@@ -231,12 +248,13 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, dat
 
 
 def _nonlocal_rounds(
-    op, y, x, trace: Trace, recon, static, progress, data_terms=None, noise_sigma=None
+    op, y, x, trace: Trace, recon, static, progress, data_terms=None, noise_sigma=None, starts=None
 ):
     """After GAP-TV: GAP rounds with the non-local low-rank denoiser, on the schedule
     recon.quality names (coded_exposure_quality); `auto` plans it from the time budget, and
     runs none when the budget leaves less than one round (GAP-TV's result is then the
-    fast mode's)."""
+    fast mode's). The rounds start from the better of `starts` by hold-out
+    (coded_exposure_start); x is the first start's result."""
     budget = recon.time_budget_s
     left = None if budget is None else budget - trace.solve_s
     shape = (tuple(op.mask.shape), tuple(y.shape))
@@ -246,6 +264,36 @@ def _nonlocal_rounds(
     plan, reason = choose_plan(quality, left, trace.solve_s, shape)
     if plan is None:
         return x, trace, {"auto_reason": reason, "quality_mode": False, "quality": "fast"}
+    max_iter = recon.max_iter or GAP_ITERATIONS
+    window = central_window(y.shape)
+    chosen, start_report, seconds = choose_start(
+        CodedExposure(op.mask[(slice(None), *window)], snapshots=y.shape[0]),
+        y[(slice(None), *window)],
+        starts,
+        max_iter,
+        None if data_terms is None else data_terms[(slice(None), *window)],
+        () if static is None else tuple(a[window] for a in static),
+    )
+    trace.solve_s += seconds
+    if chosen != next(iter(starts)):  # x is the first start's: the other is run in full
+        start = starts[chosen]
+        x, restarted = gap_denoise(
+            op,
+            y,
+            start.denoiser,
+            start.weight,
+            start.inner,
+            max_iter=max_iter,
+            accelerate=True,
+            tol=recon.tol,
+            time_budget_s=None if budget is None else max(budget - trace.solve_s, 0.0),
+            extra=static or (),
+            terms=data_terms,
+        )
+        restarted.solve_s += trace.solve_s
+        restarted.compile_s += trace.compile_s
+        trace = restarted
+    left = None if budget is None else budget - trace.solve_s
     gap_tv_trace = trace
     x, trace = gap_nonlocal_lowrank(
         op,
@@ -264,15 +312,19 @@ def _nonlocal_rounds(
     )
     remember_round(plan.level, shape, trace.notes["seconds_per_round"])
     trace.absorb(gap_tv_trace, earlier=True)
-    trace.stop_reason = f"GAP-TV ({gap_tv_trace.stop_reason}), then {trace.stop_reason}"
+    first = "GAP-TV" if chosen == "tv" else "GAP with 3-D TV"
+    trace.stop_reason = f"{first} ({gap_tv_trace.stop_reason}), then {trace.stop_reason}"
     budget_note = "" if budget is None else f", within the {budget:g} s budget"
     return (
         x,
         trace,
         {
-            "auto_reason": f"{reason}: GAP-TV then DeSCI's non-local low-rank prior{budget_note}",
+            "auto_reason": (
+                f"{reason}: {first} then DeSCI's non-local low-rank prior{budget_note}"
+            ),
             "quality_mode": True,
             "quality": plan.level,
+            **start_report,
             "nonlocal": {
                 "rounds": trace.notes["rounds"],
                 "iterations_per_round": plan.iterations_per_round,

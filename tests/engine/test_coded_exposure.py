@@ -41,15 +41,18 @@ def test_quality_mode_beats_gap_tv(capture, precision: str) -> None:
     auto = engine.reconstruct(_spec(precision=precision, data_scale=255.0), capture)
     assert auto.array.dtype == np.dtype(precision)
     model = auto.report.model
-    assert model["quality_mode"] is True and model["prior"] == "gap_tv+nonlocal_lowrank"
+    assert model["quality_mode"] is True
+    assert model["prior"] == f"gap_{model['start']}+nonlocal_lowrank"
     assert "quality mode" in model["prior_reason"] and "no time budget" in model["prior_reason"]
     assert (
         model["nonlocal"]["rounds"] == 5 and not model["nonlocal"]["schedule_shortened_for_budget"]
     )
     assert auto.report.solver.iterations == 40 + 25
     assert auto.report.residual < 0.01
-    # measured on this 48x48 scene: 27.50 against GAP-TV's 25.54 dB (both precisions)
-    assert auto.report.metrics.psnr > tv.report.metrics.psnr + 1.5
+    # measured on this 48x48 scene: 26.37 against GAP-TV's 25.54 dB (both precisions); the
+    # hold-out picks the 3-D TV start here, which ends 1.13 dB below the per-frame start
+    # (27.50): the one capture of four from this simulator where it picks the worse one
+    assert auto.report.metrics.psnr > tv.report.metrics.psnr + 0.5
     assert auto.report.metrics.ssim > tv.report.metrics.ssim
 
 

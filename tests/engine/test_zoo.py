@@ -20,14 +20,15 @@ from scenes.zoo_captures import case, psnr
 
 SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object, and still
 # system: (floor on every member, floor on the median), dB over the naive baseline;
-# measured on this sample (min / median): coded_exposure -6.70 / +2.37 (noisy still and
-# object scenes: GAP fits the noise), p2c2 -2.16 / +0.53, flexible_voxels -1.42 / 0.00,
+# measured on this sample (min / median): coded_exposure -1.47 / +3.72 (-6.70 / +2.37 before
+# its quality mode chose between a per-frame and a 3-D TV start by hold-out), p2c2
+# -2.16 / +0.53, flexible_voxels -1.42 / 0.00,
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
 # -1.91 / +2.83 (frames registered, starting at their exposures, and moved between them, of a
 # scene that goes on past the border; smooth scenes lose to the oracle-weighted single frame),
 # structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48
 FLOORS = {
-    "coded_exposure": (-7.2, 1.8),
+    "coded_exposure": (-2.0, 3.2),
     "p2c2": (-2.7, 0.1),
     "flexible_voxels": (-1.9, -0.3),
     "single_pixel": (2.0, 5.5),

@@ -1,0 +1,83 @@
+"""Which GAP start coded_exposure's quality mode refines: per-frame TV or 3-D TV.
+
+The non-local rounds keep much of what their start got wrong. Per-frame TV (the published
+GAP-TV) leaves every sub-frame free, which fast motion needs (the SCI benchmark scenes: 1.4-1.6
+dB better than a 3-D TV start at both levels); 3-D TV makes the sub-frames agree where the scene
+does not move, which still backgrounds and crossing objects need (the zoo's still and object
+members: up to 10 dB better). Neither is right for every capture, so the capture decides: each
+start runs GAP on all but a tenth of the linear measurements (chosen at random, the same for
+both) and the one whose result predicts the left-out tenth better is kept. The hold-out fits
+run on the capture's central window of at most 128 x 128 pixels (on every snapshot of the three
+SCI scenes the choice was the same on windows of 96, 128 and 256 px, at a fifth of the time on
+128), as many GAP iterations as the start itself (at 20 instead of 40, one zoo member of 27
+flipped to the wrong start).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from engine.solvers.common import relative_misfit
+from engine.solvers.gap import gap_denoise
+
+HELD_OUT_FRACTION = 0.1  # not tuned: as single_pixel's weight hold-out (every 10th)
+HELD_OUT_SEED = 0
+WINDOW_PX = 128  # the hold-out fits' central window, per side
+
+
+class Start(NamedTuple):
+    denoiser: str  # a GAP denoiser (engine.solvers.gap.DENOISERS)
+    weight: float
+    inner: int
+
+
+def central_window(shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """The central WINDOW_PX x WINDOW_PX (or smaller) window of frames of this (..., H, W)."""
+    return tuple(
+        slice((n - min(n, WINDOW_PX)) // 2, (n - min(n, WINDOW_PX)) // 2 + min(n, WINDOW_PX))
+        for n in shape[-2:]
+    )
+
+
+def choose_start(
+    op, y, candidates: dict[str, Start], max_iter: int, data_terms=None, extra=()
+) -> tuple[str, dict, float]:
+    """The name of the candidate whose GAP run on the kept measurements best predicts the
+    held-out ones; the report (scores, how); the seconds the hold-out fits took."""
+    terms = np.ones(y.shape, np.float32) if data_terms is None else np.asarray(data_terms)
+    rng = np.random.default_rng(HELD_OUT_SEED)
+    held = (rng.random(y.shape) < HELD_OUT_FRACTION) & (terms == 1)
+    fit_terms = jnp.asarray(np.where(held, 0, terms), y.dtype)
+    held_weights = jnp.asarray(held, y.dtype)
+    scores, seconds = {}, 0.0
+    for name, start in candidates.items():
+        t0 = time.perf_counter()
+        x, _ = gap_denoise(
+            op,
+            y,
+            start.denoiser,
+            start.weight,
+            start.inner,
+            max_iter=max_iter,
+            accelerate=True,
+            extra=extra,
+            terms=fit_terms,
+        )
+        scores[name] = float(relative_misfit(op.forward(x), y, held_weights))
+        seconds += time.perf_counter() - t0
+    chosen = min(scores, key=scores.get)
+    report = {
+        "start": chosen,
+        "start_scores": scores,
+        "start_reason": (
+            f"auto: of {', '.join(candidates)}, the GAP start whose fit ({max_iter} "
+            f"iterations, the central {y.shape[-2]}x{y.shape[-1]} window) to all but "
+            f"{int(np.count_nonzero(held))} randomly held-out measurements "
+            f"({HELD_OUT_FRACTION:.0%}) predicts them best (relative misfit)"
+        ),
+    }
+    return chosen, report, seconds
