@@ -78,9 +78,9 @@ def run(
                 flush=True,
             )
     # a part of the systems goes to its own files: it must not replace the whole zoo's table
-    name = "zoo" if set(systems) == set(MAKERS) else "zoo_" + "_".join(systems)
-    if families == ("recorded",):
-        name = "zoo_recorded"
+    recorded = families == ("recorded",)
+    whole = set(systems) == set(RECORDED_SYSTEMS if recorded else MAKERS)
+    name = ("zoo_recorded" if recorded else "zoo") + ("" if whole else "_" + "_".join(systems))
     write(rows, members, seed, name)
 
 
@@ -95,7 +95,7 @@ def write(rows: list[dict], members: int, seed: int, name: str = "zoo") -> None:
     systems = list(dict.fromkeys(r["system"] for r in rows))
     what = (
         "The video systems over the recorded SCI videos (crops in their own motion, 0-2 % noise)"
-        if name == "zoo_recorded"
+        if name.startswith("zoo_recorded")
         else "Every system over the scene zoo"
     )
     lines = [
