@@ -35,7 +35,7 @@ from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
 from engine.systems.coded_exposure_quality import choose_plan, remember_round
-from engine.systems.coded_exposure_start import Start, central_window, choose_start
+from engine.systems.coded_exposure_start import Start, central_window, choose_start, fit_start
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT = 0.3
@@ -166,10 +166,10 @@ def _gap(
             trace,
             recon,
             static,
+            starts,
             _stage(progress, GAP_TV_SHARE, 1.0),
             data_terms,
             sigma,
-            starts,
         )
     if recon.prior == "auto":
         prior_reason = quality_report.pop("auto_reason")
@@ -248,7 +248,7 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, dat
 
 
 def _nonlocal_rounds(
-    op, y, x, trace: Trace, recon, static, progress, data_terms=None, noise_sigma=None, starts=None
+    op, y, x, trace: Trace, recon, static, starts, progress, data_terms=None, noise_sigma=None
 ):
     """After GAP-TV: GAP rounds with the non-local low-rank denoiser, on the schedule
     recon.quality names (coded_exposure_quality); `auto` plans it from the time budget, and
@@ -276,19 +276,15 @@ def _nonlocal_rounds(
     )
     trace.solve_s += seconds
     if chosen != next(iter(starts)):  # x is the first start's: the other is run in full
-        start = starts[chosen]
-        x, restarted = gap_denoise(
+        x, restarted = fit_start(
             op,
             y,
-            start.denoiser,
-            start.weight,
-            start.inner,
-            max_iter=max_iter,
-            accelerate=True,
+            starts[chosen],
+            max_iter,
+            data_terms,
+            static or (),
             tol=recon.tol,
             time_budget_s=None if budget is None else max(budget - trace.solve_s, 0.0),
-            extra=static or (),
-            terms=data_terms,
         )
         restarted.solve_s += trace.solve_s
         restarted.compile_s += trace.compile_s

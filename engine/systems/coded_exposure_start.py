@@ -35,11 +35,29 @@ class Start(NamedTuple):
     inner: int
 
 
+def _centred(n: int) -> slice:
+    side = min(n, WINDOW_PX)
+    return slice((n - side) // 2, (n - side) // 2 + side)
+
+
 def central_window(shape: tuple[int, ...]) -> tuple[slice, slice]:
     """The central WINDOW_PX x WINDOW_PX (or smaller) window of frames of this (..., H, W)."""
-    return tuple(
-        slice((n - min(n, WINDOW_PX)) // 2, (n - min(n, WINDOW_PX)) // 2 + min(n, WINDOW_PX))
-        for n in shape[-2:]
+    return _centred(shape[-2]), _centred(shape[-1])
+
+
+def fit_start(op, y, start: Start, max_iter: int, terms=None, extra=(), **stops):
+    """Accelerated GAP with the start's denoiser (stops: tol, time_budget_s): (x, trace)."""
+    return gap_denoise(
+        op,
+        y,
+        start.denoiser,
+        start.weight,
+        start.inner,
+        max_iter=max_iter,
+        accelerate=True,
+        extra=extra,
+        terms=terms,
+        **stops,
     )
 
 
@@ -56,17 +74,7 @@ def choose_start(
     scores, seconds = {}, 0.0
     for name, start in candidates.items():
         t0 = time.perf_counter()
-        x, _ = gap_denoise(
-            op,
-            y,
-            start.denoiser,
-            start.weight,
-            start.inner,
-            max_iter=max_iter,
-            accelerate=True,
-            extra=extra,
-            terms=fit_terms,
-        )
+        x, _ = fit_start(op, y, start, max_iter, fit_terms, extra)
         scores[name] = float(relative_misfit(op.forward(x), y, held_weights))
         seconds += time.perf_counter() - t0
     chosen = min(scores, key=scores.get)
