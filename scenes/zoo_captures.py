@@ -8,7 +8,7 @@ Baselines (computed here in numpy, independent of the engine's solvers):
 - coded_strobing: a conventional camera, each frame's sum divided by its open slots, held;
 - multi_exposure: the best single-frame Tikhonov deconvolution, with its best weight (oracle);
 - cs_lds: frame-by-frame minimum-norm least squares (C wavelet-sparse, piecewise constant or
-  DCT-sparse by the member's family; in the bench, not the default test run: 20 s a capture);
+  DCT-sparse by the member's family; 20 s a capture at the bench's size, 2-7 s at the test's);
 - single_pixel: minimum-norm least squares;
 - structured_light: minimum-norm least squares along every ray.
 """

@@ -26,7 +26,8 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
 # -1.91 / +2.83 (frames registered, starting at their exposures, and moved between them, of a
 # scene that goes on past the border; smooth scenes lose to the oracle-weighted single frame),
-# structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48
+# structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48, cs_lds +10.70 / +12.29 (at
+# the smaller SIZES below; the bench's 60 frames of 64 x 64 take 20 s a capture)
 FLOORS = {
     "coded_exposure": (-2.0, 3.2),
     "p2c2": (-2.7, 0.1),
@@ -35,15 +36,17 @@ FLOORS = {
     "multi_exposure": (-2.4, 2.3),
     "structured_light": (3.8, 7.0),
     "coded_strobing": (6.3, 10.5),
+    "cs_lds": (10.2, 11.8),
 }
+SIZES = {"cs_lds": {"frames": 40, "size": 32}}  # 2-7 s a capture
 
 
 @pytest.mark.parametrize("system", sorted(FLOORS))
 def test_every_member_gains_over_the_naive_baseline(system: str) -> None:
     gains = {}
     for member in SAMPLE:
-        c = case(system, member)
-        result = engine.reconstruct(parse_spec({"model": c.model}), c.arrays)
+        c = case(system, member, **SIZES.get(system, {}))
+        result = engine.reconstruct(parse_spec({"model": c.model, "recon": c.recon}), c.arrays)
         assert np.all(np.isfinite(result.array))
         gains[member.label()] = psnr(result.array, c.truth) - psnr(c.baseline, c.truth)
     every, median = FLOORS[system]
