@@ -4,6 +4,12 @@ All K frames are deconvolved jointly (engine.deblur): where one box has a null, 
 not, unless the exposure set shares one, which is checked and warned about. With
 blur_lengths_px "estimate", the speed (and, if not given, the direction) is the one whose
 joint model leaves the smallest residual over all frames.
+
+The regularisation weight (TV or l2) is chosen per capture by leaving each frame out in turn:
+the weight whose fit to the other frames best predicts the frame left out. A rule from the
+noise, fitted on one simulated scene, was up to 10x off on the scene zoo (smooth fields want a
+larger weight than textures at the same noise), which lost up to 2 dB to the best single frame;
+it is now only where the search starts (and what one frame gets).
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import numpy as np
 from api_schemas import JobSpec
 from engine import deblur
 from engine.auto import estimate_noise_mad
+from engine.auto.bracket import log_bracket_minimum
 from engine.operators.multi_exposure import blur, box_otf
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
@@ -117,6 +124,45 @@ def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarr
     return offsets - offsets.mean(), best
 
 
+def left_out_frames_score(frames, otf, pad: int, fit, weight: float) -> float:
+    """Each frame left out in turn: the squared miss of the fit to the other frames (at this
+    weight) blurred by the left-out frame's box, over the frame inside its padding, summed. A
+    left-out frame keeps its place with zero weight, so every fit has one shape."""
+    total = 0.0
+    for j in range(frames.shape[0]):
+        keep = jnp.asarray(np.arange(frames.shape[0]) != j, frames.dtype)[:, None, None]
+        x = fit(frames * keep, otf * keep, weight)
+        miss = blur(x, otf[j : j + 1]) - frames[j : j + 1]
+        total += float(jnp.sum(miss[:, pad:-pad, pad:-pad] ** 2))
+    return total
+
+
+def _weight(given, rule: float, frames, otf, pad: int, fit, regularizer: str, noise: float):
+    """The regularisation weight, why, and the trials: recon.weight as given; with one frame
+    the rule; else the weight whose fits best predict each left-out frame, searched from the
+    rule (log_bracket_minimum, steps of x2)."""
+    if given is not None:
+        return float(given), "given by recon.weight", None
+    if regularizer == "tv":
+        rule_reason = (
+            f"{TV_WEIGHT:g} x (noise {noise:.3g} / {NOISE_REFERENCE:g})^{NOISE_POWER:g}, the "
+            "noise by MAD on the longest frame (swept on a simulated scene)"
+        )
+    else:
+        rule_reason = f"{L2_WEIGHT:g} on the internal [0, 1] scale (swept on a simulated scene)"
+    if frames.shape[0] < 2:
+        return rule, f"{rule_reason}; one frame leaves none out to choose by", None
+    best, trials, ended = log_bracket_minimum(
+        lambda w: left_out_frames_score(frames, otf, pad, fit, w), rule
+    )
+    reason = (
+        "left-one-frame-out: the weight whose fit to the other frames best predicts each "
+        f"left-out frame (squared miss summed over the {frames.shape[0]} folds), searched from "
+        f"{rule:.3g} ({rule_reason}); {ended}"
+    )
+    return best, reason, [[float(w), v] for w, v in sorted(trials.items())]
+
+
 def solve(
     spec: JobSpec,
     arrays: dict[str, np.ndarray],
@@ -159,25 +205,37 @@ def solve(
     weighted_frames, weighted_otf = padded * root, otf * root
 
     noise = float(estimate_noise_mad(np.asarray(frames[int(np.argmax(lengths))])))
+    iterations = recon.max_iter or ADMM_ITERATIONS
     if model.regularizer == "tv":
-        weight = (
-            TV_WEIGHT * (max(noise, 1e-6) / NOISE_REFERENCE) ** NOISE_POWER
-            if recon.weight is None
-            else recon.weight
-        )
+        rule = TV_WEIGHT * (max(noise, 1e-6) / NOISE_REFERENCE) ** NOISE_POWER
+
+        def fit(data, transfer, w):
+            return deblur.tv_deconvolve(data, transfer, w, iterations)[0]
+    else:
+        rule = L2_WEIGHT
+
+        def fit(data, transfer, w):
+            return deblur.tikhonov(data, transfer, jnp.asarray(w, dtype))
+
+    t0 = time.perf_counter()
+    weight, weight_reason, weight_trials = _weight(
+        recon.weight, rule, weighted_frames, weighted_otf, pad, fit, model.regularizer, noise
+    )
+    cv_seconds = time.perf_counter() - t0
+    if model.regularizer == "tv":
         x, solved = deblur.tv_deconvolve(
             weighted_frames,
             weighted_otf,
             weight,
-            recon.max_iter or ADMM_ITERATIONS,
+            iterations,
             tol=recon.tol,
             time_budget_s=recon.time_budget_s,
             progress=progress,
         )
-        solved.solve_s += trace.solve_s
+        solved.solve_s += trace.solve_s + cv_seconds
         trace = solved
     else:
-        weight = L2_WEIGHT if recon.weight is None else recon.weight
+        trace.solve_s += cv_seconds
         t0 = time.perf_counter()
         x = deblur.tikhonov(weighted_frames, weighted_otf, jnp.asarray(weight, dtype))
         x.block_until_ready()
@@ -217,14 +275,8 @@ def solve(
         "frame_offsets_reason": offsets_reason,
         "boundary": f"frames padded by {pad} px (reflected); the scene is not taken to wrap",
         "weight": float(weight),
-        "weight_reason": "given by recon.weight"
-        if recon.weight is not None
-        else (
-            f"{TV_WEIGHT:g} x (noise {noise:.3g} / {NOISE_REFERENCE:g})^{NOISE_POWER:g}, the "
-            "noise by MAD on the longest frame; swept on a simulated scene"
-            if model.regularizer == "tv"
-            else "default on the internal [0, 1] scale, from a sweep on a simulated scene"
-        ),
+        "weight_reason": weight_reason,
+        "weight_trials": weight_trials,
         "noise_estimate": noise,
         "shared_null_ratio": worst,
         "shared_null_ratio_at": list(where),

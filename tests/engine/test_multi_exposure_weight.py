@@ -1,0 +1,64 @@
+"""multi_exposure's weight by leaving each frame out (engine.systems.multi_exposure): on a zoo
+sample that nothing was chosen on, it beats the noise rule it starts from on every member and
+the best single frame (its true box and offset, its best weight: an oracle) by a margin; the
+bracketing search itself; one frame keeps the rule."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import engine
+from api_schemas import parse_spec
+from engine.auto.bracket import log_bracket_minimum
+from engine.systems.multi_exposure import NOISE_POWER, NOISE_REFERENCE, TV_WEIGHT
+from scenes import zoo
+from scenes.zoo_captures import case, psnr
+
+SAMPLE = zoo.sample(6, seed=53)  # natural, shapes, smooth; panning and a crossing object
+
+
+def _run(c, **recon):
+    return engine.reconstruct(parse_spec({"model": c.model, "recon": recon}), c.arrays)
+
+
+def test_the_left_out_weight_beats_the_noise_rule_on_every_member() -> None:
+    over_rule, over_single = [], []
+    for member in SAMPLE:
+        c = case("multi_exposure", member)
+        chosen = _run(c)
+        model = chosen.report.model
+        trials = dict((w, s) for w, s in model["weight_trials"])
+        assert model["weight"] == min(trials, key=trials.get)
+        assert model["weight_reason"].startswith("left-one-frame-out")
+        rule = TV_WEIGHT * (max(model["noise_estimate"], 1e-6) / NOISE_REFERENCE) ** NOISE_POWER
+        ruled = _run(c, weight=rule)
+        ours = psnr(chosen.array, c.truth)
+        over_rule.append(ours - psnr(ruled.array, c.truth))
+        over_single.append(ours - psnr(c.baseline, c.truth))
+    # measured on this sample: over the rule +0.42 .. +7.19 dB (mean +2.67; the chosen weight
+    # 0.5x to 8x the rule's), over the oracle single frame +2.53 .. +9.55
+    assert min(over_rule) >= 0.0, over_rule
+    assert np.mean(over_rule) >= 1.5, over_rule
+    assert min(over_single) >= 2.0, over_single
+
+
+def test_the_search_brackets_a_minimum_on_either_side_of_its_start() -> None:
+    def score(w: float) -> float:
+        return (np.log2(w) - 3.0) ** 2  # lowest at w = 8
+
+    best, trials, ended = log_bracket_minimum(score, 1.0)
+    assert best == 8.0 and ended.startswith("bracketed") and 16.0 in trials
+    best, trials, _ = log_bracket_minimum(score, 64.0)
+    assert best == 8.0 and 4.0 in trials and 128.0 in trials
+    best, _, ended = log_bracket_minimum(score, 2.0**-10, max_steps=3)
+    assert best == 2.0**-7 and ended.startswith("at the edge")
+
+
+def test_one_frame_keeps_the_rule() -> None:
+    c = case("multi_exposure", SAMPLE[0])
+    model = dict(c.model, blur_lengths_px=c.model["blur_lengths_px"][:1])
+    result = engine.reconstruct(
+        parse_spec({"model": model}), {"measurements": c.arrays["measurements"][:1]}
+    )
+    assert "one frame leaves none out" in result.report.model["weight_reason"]
+    assert result.report.model["weight_trials"] is None
