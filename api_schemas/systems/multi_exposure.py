@@ -33,7 +33,12 @@ class MultiExposureModel(Strict):
     max_blur_px: Annotated[float, Field(gt=0, le=1000)] = Field(
         default=40.0, description="'estimate' searches lengths up to this for the longest frame."
     )
-    regularizer: Literal["tv", "l2"] = "tv"
+    regularizer: Literal["auto", "tv", "l2"] = Field(
+        default="auto",
+        description="'tv' (isotropic TV, by ADMM), 'l2' (Tikhonov on the gradient, closed "
+        "form) or 'auto': whichever predicts each frame left out better from the others "
+        "(TV for one frame, and with recon.weight given: the weight is taken as TV's).",
+    )
     frame_weights: Literal["noise", "exposure", "equal"] = Field(
         default="noise",
         description="'noise': each frame's data term weighted by 1/sigma_k^2, sigma_k its "

@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 
 def log_bracket_minimum(
-    score: Callable[[float], float], start: float, factor: float = 2.0, max_steps: int = 6
+    score: Callable[[float], float], start: float, factor: float = 2.0, max_steps: int = 10
 ) -> tuple[float, dict[float, float], str]:
     """(the best weight tried, every trial's score, how the search ended)."""
     if start <= 0 or factor <= 1:

@@ -15,6 +15,7 @@ it is now only where the search starts (and what one frame gets).
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -42,6 +43,7 @@ OFFSET_SLACK_PX, OFFSET_PASSES = 4.0, 2  # offsets searched over +-(L_max / 2 + 
 # the scene goes on past the border: frames are padded (reflected) by the longest blur plus
 # the offsets before the Fourier-exact solves, which then never wrap one border onto the other
 PAD_SLACK_PX = 8
+REGULARIZERS = ("tv", "l2")  # what regularizer "auto" chooses between
 
 
 def _estimate(frames, model, dtype) -> dict:
@@ -137,21 +139,38 @@ def left_out_frames_score(frames, otf, pad: int, fit, weight: float) -> float:
     return total
 
 
-def _weight(given, rule: float, frames, otf, pad: int, fit, regularizer: str, noise: float):
-    """The regularisation weight, why, and the trials: recon.weight as given; with one frame
-    the rule; else the weight whose fits best predict each left-out frame, searched from the
-    rule (log_bracket_minimum, steps of x2)."""
-    if given is not None:
-        return float(given), "given by recon.weight", None
+class WeightChoice(NamedTuple):
+    weight: float
+    reason: str
+    trials: list[list[float]] | None  # [weight, left-out score] of every weight tried
+    score: float | None  # the best left-out score (None: not searched)
+
+
+def _rule(regularizer: str, noise: float) -> tuple[float, str]:
     if regularizer == "tv":
-        rule_reason = (
+        return TV_WEIGHT * (max(noise, 1e-6) / NOISE_REFERENCE) ** NOISE_POWER, (
             f"{TV_WEIGHT:g} x (noise {noise:.3g} / {NOISE_REFERENCE:g})^{NOISE_POWER:g}, the "
             "noise by MAD on the longest frame (swept on a simulated scene)"
         )
-    else:
-        rule_reason = f"{L2_WEIGHT:g} on the internal [0, 1] scale (swept on a simulated scene)"
+    return L2_WEIGHT, f"{L2_WEIGHT:g} on the internal [0, 1] scale (swept on a simulated scene)"
+
+
+def _fit(regularizer: str, iterations: int):
+    """fit(frames, otf, weight) -> the image, for this regulariser."""
+    if regularizer == "tv":
+        return lambda data, transfer, w: deblur.tv_deconvolve(data, transfer, w, iterations)[0]
+    return lambda data, transfer, w: deblur.tikhonov(data, transfer, jnp.asarray(w, data.dtype))
+
+
+def choose_weight(given, regularizer: str, noise: float, frames, otf, pad: int, iterations):
+    """recon.weight as given; with one frame the rule; else the weight whose fits best predict
+    each left-out frame, searched from the rule (log_bracket_minimum, steps of x2)."""
+    if given is not None:
+        return WeightChoice(float(given), "given by recon.weight", None, None)
+    rule, rule_reason = _rule(regularizer, noise)
     if frames.shape[0] < 2:
-        return rule, f"{rule_reason}; one frame leaves none out to choose by", None
+        return WeightChoice(rule, f"{rule_reason}; one frame leaves none out", None, None)
+    fit = _fit(regularizer, iterations)
     best, trials, ended = log_bracket_minimum(
         lambda w: left_out_frames_score(frames, otf, pad, fit, w), rule
     )
@@ -160,7 +179,33 @@ def _weight(given, rule: float, frames, otf, pad: int, fit, regularizer: str, no
         f"left-out frame (squared miss summed over the {frames.shape[0]} folds), searched from "
         f"{rule:.3g} ({rule_reason}); {ended}"
     )
-    return best, reason, [[float(w), v] for w, v in sorted(trials.items())]
+    return WeightChoice(
+        best, reason, [[float(w), v] for w, v in sorted(trials.items())], trials[best]
+    )
+
+
+def choose_regularizer(option: str, given_weight, noise, frames, otf, pad, iterations):
+    """(regulariser, its WeightChoice, why): as asked, or with `auto` whichever of TV and l2
+    predicts the left-out frames better at its own best weight (TV with one frame)."""
+
+    def weight_for(regularizer: str, given=None) -> WeightChoice:
+        return choose_weight(given, regularizer, noise, frames, otf, pad, iterations)
+
+    if option != "auto":
+        return option, weight_for(option, given_weight), "requested"
+    if given_weight is not None:  # the default was TV before `auto`: a weight is TV's
+        why = "auto: recon.weight given, which is TV's (name l2 for an l2 weight)"
+        return "tv", weight_for("tv", given_weight), why
+    if frames.shape[0] < 2:
+        return "tv", weight_for("tv"), "auto: one frame leaves none out to compare by; TV"
+    choices = {reg: weight_for(reg) for reg in REGULARIZERS}
+    best = min(choices, key=lambda reg: choices[reg].score)
+    scores = ", ".join(f"{reg} {c.score:.4g}" for reg, c in choices.items())
+    why = (
+        "auto: the regulariser whose fit at its own left-out weight best predicts the "
+        f"left-out frames ({scores})"
+    )
+    return best, choices[best], why
 
 
 def solve(
@@ -206,23 +251,13 @@ def solve(
 
     noise = float(estimate_noise_mad(np.asarray(frames[int(np.argmax(lengths))])))
     iterations = recon.max_iter or ADMM_ITERATIONS
-    if model.regularizer == "tv":
-        rule = TV_WEIGHT * (max(noise, 1e-6) / NOISE_REFERENCE) ** NOISE_POWER
-
-        def fit(data, transfer, w):
-            return deblur.tv_deconvolve(data, transfer, w, iterations)[0]
-    else:
-        rule = L2_WEIGHT
-
-        def fit(data, transfer, w):
-            return deblur.tikhonov(data, transfer, jnp.asarray(w, dtype))
-
     t0 = time.perf_counter()
-    weight, weight_reason, weight_trials = _weight(
-        recon.weight, rule, weighted_frames, weighted_otf, pad, fit, model.regularizer, noise
+    regularizer, choice, regularizer_reason = choose_regularizer(
+        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf, pad, iterations
     )
+    weight = choice.weight
     cv_seconds = time.perf_counter() - t0
-    if model.regularizer == "tv":
+    if regularizer == "tv":
         x, solved = deblur.tv_deconvolve(
             weighted_frames,
             weighted_otf,
@@ -261,7 +296,8 @@ def solve(
         "blur_lengths_px": [float(v) for v in lengths],
         "direction_deg": float(direction),
         "lengths_source": "estimated" if estimate else "given",
-        "regularizer": model.regularizer,
+        "regularizer": regularizer,
+        "regularizer_reason": regularizer_reason,
         "frame_weights": [float(v) for v in weights],
         "frame_weights_reason": {
             "equal": "equal, as asked",
@@ -275,8 +311,8 @@ def solve(
         "frame_offsets_reason": offsets_reason,
         "boundary": f"frames padded by {pad} px (reflected); the scene is not taken to wrap",
         "weight": float(weight),
-        "weight_reason": weight_reason,
-        "weight_trials": weight_trials,
+        "weight_reason": choice.reason,
+        "weight_trials": choice.trials,
         "noise_estimate": noise,
         "shared_null_ratio": worst,
         "shared_null_ratio_at": list(where),

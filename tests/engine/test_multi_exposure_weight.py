@@ -1,7 +1,8 @@
-"""multi_exposure's weight by leaving each frame out (engine.systems.multi_exposure): on a zoo
-sample that nothing was chosen on, it beats the noise rule it starts from on every member and
-the best single frame (its true box and offset, its best weight: an oracle) by a margin; the
-bracketing search itself; one frame keeps the rule."""
+"""multi_exposure's regulariser and weight by leaving each frame out (engine.systems.
+multi_exposure): on a zoo sample that nothing was chosen on, they beat TV at the noise rule's
+weight (the default before) on every member and the best single frame (its true box and
+offset, its best weight: an oracle) by a margin; the bracketing search itself; one frame keeps
+the rule."""
 
 from __future__ import annotations
 
@@ -21,8 +22,8 @@ def _run(c, **recon):
     return engine.reconstruct(parse_spec({"model": c.model, "recon": recon}), c.arrays)
 
 
-def test_the_left_out_weight_beats_the_noise_rule_on_every_member() -> None:
-    over_rule, over_single = [], []
+def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> None:
+    over_rule, over_single, picks = [], [], set()
     for member in SAMPLE:
         c = case("multi_exposure", member)
         chosen = _run(c)
@@ -30,16 +31,20 @@ def test_the_left_out_weight_beats_the_noise_rule_on_every_member() -> None:
         trials = dict((w, s) for w, s in model["weight_trials"])
         assert model["weight"] == min(trials, key=trials.get)
         assert model["weight_reason"].startswith("left-one-frame-out")
+        assert model["regularizer_reason"].startswith("auto: the regulariser whose fit")
+        picks.add(model["regularizer"])
         rule = TV_WEIGHT * (max(model["noise_estimate"], 1e-6) / NOISE_REFERENCE) ** NOISE_POWER
         ruled = _run(c, weight=rule)
         ours = psnr(chosen.array, c.truth)
         over_rule.append(ours - psnr(ruled.array, c.truth))
         over_single.append(ours - psnr(c.baseline, c.truth))
-    # measured on this sample: over the rule +0.42 .. +7.19 dB (mean +2.67; the chosen weight
-    # 0.5x to 8x the rule's), over the oracle single frame +2.53 .. +9.55
+    # measured on this sample: over TV at the rule's weight +0.42 .. +9.95 dB (mean +3.93; l2
+    # chosen on the smooth members and one photograph), over the oracle single frame
+    # +2.82 .. +9.55
+    assert picks == {"tv", "l2"}
     assert min(over_rule) >= 0.0, over_rule
-    assert np.mean(over_rule) >= 1.5, over_rule
-    assert min(over_single) >= 2.0, over_single
+    assert np.mean(over_rule) >= 2.0, over_rule
+    assert min(over_single) >= 2.3, over_single
 
 
 def test_the_search_brackets_a_minimum_on_either_side_of_its_start() -> None:

@@ -24,9 +24,9 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # its quality mode chose between a per-frame and a 3-D TV start by hold-out), p2c2
 # -2.16 / +0.53, flexible_voxels -1.42 / 0.00,
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
-# +0.30 / +3.58 (frames registered, starting at their exposures, and moved between them, of a
-# scene that goes on past the border; -1.91 / +2.83 with the noise rule's weight, before the
-# weight was chosen by leaving each frame out),
+# +2.83 / +3.85 (frames registered, starting at their exposures, and moved between them, of a
+# scene that goes on past the border; -1.91 / +2.83 with TV at the noise rule's weight, before
+# the regulariser and weight were chosen by leaving each frame out),
 # structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48, cs_lds +10.70 / +12.29 (at
 # the smaller SIZES below; the bench's 60 frames of 64 x 64 take 20 s a capture)
 FLOORS = {
@@ -34,7 +34,7 @@ FLOORS = {
     "p2c2": (-2.7, 0.1),
     "flexible_voxels": (-1.9, -0.3),
     "single_pixel": (2.0, 5.5),
-    "multi_exposure": (-0.2, 3.0),
+    "multi_exposure": (2.3, 3.3),
     "structured_light": (3.8, 7.0),
     "coded_strobing": (6.3, 10.5),
     "cs_lds": (10.2, 11.8),
