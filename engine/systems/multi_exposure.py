@@ -136,7 +136,7 @@ def left_out_frames_score(frames, otf, pad: int, fit, weight: float) -> float:
         x = fit(frames * keep, otf * keep, weight)
         miss = blur(x, otf[j : j + 1]) - frames[j : j + 1]
         total += float(jnp.sum(miss[:, pad:-pad, pad:-pad] ** 2))
-    return total
+    return total if np.isfinite(total) else np.inf  # a fit that failed predicts nothing
 
 
 class WeightChoice(NamedTuple):
@@ -162,18 +162,34 @@ def _fit(regularizer: str, iterations: int):
     return lambda data, transfer, w: deblur.tikhonov(data, transfer, jnp.asarray(w, data.dtype))
 
 
-def choose_weight(given, regularizer: str, noise: float, frames, otf, pad: int, iterations):
+def choose_weight(
+    given, regularizer: str, noise: float, frames, otf, pad: int, iterations, deadline=None
+):
     """recon.weight as given; with one frame the rule; else the weight whose fits best predict
-    each left-out frame, searched from the rule (log_bracket_minimum, steps of x2)."""
+    each left-out frame, searched from the rule (log_bracket_minimum, steps of x2). Past the
+    `deadline` (a perf_counter time) no further weight is tried."""
     if given is not None:
         return WeightChoice(float(given), "given by recon.weight", None, None)
     rule, rule_reason = _rule(regularizer, noise)
     if frames.shape[0] < 2:
         return WeightChoice(rule, f"{rule_reason}; one frame leaves none out", None, None)
     fit = _fit(regularizer, iterations)
-    best, trials, ended = log_bracket_minimum(
-        lambda w: left_out_frames_score(frames, otf, pad, fit, w), rule
-    )
+    cut = []
+
+    def score(w: float) -> float:
+        if deadline is not None and time.perf_counter() > deadline:
+            cut.append(True)
+        if cut:
+            return np.inf  # reads as a rise: the search stops at the best so far
+        return left_out_frames_score(frames, otf, pad, fit, w)
+
+    best, trials, ended = log_bracket_minimum(score, rule)
+    trials = {w: v for w, v in trials.items() if np.isfinite(v)}
+    if not trials:  # the budget was spent before the first fit (or every fit failed)
+        why = "the time budget left no time to search" if cut else "every left-out fit failed"
+        return WeightChoice(rule, f"{rule_reason}; {why}", None, np.inf)
+    if cut:
+        ended = "stopped there by the time budget (half of it for the search)"
     reason = (
         "left-one-frame-out: the weight whose fit to the other frames best predicts each "
         f"left-out frame (squared miss summed over the {frames.shape[0]} folds), searched from "
@@ -184,12 +200,14 @@ def choose_weight(given, regularizer: str, noise: float, frames, otf, pad: int, 
     )
 
 
-def choose_regularizer(option: str, given_weight, noise, frames, otf, pad, iterations):
+def choose_regularizer(
+    option: str, given_weight, noise, frames, otf, pad, iterations, deadline=None
+):
     """(regulariser, its WeightChoice, why): as asked, or with `auto` whichever of TV and l2
     predicts the left-out frames better at its own best weight (TV with one frame)."""
 
     def weight_for(regularizer: str, given=None) -> WeightChoice:
-        return choose_weight(given, regularizer, noise, frames, otf, pad, iterations)
+        return choose_weight(given, regularizer, noise, frames, otf, pad, iterations, deadline)
 
     if option != "auto":
         return option, weight_for(option, given_weight), "requested"
@@ -198,7 +216,7 @@ def choose_regularizer(option: str, given_weight, noise, frames, otf, pad, itera
         return "tv", weight_for("tv", given_weight), why
     if frames.shape[0] < 2:
         return "tv", weight_for("tv"), "auto: one frame leaves none out to compare by; TV"
-    choices = {reg: weight_for(reg) for reg in REGULARIZERS}
+    choices = {reg: weight_for(reg) for reg in REGULARIZERS[::-1]}  # l2 first: closed form
     best = min(choices, key=lambda reg: choices[reg].score)
     scores = ", ".join(f"{reg} {c.score:.4g}" for reg, c in choices.items())
     why = (
@@ -252,9 +270,11 @@ def solve(
     noise = float(estimate_noise_mad(np.asarray(frames[int(np.argmax(lengths))])))
     iterations = recon.max_iter or ADMM_ITERATIONS
     t0 = time.perf_counter()
+    budget = recon.time_budget_s
     regularizer, choice, regularizer_reason = choose_regularizer(
-        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf, pad, iterations
-    )
+        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf, pad, iterations,
+        None if budget is None else t0 + max(budget - trace.solve_s, 0.0) / 2,
+    )  # fmt: skip
     weight = choice.weight
     cv_seconds = time.perf_counter() - t0
     if regularizer == "tv":
@@ -264,7 +284,7 @@ def solve(
             weight,
             iterations,
             tol=recon.tol,
-            time_budget_s=recon.time_budget_s,
+            time_budget_s=None if budget is None else max(budget - trace.solve_s - cv_seconds, 0),
             progress=progress,
         )
         solved.solve_s += trace.solve_s + cv_seconds

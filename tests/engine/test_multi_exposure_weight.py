@@ -67,3 +67,12 @@ def test_one_frame_keeps_the_rule() -> None:
     )
     assert "one frame leaves none out" in result.report.model["weight_reason"]
     assert result.report.model["weight_trials"] is None
+
+
+def test_a_time_budget_stops_the_search_and_is_said() -> None:
+    c = case("multi_exposure", SAMPLE[2])
+    result = _run(c, time_budget_s=0.01)
+    model = result.report.model
+    assert np.all(np.isfinite(result.array))
+    assert "time budget" in model["weight_reason"], model["weight_reason"]
+    assert len(model["weight_trials"] or []) <= 1  # at most the start's fit
