@@ -44,6 +44,10 @@ OFFSET_SLACK_PX, OFFSET_PASSES = 4.0, 2  # offsets searched over +-(L_max / 2 + 
 # the offsets before the Fourier-exact solves, which then never wrap one border onto the other
 PAD_SLACK_PX = 8
 REGULARIZERS = ("tv", "l2")  # what regularizer "auto" chooses between
+# The left-out folds' TV fits run half the final solve's iterations: on zoo seeds 100, 11, 23,
+# 41 and 53 (51 members) half and all of them ended at the same PSNR on every member (not
+# tuned further); a capture's median time 1.8 -> 1.2 s
+FOLD_ITERATION_SHARE = 2
 
 
 def _estimate(frames, model, dtype) -> dict:
@@ -272,7 +276,8 @@ def solve(
     t0 = time.perf_counter()
     budget = recon.time_budget_s
     regularizer, choice, regularizer_reason = choose_regularizer(
-        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf, pad, iterations,
+        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf, pad,
+        max(iterations // FOLD_ITERATION_SHARE, 1),
         None if budget is None else t0 + max(budget - trace.solve_s, 0.0) / 2,
     )  # fmt: skip
     weight = choice.weight
