@@ -126,6 +126,14 @@ def data_terms(terms, y: jax.Array) -> jax.Array:
     return jnp.broadcast_to(jnp.asarray(terms, y.dtype), y.shape)
 
 
+def warm_accumulator(op, x0: jax.Array, terms: jax.Array) -> jax.Array:
+    """Accelerated GAP's running sum for a start x0 that is not A^T y: A x0 (on the linear
+    measurements), so that the first step is the plain projection y - A x0. The published
+    zeros, paired with a warm start, make the first step y - 2 A x0: a kick of about -y that
+    throws the start away (a p2c2 start at the upsampled level fell 10-30 dB in one step)."""
+    return jnp.where(terms > 0, op.forward(x0), 0.0)
+
+
 def gap_push(y, yb, y1, terms, accelerate: bool):
     """GAP's step in measurement space under the data terms: the residual (for the report),
     the accelerated accumulator, and what A^T (. / A A^T) moves x by. A clipped measurement
@@ -222,11 +230,16 @@ def gap_denoise(
     y_norm = reference_norm(y * (terms != 0))
     weight = jnp.asarray(weight if weight > 0 else 1.0, y.dtype)
     data = (op, y, gram, weight, y_norm, extra, terms)
+    if x0 is None:  # the published start: A^T y with a zero running sum
+        start = GapState(op.adjoint(y), jnp.zeros_like(y))
+    else:
+        x0 = jnp.asarray(x0, y.dtype)
+        start = GapState(x0, warm_accumulator(op, x0, terms))
     final, trace = run_iterations(
         "gap_accelerated" if accelerate else "gap",
         step,
         x_of,
-        GapState(op.adjoint(y) if x0 is None else jnp.asarray(x0, y.dtype), jnp.zeros_like(y)),
+        start,
         data,
         max_iter=max_iter,
         tol=tol,

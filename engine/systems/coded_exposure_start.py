@@ -18,14 +18,10 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
-import jax.numpy as jnp
-import numpy as np
-
+from engine.auto.holdout import HELD_OUT_FRACTION, held_out_split
 from engine.solvers.common import relative_misfit
 from engine.solvers.gap import gap_denoise
 
-HELD_OUT_FRACTION = 0.1  # not tuned: as single_pixel's weight hold-out (every 10th)
-HELD_OUT_SEED = 0
 WINDOW_PX = 128  # the hold-out fits' central window, per side
 
 
@@ -66,16 +62,12 @@ def choose_start(
 ) -> tuple[str, dict, float]:
     """The name of the candidate whose GAP run on the kept measurements best predicts the
     held-out ones; the report (scores, how); the seconds the hold-out fits took."""
-    terms = np.ones(y.shape, np.float32) if data_terms is None else np.asarray(data_terms)
-    rng = np.random.default_rng(HELD_OUT_SEED)
-    held = (rng.random(y.shape) < HELD_OUT_FRACTION) & (terms == 1)
-    fit_terms = jnp.asarray(np.where(held, 0, terms), y.dtype)
-    held_weights = jnp.asarray(held, y.dtype)
+    split = held_out_split(y, data_terms)
     scores, seconds = {}, 0.0
     for name, start in candidates.items():
         t0 = time.perf_counter()
-        x, _ = fit_start(op, y, start, max_iter, fit_terms, extra)
-        scores[name] = float(relative_misfit(op.forward(x), y, held_weights))
+        x, _ = fit_start(op, y, start, max_iter, split.fit_terms, extra)
+        scores[name] = float(relative_misfit(op.forward(x), y, split.weights))
         seconds += time.perf_counter() - t0
     chosen = min(scores, key=scores.get)
     report = {
@@ -84,7 +76,7 @@ def choose_start(
         "start_reason": (
             f"auto: of {', '.join(candidates)}, the GAP start whose fit ({max_iter} "
             f"iterations, the central {y.shape[-2]}x{y.shape[-1]} window) to all but "
-            f"{int(np.count_nonzero(held))} randomly held-out measurements "
+            f"{split.count} randomly held-out measurements "
             f"({HELD_OUT_FRACTION:.0%}) predicts them best (relative misfit)"
         ),
     }

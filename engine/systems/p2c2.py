@@ -12,9 +12,13 @@ projection applies. Recovery:
    argmin_z ||z - x||^2 + CONSTANCY_STRENGTH ||B z||^2 by CG, B the residual of each frame
    against the next one carried back along the trusted flow. Steps 2-3 repeat
    `flow_iterations` times.
-Measured at T = 8, s = 2 on 64x64 scenes (scenes.zoo, 9 members of the sample of seed 100):
--0.4 to +3.9 dB over the upsampled naive reading, median +0.7; the flow rounds add 0.1-0.5 dB
-to step 1. The issue's goal (+2 dB over upsampling) is reached only on translating scenes.
+4. How long each GAP run is (choose_iterations): 5, 10, 20 or 40 iterations, by hold-out. On
+   still scenes with noise the long runs fit the noise (a smooth still member at 2 % noise:
+   +0.5 dB over upsampling at 5, -4.2 at 40); panning scenes need them (+4.9 at 40, +1.6 at 5).
+Measured at T = 8, s = 2 on 64x64 scenes (scenes.zoo, 18 members of the sample of seed 100):
++0.15 to +4.85 dB over the upsampled naive reading, median +0.79 (-4.25 / +0.71 with 40
+iterations always). The issue's goal (+2 dB over upsampling) is reached only on translating
+scenes.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
+from engine.auto.holdout import HELD_OUT_FRACTION, choose_over_default, held_out_split
 from engine.flow import CONSISTENCY_PX, consistent_flow
 from engine.mask_drift import resolve_mask_offset
 from engine.measurement_validity import data_terms_of, excluded_warnings
@@ -173,6 +178,92 @@ def solve(
     return reconstruct_mono(spec, capture, progress)
 
 
+ITERATION_CHOICES = (5, 10, 20, 40)  # GAP iterations a run, searched by hold-out
+
+
+def run_pipeline(
+    op: P2C2,
+    y: jax.Array,
+    start: jax.Array,
+    terms: jax.Array | None,
+    iterations: int,
+    weights: tuple[float, float],
+    flow_iterations: int,
+    total: Trace,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, list[dict]]:
+    """Steps 1-3 from `start`, each GAP run `iterations` long (weights: the first pass's
+    3-D TV, the rounds' per-frame TV)."""
+    k = y.shape[0]
+    t, h, w = op.mask.shape
+    x, trace = gap_denoise(op, y, "tv_3d", weights[0], TV_INNER, iterations, x0=start, terms=terms)
+    total.absorb(trace)
+    return refine_along_flow(
+        op,
+        y,
+        x,
+        "tv_per_frame_constancy",
+        weights[1],
+        iterations,
+        terms,
+        flow_iterations,
+        progress,
+        total,
+        lambda z: z.reshape(k * t, h, w),
+    )
+
+
+def filled_level(level: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """The coarse level with the held-out pixels filled from their kept 3 x 3 neighbours, so
+    that a hold-out fit's start says nothing about the measurements it is scored on."""
+    from scipy.ndimage import uniform_filter
+
+    kept = (~held).astype(level.dtype)
+    total = uniform_filter(level * kept, size=(1, 3, 3), mode="nearest")
+    count = uniform_filter(kept, size=(1, 3, 3), mode="nearest")
+    mean = float((level * kept).sum() / max(kept.sum(), 1))
+    fill = np.where(count > 0, total / np.where(count > 0, count, 1), mean)
+    return np.where(held, fill, level)
+
+
+def choose_iterations(
+    op: P2C2,
+    capture: Capture,
+    weights: tuple[float, float],
+    flow_iterations: int,
+    total: Trace,
+) -> tuple[int, dict]:
+    """How long each GAP run is, by hold-out: for each of ITERATION_CHOICES the pipeline runs
+    on all but a random tenth of the linear measurements (from an upsampled level that does not
+    see them) and the count whose result predicts the held-out tenth best is kept. Accelerated
+    GAP ends at an exact fit: on still and smooth scenes with noise that fit is the noise, and
+    a shorter run stays nearer the upsampled start (zoo members up to 6 dB better at 5 than
+    at 40), while panning scenes need the long runs."""
+    s = op.factor
+    t = op.mask.shape[0]
+    split = held_out_split(capture.y, capture.data_terms)
+    level = filled_level(capture.level, split.held)
+    start = jnp.asarray(upsampled_level(level, s, t) / capture.scale, capture.y.dtype)
+    predictions = {}
+    for iterations in ITERATION_CHOICES:
+        x, _ = run_pipeline(
+            op, capture.y, start, split.fit_terms, iterations, weights, flow_iterations, total
+        )
+        predictions[str(iterations)] = op.forward(x)
+    choice = choose_over_default(predictions, capture.y, split, str(GAP_ITERATIONS))
+    chosen = int(choice.chosen)
+    report = {
+        "iterations": chosen,
+        "iterations_scores": choice.scores,
+        "iterations_reason": (
+            f"auto: of {', '.join(map(str, ITERATION_CHOICES))} GAP iterations a run, each "
+            f"pipeline fitted to all but {split.count} randomly held-out measurements "
+            f"({HELD_OUT_FRACTION:.0%}) and scored by how well it predicts them; " + choice.reason
+        ),
+    }
+    return chosen, report
+
+
 def reconstruct_mono(
     spec: JobSpec, capture: Capture, progress: ProgressCallback | None
 ) -> SystemOutcome:
@@ -183,39 +274,31 @@ def reconstruct_mono(
     t, h, w = capture.mask.shape
     dtype = capture.mask.dtype
     op = P2C2(jnp.asarray(capture.mask), snapshots=k, factor=s)
-    iterations = recon.max_iter or GAP_ITERATIONS
     weight = TV_WEIGHT if recon.weight is None else recon.weight
+    first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
+    weights = (first_weight, weight)
+    flow_iterations = model_spec.flow_iterations
 
     total = Trace(solver="p2c2_gap_tv3d_then_flow")
+    if recon.max_iter is not None:
+        iterations = recon.max_iter
+        choice = {"iterations": iterations, "iterations_reason": "given by recon.max_iter"}
+    else:
+        iterations, choice = choose_iterations(op, capture, weights, flow_iterations, total)
     start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
-    start = jnp.asarray(start, dtype)
-    first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
-    x, trace = gap_denoise(
+    x, rounds = run_pipeline(
         op,
         y,
-        "tv_3d",
-        first_weight,
-        TV_INNER,
-        iterations,
-        x0=start,
-        terms=data_terms,
-    )
-    total.absorb(trace)
-    x, rounds = refine_along_flow(
-        op,
-        y,
-        x,
-        "tv_per_frame_constancy",
-        weight,
-        iterations,
+        jnp.asarray(start, dtype),
         data_terms,
-        model_spec.flow_iterations,
-        progress,
+        iterations,
+        weights,
+        flow_iterations,
         total,
-        lambda z: z.reshape(k * t, h, w),
+        progress,
     )
     total.stop_reason = (
-        f"GAP-TV (3-D) from the upsampled level, then {model_spec.flow_iterations} "
+        f"GAP-TV (3-D) from the upsampled level, then {flow_iterations} "
         "brightness-constancy GAP runs "
         f"of {iterations} iterations"
     )
@@ -233,6 +316,7 @@ def reconstruct_mono(
         "prior_reason": "3-D TV from the upsampled level starts the loop: per-frame TV from "
         "A^T y, and DCT/Haar sparsity, measured below upsampling on the scene zoo",
         "weight": float(weight),
+        **choice,
         "flow": f"pyramidal Horn-Schunck, forward/backward consistency < {CONSISTENCY_PX} px",
         "flow_rounds": rounds,
         **capture.fields,

@@ -31,7 +31,7 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # the smaller SIZES below; the bench's 60 frames of 64 x 64 take 20 s a capture)
 FLOORS = {
     "coded_exposure": (-2.0, 3.2),
-    "p2c2": (-2.7, 0.1),
+    "p2c2": (-1.0, 0.3),
     "flexible_voxels": (-1.9, -0.3),
     "single_pixel": (2.0, 5.5),
     "multi_exposure": (2.3, 3.3),

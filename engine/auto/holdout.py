@@ -1,0 +1,81 @@
+"""A random tenth of a capture's linear measurements held out, to score a choice by how well a
+fit to the rest predicts them (coded_exposure's start, p2c2's iterations)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+HELD_OUT_FRACTION = 0.1  # not tuned: as single_pixel's weight hold-out (every 10th)
+HELD_OUT_SEED = 0
+
+
+class HeldOut(NamedTuple):
+    held: np.ndarray  # bool, y's shape: the held-out measurements
+    fit_terms: jax.Array  # the data terms with those left out (0), for the fits
+    weights: jax.Array  # 1 on the held-out measurements, for the score
+
+    @property
+    def count(self) -> int:
+        return int(np.count_nonzero(self.held))
+
+
+def held_out_split(y: jax.Array, data_terms=None) -> HeldOut:
+    """Hold out a random HELD_OUT_FRACTION of y's linear measurements (data_terms == 1; None:
+    all are linear), the same ones for every candidate scored on this capture."""
+    terms = np.ones(y.shape, np.float32) if data_terms is None else np.asarray(data_terms)
+    rng = np.random.default_rng(HELD_OUT_SEED)
+    held = (rng.random(y.shape) < HELD_OUT_FRACTION) & (terms == 1)
+    fit_terms = jnp.asarray(np.where(held, 0, terms), y.dtype)
+    return HeldOut(held, fit_terms, jnp.asarray(held, y.dtype))
+
+
+SIGNIFICANCE_SE = 2.0  # standard errors: a conventional two-sided 95 %, not tuned
+
+
+class HeldOutChoice(NamedTuple):
+    chosen: str
+    scores: dict[str, float]  # relative misfit on the held-out measurements
+    reason: str
+
+
+def choose_over_default(
+    predictions: dict[str, jax.Array], y: jax.Array, split: HeldOut, default: str
+) -> HeldOutChoice:
+    """The candidate whose prediction of the held-out measurements is best, if it beats the
+    default's by more than SIGNIFICANCE_SE standard errors of the paired difference in squared
+    error (measurement by measurement); else the default. A tenth of a small noisy capture is
+    a few hundred measurements, whose noise alone can order candidates that differ by less
+    than it: then the default stands."""
+    held = split.held
+    reference = float(np.sqrt(np.sum(np.asarray(y)[held] ** 2)))
+    squared = {
+        name: (np.asarray(p, np.float64)[held] - np.asarray(y, np.float64)[held]) ** 2
+        for name, p in predictions.items()
+    }
+    scores = {
+        name: float(np.sqrt(sq.sum())) / max(reference, 1e-30) for name, sq in squared.items()
+    }
+    significant = {}
+    for name, sq in squared.items():
+        diff = sq - squared[default]
+        se = float(np.std(diff, ddof=1) / np.sqrt(max(diff.size, 1))) if diff.size > 1 else 0.0
+        if name != default and diff.mean() < -SIGNIFICANCE_SE * se:
+            significant[name] = scores[name]
+    if not significant:
+        best = min(scores, key=scores.get)
+        why = (
+            f"{default} (the default): no candidate predicts the held-out measurements better "
+            f"by more than {SIGNIFICANCE_SE:g} standard errors"
+            + ("" if best == default else f" ({best} scored lower, within the noise)")
+        )
+        return HeldOutChoice(default, scores, why)
+    chosen = min(significant, key=significant.get)
+    why = (
+        f"{chosen}: predicts the held-out measurements better than the default ({default}) by "
+        f"more than {SIGNIFICANCE_SE:g} standard errors of the paired difference"
+    )
+    return HeldOutChoice(chosen, scores, why)
