@@ -27,7 +27,13 @@ from engine.solvers.driver import (
     run_iterations,
     stable_kernel,
 )
-from engine.solvers.gap import block_frames, data_terms, gap_push, projection_gram
+from engine.solvers.gap import (
+    block_frames,
+    data_terms,
+    gap_push,
+    projection_gram,
+    warm_accumulator,
+)
 
 DEFAULT_CONFIG = NonlocalConfig()
 
@@ -128,7 +134,8 @@ def gap_nonlocal_lowrank(
     noise2 = jnp.asarray((noise_sigma or 0.0) ** 2, y.dtype)
 
     trace = Trace(solver="gap_accelerated_nonlocal_lowrank")
-    x, y1 = jnp.asarray(x0, y.dtype), jnp.zeros_like(y)
+    x = jnp.asarray(x0, y.dtype)
+    y1 = warm_accumulator(op, x, terms)  # x0 is a GAP-TV result, not A^T y
     planned, done, level = rounds, 0, float(sigma_start)
     t_start = time.perf_counter()
     while done < planned:
