@@ -265,8 +265,13 @@ def choose_iterations(
 
 
 def reconstruct_mono(
-    spec: JobSpec, capture: Capture, progress: ProgressCallback | None
+    spec: JobSpec,
+    capture: Capture,
+    progress: ProgressCallback | None,
+    iterations_chosen: dict | None = None,
 ) -> SystemOutcome:
+    """The mono pipeline; `iterations_chosen` (a report from choose_iterations on another part
+    of the same capture, as colour's first Bayer plane) skips the choice here."""
     model_spec, recon = spec.model, spec.recon
     s = model_spec.spatial_factor
     y, data_terms = capture.y, capture.data_terms
@@ -283,6 +288,8 @@ def reconstruct_mono(
     if recon.max_iter is not None:
         iterations = recon.max_iter
         choice = {"iterations": iterations, "iterations_reason": "given by recon.max_iter"}
+    elif iterations_chosen is not None:
+        iterations, choice = iterations_chosen["iterations"], iterations_chosen
     else:
         iterations, choice = choose_iterations(op, capture, weights, flow_iterations, total)
     start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)

@@ -45,12 +45,19 @@ def solve_colour(
 
     total = Trace(solver="p2c2_colour_planes_then_gap_colour_tv")
     mosaic = np.zeros((k * t, h, w), dtype)
-    planes = []
+    planes, chosen = [], None
     for index, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
         if progress is not None:
             progress(index / 5)
         plane = capture.plane(dy, dx, s)
-        outcome = reconstruct_mono(spec, plane, None)
+        # the GAP run length is chosen on the first plane and kept for the other three: they
+        # see the same scene and noise, and the hold-out costs three times the plane's solve
+        outcome = reconstruct_mono(spec, plane, None, chosen)
+        if chosen is None:
+            chosen = {
+                **{key: outcome.model[key] for key in outcome.model if key.startswith("iter")},
+                "iterations_plane": [dy, dx],
+            }
         total.absorb(outcome.trace)
         rows, cols = capture.plane_pixels(dy, dx, s)
         mosaic[np.ix_(range(k * t), rows, cols)] = outcome.x
@@ -102,6 +109,7 @@ def solve_colour(
         if recon.weight is not None
         else f"{REFINE_WEIGHT:g} on the internal [0, 1] scale, fitted on colour zoo scenes",
         "planes": planes,
+        "plane_iterations": chosen,
         **capture.fields,
     }
     return SystemOutcome(
