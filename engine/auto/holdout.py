@@ -56,9 +56,17 @@ def choose_over_default(
         name: (np.asarray(p, np.float64)[held] - np.asarray(y, np.float64)[held]) ** 2
         for name, p in predictions.items()
     }
+    failed = [name for name, sq in squared.items() if not np.isfinite(sq).all()]
+    squared = {name: sq for name, sq in squared.items() if name not in failed}
+    note = f"; {', '.join(failed)}: not finite, left out" if failed else ""
     scores = {
         name: float(np.sqrt(sq.sum())) / max(reference, 1e-30) for name, sq in squared.items()
     }
+    if default in failed:  # no reference to test against: the best finite one, if any
+        if not scores:
+            return HeldOutChoice(default, {}, "every candidate's fit was not finite" + note)
+        chosen = min(scores, key=scores.get)
+        return HeldOutChoice(chosen, scores, f"{chosen}: the best finite candidate{note}")
     significant = {}
     for name, sq in squared.items():
         diff = sq - squared[default]
@@ -71,11 +79,12 @@ def choose_over_default(
             f"{default} (the default): no candidate predicts the held-out measurements better "
             f"by more than {SIGNIFICANCE_SE:g} standard errors"
             + ("" if best == default else f" ({best} scored lower, within the noise)")
+            + note
         )
         return HeldOutChoice(default, scores, why)
     chosen = min(significant, key=significant.get)
     why = (
         f"{chosen}: predicts the held-out measurements better than the default ({default}) by "
-        f"more than {SIGNIFICANCE_SE:g} standard errors of the paired difference"
+        f"more than {SIGNIFICANCE_SE:g} standard errors of the paired difference{note}"
     )
     return HeldOutChoice(chosen, scores, why)

@@ -235,7 +235,8 @@ def choose_iterations(
 ) -> tuple[int, dict]:
     """How long each GAP run is, by hold-out: for each of ITERATION_CHOICES the pipeline runs
     on all but a random tenth of the linear measurements (from an upsampled level that does not
-    see them) and the count whose result predicts the held-out tenth best is kept. Accelerated
+    see them), and 40 is kept unless a shorter run predicts the held-out tenth better beyond
+    the noise of that score (engine.auto.holdout.choose_over_default). Accelerated
     GAP ends at an exact fit: on still and smooth scenes with noise that fit is the noise, and
     a shorter run stays nearer the upsampled start (zoo members up to 6 dB better at 5 than
     at 40), while panning scenes need the long runs."""

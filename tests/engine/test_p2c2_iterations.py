@@ -75,3 +75,14 @@ def test_the_choice_keeps_its_default_unless_beaten_beyond_the_noise() -> None:
     clear = choose_over_default({"a": predict(0.01), "b": predict(0.1)}, y, split, "b")
     assert clear.chosen == "a"
     assert clear.scores["a"] < clear.scores["b"]
+
+
+def test_a_candidate_that_is_not_finite_is_left_out() -> None:
+    y = jnp.asarray(np.random.default_rng(1).standard_normal(2000), jnp.float32)
+    split = held_out_split(y)
+    broken = y.at[:].set(jnp.nan)
+    choice = choose_over_default({"a": broken, "b": y + 0.1}, y, split, "b")
+    assert choice.chosen == "b" and "a: not finite" in choice.reason
+    assert set(choice.scores) == {"b"}
+    choice = choose_over_default({"a": y + 0.1, "b": broken}, y, split, "b")
+    assert choice.chosen == "a" and np.isfinite(choice.scores["a"])
