@@ -28,6 +28,8 @@ from engine.solvers.gap import gap_denoise
 from engine.systems.common import SystemOutcome
 from engine.systems.p2c2 import TV_INNER, Capture, linear_residual, reconstruct_mono
 
+ITERATION_REPORT = ("iterations", "iterations_scores", "iterations_reason")  # p2c2's choice
+
 # Fitted on colour scenes seeds 0, 2, 3 (scenes.colour, 48 x 48, T = 8, s = 2) from
 # {0.01, 0.03, 0.1} and {20, 40, 80} iterations (20 as good as 80); checked on seeds 10-15.
 REFINE_WEIGHT = 0.01
@@ -55,7 +57,7 @@ def solve_colour(
         outcome = reconstruct_mono(spec, plane, None, chosen)
         if chosen is None:
             chosen = {
-                **{key: outcome.model[key] for key in outcome.model if key.startswith("iter")},
+                **{key: outcome.model[key] for key in ITERATION_REPORT if key in outcome.model},
                 "iterations_plane": [dy, dx],
             }
         total.absorb(outcome.trace)
