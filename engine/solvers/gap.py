@@ -230,8 +230,8 @@ def gap_denoise(
     y_norm = reference_norm(y * (terms != 0))
     weight = jnp.asarray(weight if weight > 0 else 1.0, y.dtype)
     data = (op, y, gram, weight, y_norm, extra, terms)
-    if x0 is None:  # the published start: A^T y with a zero running sum
-        start = GapState(op.adjoint(y), jnp.zeros_like(y))
+    if x0 is None:  # the published start: A^T y with a zero running sum (y left out: 0)
+        start = GapState(op.adjoint(jnp.where(terms != 0, y, 0.0)), jnp.zeros_like(y))
     else:
         x0 = jnp.asarray(x0, y.dtype)
         start = GapState(x0, warm_accumulator(op, x0, terms))

@@ -112,3 +112,22 @@ def test_the_options_are_refused_where_not_modelled() -> None:
                 "bad_pixels": np.zeros((4, 4), bool),
             },
         )
+
+
+@pytest.mark.parametrize("prior", ["tv", "auto"])
+def test_what_a_bad_pixel_reads_does_not_reach_the_result(prior: str) -> None:
+    # a hot pixel and a dead one carry no data: not in the fit, and not in GAP's start A^T y
+    # either (which put a hot pixel's value in the start and left only the prior to undo it)
+    _, mask, meas = _capture(MEMBERS[1])
+    bad = np.random.default_rng(5).random(meas.shape[1:]) < 0.015
+    results = []
+    for reading in (3 * meas.max(), 0.0):
+        arrays = {"measurements": np.where(bad[None], reading, meas), "mask": mask}
+        spec = parse_spec(
+            {
+                "model": {"system": "coded_exposure"},
+                "recon": {"prior": prior, "saturation_level": None, "data_scale": 255.0},
+            }
+        )
+        results.append(engine.reconstruct(spec, {**arrays, "bad_pixels": bad}).array)
+    np.testing.assert_allclose(results[0], results[1], rtol=0, atol=1e-3 * 255)
