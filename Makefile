@@ -15,9 +15,11 @@ demo: $(STAMP)
 	$(VENV)/bin/recon demo --out demo-output
 
 # pytest starts its own redis-server on a free port (tests/conftest.py) and stops it after.
+# Two pytest workers (one per core; each its own redis, service and JAX cache), a test file
+# kept on one worker so its module fixtures are built once: 16 -> 9.5 min on 2 cores.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
