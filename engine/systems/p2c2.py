@@ -226,12 +226,26 @@ def filled_level(level: np.ndarray, held: np.ndarray) -> np.ndarray:
     return np.where(held, fill, level)
 
 
+def holdout_share() -> float:
+    """The hold-out fits' part of a p2c2 job's work, by GAP iterations (the final run has
+    GAP_ITERATIONS at most): where the progress bar stands when they end."""
+    return sum(ITERATION_CHOICES) / (sum(ITERATION_CHOICES) + GAP_ITERATIONS)
+
+
+def _rest_of_the_bar(progress: ProgressCallback | None, done: float):
+    """progress for what follows once `done` of the job is: its fractions mapped onto the rest."""
+    if progress is None:
+        return None
+    return lambda fraction: progress(done + (1.0 - done) * fraction)
+
+
 def choose_iterations(
     op: P2C2,
     capture: Capture,
     weights: tuple[float, float],
     flow_iterations: int,
     total: Trace,
+    progress: ProgressCallback | None = None,
 ) -> tuple[int, dict]:
     """How long each GAP run is, by hold-out: for each of ITERATION_CHOICES the pipeline runs
     on all but a random tenth of the linear measurements (from an upsampled level that does not
@@ -245,12 +259,15 @@ def choose_iterations(
     split = held_out_split(capture.y, capture.data_terms)
     level = filled_level(capture.level, split.held)
     start = jnp.asarray(upsampled_level(level, s, t) / capture.scale, capture.y.dtype)
-    predictions = {}
+    predictions, done = {}, 0
     for iterations in ITERATION_CHOICES:
         x, _ = run_pipeline(
             op, capture.y, start, split.fit_terms, iterations, weights, flow_iterations, total
         )
         predictions[str(iterations)] = op.forward(x)
+        done += iterations
+        if progress is not None:  # in GAP iterations, of the hold-out's share of the job
+            progress(holdout_share() * done / sum(ITERATION_CHOICES))
     choice = choose_over_default(predictions, capture.y, split, str(GAP_ITERATIONS))
     chosen = int(choice.chosen)
     report = {
@@ -292,7 +309,10 @@ def reconstruct_mono(
     elif iterations_chosen is not None:
         iterations, choice = iterations_chosen["iterations"], iterations_chosen
     else:
-        iterations, choice = choose_iterations(op, capture, weights, flow_iterations, total)
+        iterations, choice = choose_iterations(
+            op, capture, weights, flow_iterations, total, progress
+        )
+        progress = _rest_of_the_bar(progress, holdout_share())
     start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
     x, rounds = run_pipeline(
         op,

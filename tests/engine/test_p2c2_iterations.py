@@ -86,3 +86,19 @@ def test_a_candidate_that_is_not_finite_is_left_out() -> None:
     assert set(choice.scores) == {"b"}
     choice = choose_over_default({"a": y + 0.1, "b": broken}, y, split, "b")
     assert choice.chosen == "a" and np.isfinite(choice.scores["a"])
+
+
+def test_progress_moves_while_the_hold_out_fits_run() -> None:
+    # the hold-out fits are most of a p2c2 job: its bar moves through them, then the final run
+    from engine.systems.p2c2 import ITERATION_CHOICES, holdout_share
+
+    seen: list[float] = []
+    result = engine.reconstruct(
+        parse_spec({"model": case("p2c2", PANNING[0]).model}),
+        case("p2c2", PANNING[0]).arrays,
+        progress=seen.append,
+    )
+    assert result.report.model["iterations"] in ITERATION_CHOICES
+    during = [p for p in seen if p <= holdout_share() + 1e-9]
+    assert len(during) >= len(ITERATION_CHOICES) and 0 < during[0] < holdout_share()
+    assert seen == sorted(seen) and seen[-1] == 1.0, seen
