@@ -48,7 +48,9 @@ def _finish(fig, ax, name: str, x_label: str, y_label: str, title: str) -> Path:
     ax.set_ylabel(y_label)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    # outside the axes, so that it covers no point (inside, it hid three of sci_priors')
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    fig.set_size_inches(11, 5)
     path = RESULTS / f"{name}.png"
     fig.tight_layout()
     fig.savefig(path)
@@ -60,9 +62,11 @@ def plot_time_vs_error(
     name: str, rows: Sequence[dict], group: str, time_key: str, error_key: str, title: str
 ) -> Path:
     fig, ax = _axes()
-    for label in sorted({r[group] for r in rows}):
+    for index, label in enumerate(sorted({r[group] for r in rows})):
         pts = [(r[time_key], max(r[error_key], 1e-16)) for r in rows if r[group] == label]
-        ax.scatter(*zip(*pts, strict=True), label=label, s=18)
+        # the colour cycle has ten colours: past ten, the marker tells two groups apart
+        marker = "o^sD"[index // 10 % 4]
+        ax.scatter(*zip(*pts, strict=True), label=label, s=22, marker=marker)
     ax.set_xscale("log")
     return _finish(fig, ax, name, "seconds (after compile)", error_key, title)
 

@@ -118,6 +118,11 @@ def main(quick: bool = False) -> int:
     write_table(
         "sci_priors", rows, "Coded exposure: every prior and solver on the SCI scenes", notes
     )
+    plot(rows)
+    return 0
+
+
+def plot(rows: list[dict]) -> None:
     plot_rows = [{**r, "error": 10 ** (-r["mean_psnr"] / 20)} for r in rows]
     plot_time_vs_error(
         "sci_priors",
@@ -127,7 +132,21 @@ def main(quick: bool = False) -> int:
         "error",
         "SCI scenes: seconds per snapshot against 10^(-PSNR/20) (mean of 3)",
     )
-    return 0
+
+
+def replot() -> None:
+    """The plot again from the committed table (`python -c "import bench.sci_priors as b;
+    b.replot()"`), without the hour the table takes."""
+    import csv
+
+    from bench.report import RESULTS
+
+    with (RESULTS / "sci_priors.csv").open() as f:
+        rows = [
+            {**r, "mean_psnr": float(r["mean_psnr"]), "s_per_snapshot": float(r["s_per_snapshot"])}
+            for r in csv.DictReader(f)
+        ]
+    plot(rows)
 
 
 if __name__ == "__main__":
