@@ -93,11 +93,8 @@ def test_progress_moves_while_the_hold_out_fits_run() -> None:
     from engine.systems.p2c2 import ITERATION_CHOICES, holdout_share
 
     seen: list[float] = []
-    result = engine.reconstruct(
-        parse_spec({"model": case("p2c2", PANNING[0]).model}),
-        case("p2c2", PANNING[0]).arrays,
-        progress=seen.append,
-    )
+    c = case("p2c2", PANNING[0])
+    result = engine.reconstruct(parse_spec({"model": c.model}), c.arrays, progress=seen.append)
     assert result.report.model["iterations"] in ITERATION_CHOICES
     during = [p for p in seen if p <= holdout_share() + 1e-9]
     assert len(during) >= len(ITERATION_CHOICES) and 0 < during[0] < holdout_share()
