@@ -6,8 +6,10 @@
 - best: DeSCI's schedule made cheaper. Its high starting level (100/255: the GAP-TV start
   carries structured errors that a low level keeps), the weighted nuclear norm at its fixed
   point with c = sqrt(2), and patches matched across +-2 frames (the moving scenes' groups
-  need them) follow DeSCI; fewer, longer rounds (6 of 12 iterations, matching anew per round
-  rather than every iteration) and groups of 16 cost a fraction of its time.
+  need them) follow DeSCI; fewer, longer rounds (7 of 12 iterations, matching anew per round
+  rather than every iteration) and groups of 16 cost a fraction of its time. 7 rounds, not 6:
+  first snapshots of Drop, Runner, Traffic 35.83 -> 35.99 dB mean at 45 -> 48 s a snapshot
+  (8 rounds: 36.07 at 55 s, too near the issue's 60 s on a slower machine).
 - auto: balanced without a time budget; with one, the best schedule shortened to fit it
   (its level falls faster), balanced's when only one of its cheaper rounds fits, fast when
   not even that. A round's cost is what it took when this process last ran that level on a
@@ -46,7 +48,7 @@ BEST = NonlocalPlan(
     "best",
     100 / 255,
     3 / 255,
-    rounds=6,
+    rounds=7,
     iterations_per_round=12,
     config=NonlocalConfig(
         patch=8, stride=6, radius=6, frames_apart=2, group=16, shrink=2**0.5, rule="fixed_point"
