@@ -37,7 +37,7 @@ def _axes():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    return plt.subplots(figsize=(7, 5), dpi=120)
+    return plt.subplots(figsize=(11, 5), dpi=120)  # room for the legend beside the axes
 
 
 def _finish(fig, ax, name: str, x_label: str, y_label: str, title: str) -> Path:
@@ -50,7 +50,6 @@ def _finish(fig, ax, name: str, x_label: str, y_label: str, title: str) -> Path:
     ax.grid(True, which="both", alpha=0.3)
     # outside the axes, so that it covers no point (inside, it hid three of sci_priors')
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
-    fig.set_size_inches(11, 5)
     path = RESULTS / f"{name}.png"
     fig.tight_layout()
     fig.savefig(path)
