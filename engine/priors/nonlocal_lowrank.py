@@ -34,6 +34,10 @@ class NonlocalConfig(NamedTuple):
     # "one_step": weights from the noise-free singular values estimated once (CVPR'14);
     # "fixed_point": the weighted problem's closed-form fixed point (IJCV'17, as DeSCI).
     rule: str = "one_step"
+    # the groups' singular vectors are recomputed every n-th pass over the same groups; the
+    # passes between keep the last ones and re-estimate only the singular values (see
+    # shrink_groups)
+    eigen_every: int = 1
 
 
 def patch_grid(n: int, patch: int, stride: int) -> np.ndarray:
@@ -70,7 +74,6 @@ def block_match(video: jax.Array, config: NonlocalConfig) -> jax.Array:
         raise ValueError(f"group of {config.group} is larger than the {len(offsets)} candidates")
     d = int(np.max(np.abs(offsets[:, 0])))
     gy, gx = patch_grid(height, p, config.stride), patch_grid(width, p, config.stride)
-    rows, cols = jnp.asarray(gy[:, None] + np.arange(p)), jnp.asarray(gx[:, None] + np.arange(p))
     padded = jnp.pad(video, ((d, d), (r, r), (r, r)))
     t0 = jnp.arange(frames)[:, None, None]
 
@@ -78,8 +81,10 @@ def block_match(video: jax.Array, config: NonlocalConfig) -> jax.Array:
         dt, dy, dx = offset[0], offset[1], offset[2]
         shifted = jax.lax.dynamic_slice(padded, (d + dt, r + dy, r + dx), video.shape)
         squared = (video - shifted) ** 2
-        across = squared[:, :, cols].sum(-1)  # (T, H, columns): sums over patch width
-        box = across[:, rows, :].sum(2)  # (T, rows, columns)
+        # box sums at the grid as p column (then row) slices added up: twice as fast on
+        # XLA's CPU as one gather of every patch's pixels summed
+        across = sum(squared[:, :, gx + i] for i in range(p))  # (T, H, columns)
+        box = sum(across[:, gy + i, :] for i in range(p))  # (T, rows, columns)
         inside = (
             (t0 + dt >= 0)
             & (t0 + dt < frames)
@@ -114,10 +119,26 @@ def _pixel_index(groups: jax.Array, patch: int):
     return t, y, x
 
 
+def _flat_index(groups: jax.Array, shape: tuple, patch: int) -> jax.Array:
+    """Each grouped patch's pixels as offsets into the raveled (T, H, W) block, (N, K, p*p).
+    XLA's CPU gather and scatter-add run about three times faster on one flat index than on
+    three coordinate arrays, and the patches' gather and scatter are most of a denoising pass
+    after the small eigendecompositions."""
+    t, y, x = _pixel_index(groups, patch)
+    flat = (t * shape[1] + y) * shape[2] + x
+    return flat.reshape(*groups.shape[:2], patch * patch)
+
+
+def _scatter_add(video: jax.Array, index: jax.Array, values: jax.Array) -> jax.Array:
+    total = jnp.zeros(video.size, video.dtype).at[index.ravel()].add(values.ravel())
+    return total.reshape(video.shape)
+
+
 @functools.partial(jax.jit, static_argnames=("patch",))
 def coverage(video: jax.Array, groups: jax.Array, patch: int) -> jax.Array:
     """How many grouped patches cover each pixel (the aggregation's denominator)."""
-    return jnp.zeros_like(video).at[_pixel_index(groups, patch)].add(1.0)
+    index = _flat_index(groups, video.shape, patch)
+    return _scatter_add(video, index, jnp.ones(index.shape, video.dtype))
 
 
 def _gain(s, sigma, k: int, p: int, config: NonlocalConfig, dtype):
@@ -138,20 +159,45 @@ def lowrank_denoise(
     video: jax.Array, groups: jax.Array, count: jax.Array, sigma: jax.Array, config: NonlocalConfig
 ) -> jax.Array:
     """One pass of group-wise weighted singular-value shrinkage over a (T, H, W) block."""
+    return shrink_groups(video, groups, count, sigma, config)[0]
+
+
+def shrink_groups(
+    video: jax.Array,
+    groups: jax.Array,
+    count: jax.Array,
+    sigma: jax.Array,
+    config: NonlocalConfig,
+    basis: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array]:
+    """lowrank_denoise, and the groups' singular vectors it used, (N, n, n) with n the smaller
+    Gram matrix's side. Given `basis` (those of an earlier pass over the same groups), no
+    eigendecomposition is made: the singular values are the Rayleigh quotients of the current
+    Gram matrices in those vectors. Between GAP iterations a group's patches change little, so
+    its vectors do too, and the small eigendecompositions are half of a pass's time."""
     p = config.patch
-    index = _pixel_index(groups, p)
-    patches = video[index]  # (N, K, p, p)
-    n, k = patches.shape[:2]
-    m = patches.reshape(n, k, p * p)
+    index = _flat_index(groups, video.shape, p)
+    m = video.ravel()[index]  # (N, K, p * p)
+    k = m.shape[1]
     mean = m.mean(axis=1, keepdims=True)
     m = m - mean
     # the singular vectors from the smaller of the two Gram matrices
     wide = k > p * p
     gram = jnp.swapaxes(m, 1, 2) @ m if wide else m @ jnp.swapaxes(m, 1, 2)
-    eigenvalues, u = jnp.linalg.eigh(gram)
+    if basis is None:
+        eigenvalues, u = jnp.linalg.eigh(gram)
+    else:
+        u = basis
+        eigenvalues = jnp.sum(u * (gram @ u), axis=1)
     s = jnp.sqrt(jnp.maximum(eigenvalues, 0.0))
     gain = _gain(s, sigma, k, p, config, video.dtype)
     projector = (u * gain[:, None, :]) @ jnp.swapaxes(u, 1, 2)
     shrunk = (m @ projector if wide else projector @ m) + mean
-    total = jnp.zeros_like(video).at[index].add(shrunk.reshape(n, k, p, p))
-    return jnp.where(count > 0, total / jnp.maximum(count, 1.0), video)
+    total = _scatter_add(video, index, shrunk)
+    return jnp.where(count > 0, total / jnp.maximum(count, 1.0), video), u
+
+
+def basis_shape(groups: jax.Array, config: NonlocalConfig) -> tuple[int, ...]:
+    """The shape of shrink_groups' singular vectors for groups (..., N, K, 3)."""
+    side = min(config.group, config.patch**2)
+    return (*groups.shape[:-2], side, side)

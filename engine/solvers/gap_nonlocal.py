@@ -18,7 +18,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine import live
-from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
+from engine.priors.nonlocal_lowrank import (
+    NonlocalConfig,
+    basis_shape,
+    block_match,
+    coverage,
+    shrink_groups,
+)
 from engine.solvers.common import reference_norm, x_of
 from engine.solvers.driver import (
     FINISHED_EARLY,
@@ -71,6 +77,7 @@ class NonlocalState(NamedTuple):
     x: jax.Array
     y1: jax.Array  # accelerated GAP's running sum of residuals
     k: jax.Array  # the iteration within the round: which noise level of the schedule
+    basis: jax.Array  # every group's singular vectors, as last computed (config.eigen_every)
 
 
 @functools.cache
@@ -93,14 +100,20 @@ def _step(config: NonlocalConfig, pinned: bool, noisy: bool):
             x = x + op.adjoint(push / gram)
         if pinned:  # static pixels: see gap._denoise, tv_per_frame_static
             x = jnp.where(static, value, x)
-        blocks = jax.lax.map(
-            lambda a: lowrank_denoise(a[0], a[1], a[2], sigma, config),
-            (_blocks(x, block_frames(op)), groups, counts),
-        )
-        x = blocks.reshape(x.shape)
+        blocks = (_blocks(x, block_frames(op)), groups, counts, state.basis)
+
+        def fresh(blocks):
+            return jax.lax.map(lambda a: shrink_groups(*a[:3], sigma, config), blocks)
+
+        def kept(blocks):
+            return jax.lax.map(lambda a: shrink_groups(*a[:3], sigma, config, a[3]), blocks)
+
+        # a round's first iteration has new groups, so k = 0 always decomposes
+        x, basis = jax.lax.cond(k % config.eigen_every == 0, fresh, kept, blocks)
+        x = x.reshape(state.x.shape)
         if pinned:
             x = jnp.where(static, value, x)
-        return NonlocalState(x, y1, k + 1), jnp.linalg.norm(residual) / y_norm, jnp.nan
+        return NonlocalState(x, y1, k + 1, basis), jnp.linalg.norm(residual) / y_norm, jnp.nan
 
     return step
 
@@ -163,7 +176,7 @@ def gap_nonlocal_lowrank(
             trace.solver,
             step,
             x_of,
-            NonlocalState(x, y1, jnp.asarray(0)),
+            NonlocalState(x, y1, jnp.asarray(0), jnp.zeros(basis_shape(groups, config), y.dtype)),
             data,
             max_iter=iterations_per_round,
             chunk=iterations_per_round,

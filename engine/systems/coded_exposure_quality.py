@@ -6,10 +6,13 @@
 - best: DeSCI's schedule made cheaper. Its high starting level (100/255: the GAP-TV start
   carries structured errors that a low level keeps), the weighted nuclear norm at its fixed
   point with c = sqrt(2), and patches matched across +-2 frames (the moving scenes' groups
-  need them) follow DeSCI; fewer, longer rounds (7 of 12 iterations, matching anew per round
-  rather than every iteration) and groups of 16 cost a fraction of its time. 7 rounds, not 6:
-  first snapshots of Drop, Runner, Traffic 35.83 -> 35.99 dB mean at 45 -> 48 s a snapshot
-  (8 rounds: 36.07 at 55 s, too near the issue's 60 s on a slower machine).
+  need them) follow DeSCI; fewer, longer rounds (9 of 12 iterations, matching anew per round
+  rather than every iteration), groups of 16 and the groups' singular vectors recomputed
+  every second iteration (eigen_every) cost a fraction of its time. Chosen on the first
+  snapshots of Drop, Runner, Traffic (mean dB, s a snapshot, measured side by side):
+  7 rounds decomposing every iteration 35.99 at 55 s; every second 35.95 at 37 s, every
+  third 35.85 at 32 s; 9 rounds every second 36.12 at 42 s; 11 every second 36.20 at 61 s,
+  every third 36.18 at 53 s.
 - auto: balanced without a time budget; with one, the best schedule shortened to fit it
   (its level falls faster), balanced's when only one of its cheaper rounds fits, fast when
   not even that. A round's cost is what it took when this process last ran that level on a
@@ -48,12 +51,19 @@ BEST = NonlocalPlan(
     "best",
     100 / 255,
     3 / 255,
-    rounds=7,
+    rounds=9,
     iterations_per_round=12,
     config=NonlocalConfig(
-        patch=8, stride=6, radius=6, frames_apart=2, group=16, shrink=2**0.5, rule="fixed_point"
+        patch=8,
+        stride=6,
+        radius=6,
+        frames_apart=2,
+        group=16,
+        shrink=2**0.5,
+        rule="fixed_point",
+        eigen_every=2,
     ),
-    round_cost_in_gap_tv=28.0,
+    round_cost_in_gap_tv=24.0,  # measured 22 (28 before eigen_every 2); balanced 15.6 that day
 )
 PLANS = {"balanced": BALANCED, "best": BEST}
 

@@ -13,6 +13,7 @@ from engine.priors.nonlocal_lowrank import (
     coverage,
     lowrank_denoise,
     patch_grid,
+    shrink_groups,
 )
 
 runtime.configure()
@@ -133,3 +134,41 @@ def test_groups_wider_than_a_patch_use_the_smaller_gram_alike(rule: str) -> None
     np.add.at(total, tuple(np.asarray(i) for i in index), shrunk.reshape(len(groups), 12, 3, 3))
     want = np.where(np.asarray(count) > 0, total / np.maximum(np.asarray(count), 1), video)
     np.testing.assert_allclose(np.asarray(got), want, atol=1e-9)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_kept_singular_vectors_give_the_same_pass_when_they_are_exact(dtype) -> None:
+    """shrink_groups with the vectors it just computed, and no eigendecomposition, is the
+    same pass: the Rayleigh quotients of exact eigenvectors are the eigenvalues."""
+    video = jnp.asarray(_texture((3, 32, 32), seed=5), dtype)
+    groups = block_match(video, CONFIG)
+    count, sigma = coverage(video, groups, 8), jnp.asarray(0.03, dtype)
+    fresh, basis = shrink_groups(video, groups, count, sigma, CONFIG)
+    assert basis.shape == (len(groups), 16, 16)
+    kept, same = shrink_groups(video, groups, count, sigma, CONFIG, basis)
+    assert kept.dtype == dtype
+    np.testing.assert_array_equal(np.asarray(same), np.asarray(basis))
+    np.testing.assert_allclose(np.asarray(kept), np.asarray(fresh), atol=1e-5)
+
+
+def test_kept_singular_vectors_follow_a_small_change_of_the_patches() -> None:
+    """Between two GAP iterations the patches move a little; the pass with the earlier
+    vectors denoises as well as the pass that decomposes anew, and lies nearer to it than
+    that pass lies to the one before (measured: 0.0013 against 0.0038; errors 0.0353 and
+    0.0353)."""
+    base = _texture((60, 60), seed=1)
+    clean = np.stack([base[4 + t : 52 + t, 4:52] for t in range(4)])
+    rng = np.random.default_rng(6)
+    before = jnp.asarray(clean + 0.05 * rng.standard_normal(clean.shape), jnp.float64)
+    after = before + 0.005 * jnp.asarray(rng.standard_normal(clean.shape))
+    groups = block_match(before, CONFIG)
+    count, sigma = coverage(before, groups, 8), jnp.asarray(0.05, jnp.float64)
+    first, basis = shrink_groups(before, groups, count, sigma, CONFIG)
+    fresh, _ = shrink_groups(after, groups, count, sigma, CONFIG)
+    kept, _ = shrink_groups(after, groups, count, sigma, CONFIG, basis)
+
+    def rms(a) -> float:
+        return float(jnp.sqrt(jnp.mean(a**2)))
+
+    assert rms(kept - fresh) < 0.5 * rms(fresh - first)
+    assert rms(kept - clean) < 1.02 * rms(fresh - clean)
