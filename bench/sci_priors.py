@@ -83,23 +83,46 @@ def run_recipe(scenes: dict, recon: dict, snapshots_of) -> tuple[list[float], li
     return psnrs, seconds
 
 
-def main(quick: bool = False) -> int:
+def _measure(quick: bool, wanted=lambda label: True) -> list[dict]:
+    """Our rows (both masks) whose label `wanted` accepts, measured now."""
     rows = []
     scenes = {name: load_scene(name) for name in SCENES}
     protocol = (lambda _: 1) if quick else (lambda name: SCENES[name])
     for recipe, recon in RECIPES.items():
-        psnrs, seconds = run_recipe(scenes, recon, protocol)
-        rows.append(_row(recipe, psnrs, float(np.mean(seconds))))
-        print(rows[-1], flush=True)
+        if wanted(recipe):
+            psnrs, seconds = run_recipe(scenes, recon, protocol)
+            rows.append(_row(recipe, psnrs, float(np.mean(seconds))))
+            print(rows[-1], flush=True)
     second = load_second_mask()
     other = {name: second_mask_scene(scene, second) for name, scene in scenes.items()}
     for quality in SECOND_MASK_RECIPES:
-        psnrs, seconds = run_recipe(other, {"quality": quality}, protocol)
         label = f"quality {quality}, second mask (cacti_mask.mat)"
-        rows.append(_row(label, psnrs, float(np.mean(seconds))))
-        print(rows[-1], flush=True)
-    for recipe, (psnrs, secs) in PUBLISHED.items():
-        rows.append(_row(recipe, psnrs, secs))
+        if wanted(label):
+            psnrs, seconds = run_recipe(other, {"quality": quality}, protocol)
+            rows.append(_row(label, psnrs, float(np.mean(seconds))))
+            print(rows[-1], flush=True)
+    return rows
+
+
+def main(quick: bool = False) -> int:
+    _write(_measure(quick))
+    return 0
+
+
+def rerun(labels_containing: str) -> None:
+    """Only our rows whose label contains the text measured again (`python -c "import
+    bench.sci_priors as b; b.rerun('quality best')"`); the other rows are kept from the
+    committed table, and the note under the table says which rows were rerun when."""
+    import datetime
+
+    fresh = {r["recipe"]: r for r in _measure(False, lambda label: labels_containing in label)}
+    rows = [fresh.get(r["recipe"], r) for r in _committed_rows() if r["recipe"] not in PUBLISHED]
+    today = datetime.date.today().isoformat()
+    _write(rows, f"Rows with '{labels_containing}' rerun on {today}; the others as last run.")
+
+
+def _write(ours: list[dict], rerun_note: str | None = None) -> None:
+    rows = [*ours, *(_row(recipe, p, secs) for recipe, (p, secs) in PUBLISHED.items())]
     notes = [
         "Ours: float32 on this 2-core CPU, seconds per snapshot after compile; PSNR by the "
         "benchmark protocol (../shared/data/sci/README.md). Published GAP-TV: "
@@ -111,15 +134,17 @@ def main(quick: bool = False) -> int:
         "(12->4/255 and 20->3/255) on the first snapshots of Drop, Runner and Traffic; patch "
         "size, stride, window and group size were picked on Drop alone, by time per snapshot.",
         "quality best: starting level (20, 50, 100/255), shrinkage rule (one-step or fixed "
-        "point), frames matched (+-1, 2, 3) and rounds x iterations (5x5 .. 16x5, 6x12, 8x8, "
-        "10x6) chosen on the first snapshots of Drop, Runner and Traffic under the first mask; "
-        "the second mask and Traffic's other five snapshots were not looked at while choosing.",
+        "point), frames matched (+-1, 2, 3), rounds x iterations (5x5 .. 16x5, 6x12, 7x12, "
+        "8x8, 9x12, 10x6, 11x12) and how often the groups' singular vectors are recomputed "
+        "(every 1, 2, 3 iterations) chosen on the first snapshots of Drop, Runner and Traffic "
+        "under the first mask; the second mask and Traffic's other five snapshots were not "
+        "looked at while choosing.",
+        *([rerun_note] if rerun_note else []),
     ]
     write_table(
         "sci_priors", rows, "Coded exposure: every prior and solver on the SCI scenes", notes
     )
     plot(rows)
-    return 0
 
 
 def plot(rows: list[dict]) -> None:
@@ -134,19 +159,26 @@ def plot(rows: list[dict]) -> None:
     )
 
 
-def replot() -> None:
-    """The plot again from the committed table (`python -c "import bench.sci_priors as b;
-    b.replot()"`), without the hour the table takes."""
+def _committed_rows() -> list[dict]:
     import csv
 
     from bench.report import RESULTS
 
     with (RESULTS / "sci_priors.csv").open() as f:
-        rows = [
-            {**r, "mean_psnr": float(r["mean_psnr"]), "s_per_snapshot": float(r["s_per_snapshot"])}
+        return [
+            {
+                **r,
+                **{k: float(r[k]) for k in ("drop", "runner", "traffic", "mean_psnr")},
+                "s_per_snapshot": float(r["s_per_snapshot"]),
+            }
             for r in csv.DictReader(f)
         ]
-    plot(rows)
+
+
+def replot() -> None:
+    """The plot again from the committed table (`python -c "import bench.sci_priors as b;
+    b.replot()"`), without the hour the table takes."""
+    plot(_committed_rows())
 
 
 if __name__ == "__main__":
