@@ -124,6 +124,8 @@ def _flat_index(groups: jax.Array, shape: tuple, patch: int) -> jax.Array:
     XLA's CPU gather and scatter-add run about three times faster on one flat index than on
     three coordinate arrays, and the patches' gather and scatter are most of a denoising pass
     after the small eigendecompositions."""
+    if np.prod(shape) >= 2**31:  # the index is int32 (JAX's default)
+        raise ValueError(f"a block of {shape} voxels is too large to index with int32")
     t, y, x = _pixel_index(groups, patch)
     flat = (t * shape[1] + y) * shape[2] + x
     return flat.reshape(*groups.shape[:2], patch * patch)
@@ -198,6 +200,7 @@ def shrink_groups(
 
 
 def basis_shape(groups: jax.Array, config: NonlocalConfig) -> tuple[int, ...]:
-    """The shape of shrink_groups' singular vectors for groups (..., N, K, 3)."""
-    side = min(config.group, config.patch**2)
+    """The shape of shrink_groups' singular vectors for groups (..., N, K, 3); empty when
+    every pass decomposes (eigen_every 1), since none are kept."""
+    side = min(config.group, config.patch**2) if config.eigen_every > 1 else 0
     return (*groups.shape[:-2], side, side)

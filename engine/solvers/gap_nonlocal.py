@@ -108,8 +108,10 @@ def _step(config: NonlocalConfig, pinned: bool, noisy: bool):
         def kept(blocks):
             return jax.lax.map(lambda a: shrink_groups(*a[:3], sigma, config, a[3]), blocks)
 
-        # a round's first iteration has new groups, so k = 0 always decomposes
-        x, basis = jax.lax.cond(k % config.eigen_every == 0, fresh, kept, blocks)
+        if config.eigen_every == 1:  # every pass decomposes: no vectors are carried
+            x, basis = fresh(blocks)[0], state.basis
+        else:  # a round's first iteration has new groups, so k = 0 always decomposes
+            x, basis = jax.lax.cond(k % config.eigen_every == 0, fresh, kept, blocks)
         x = x.reshape(state.x.shape)
         if pinned:
             x = jnp.where(static, value, x)
