@@ -115,6 +115,9 @@ def rerun(labels_containing: str) -> None:
     committed table, and the note under the table says which rows were rerun when."""
     import datetime
 
+    labels = [*RECIPES, *(f"quality {q}, second mask" for q in SECOND_MASK_RECIPES)]
+    if not any(labels_containing in label for label in labels):
+        raise ValueError(f"no row of ours has {labels_containing!r} in its label")
     fresh = {r["recipe"]: r for r in _measure(False, lambda label: labels_containing in label)}
     rows = [fresh.get(r["recipe"], r) for r in _committed_rows() if r["recipe"] not in PUBLISHED]
     today = datetime.date.today().isoformat()
