@@ -55,7 +55,9 @@ class ReconOptions(_Strict):
     )
     quality: Literal["auto", "fast", "balanced", "best"] = Field(
         default="auto",
-        description="coded_exposure: 'fast' is GAP-TV alone (the published GAP-TV); "
+        description="flexible_voxels: 'fast' is the motion-aware merge alone, 'balanced' "
+        "(and 'auto') refines it with GAP and the non-local low-rank prior. "
+        "coded_exposure: 'fast' is GAP-TV alone (the published GAP-TV); "
         "'balanced' adds 5 short rounds of the non-local low-rank prior; 'best' runs "
         "DeSCI's schedule, shortened (a noise level from 100/255 down, weighted nuclear "
         "norms at their fixed point, patches matched across +-2 frames), about 2.5 times "
@@ -164,11 +166,19 @@ class JobSpec(_Strict):
         recon, quality = self.recon, self.recon.quality
         if quality == "auto":
             return
+        if self.system == "flexible_voxels":
+            if quality == "best":
+                raise ValueError(
+                    "recon.quality for flexible_voxels is 'fast' (the motion-aware merge) or "
+                    "'balanced' (the merge refined by the non-local prior, as auto); it has no "
+                    "'best'"
+                )
+            return
         if self.system != "coded_exposure" or getattr(self.model, "bayer", None) is not None:
             what = "a Bayer capture" if self.system == "coded_exposure" else repr(self.system)
             raise ValueError(
-                f"recon.quality is for monochrome coded_exposure; {what} has one "
-                "reconstruction, so leave recon.quality at auto"
+                "recon.quality is for monochrome coded_exposure and flexible_voxels; "
+                f"{what} has one reconstruction, so leave recon.quality at auto"
             )
         allowed = ("auto", "tv") if quality == "fast" else ("auto", "nonlocal_lowrank")
         if recon.prior not in allowed or recon.solver == "pdhg":

@@ -58,13 +58,23 @@ def cli(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--recorded", action="store_true", help="the recorded SCI videos instead of the zoo"
     )
+    parser.add_argument(
+        "--into-whole",
+        action="store_true",
+        help="replace these systems' rows in the whole table (zoo or zoo_recorded) instead of "
+        "writing a table of their own; the sample must be the whole table's",
+    )
     args = parser.parse_args(argv)
     families = ("recorded",) if args.recorded else zoo.FAMILIES
-    run(args.members, args.seed, args.systems.split(","), families)
+    run(args.members, args.seed, args.systems.split(","), families, args.into_whole)
 
 
 def run(
-    members: int, seed: int, systems: list[str], families: tuple[str, ...] = zoo.FAMILIES
+    members: int,
+    seed: int,
+    systems: list[str],
+    families: tuple[str, ...] = zoo.FAMILIES,
+    into_whole: bool = False,
 ) -> None:
     rows = []
     for system in systems:
@@ -80,11 +90,48 @@ def run(
     # a part of the systems goes to its own files: it must not replace the whole zoo's table
     recorded = families == ("recorded",)
     whole = set(systems) == set(RECORDED_SYSTEMS if recorded else MAKERS)
-    name = ("zoo_recorded" if recorded else "zoo") + ("" if whole else "_" + "_".join(systems))
-    write(rows, members, seed, name)
+    base = "zoo_recorded" if recorded else "zoo"
+    if into_whole and not whole:
+        rows, note = _into_whole(base, rows, members, seed, systems)
+        write(rows, members, seed, base, note)
+        return
+    write(rows, members, seed, base + ("" if whole else "_" + "_".join(systems)))
 
 
-def write(rows: list[dict], members: int, seed: int, name: str = "zoo") -> None:
+def _into_whole(
+    base: str, rows: list[dict], members: int, seed: int, systems: list[str]
+) -> tuple[list[dict], str]:
+    """The whole table's rows with these systems' replaced by the new run's, in its order."""
+    import csv
+    import datetime
+
+    with (RESULTS / f"{base}.csv").open() as f:
+        kept = list(csv.DictReader(f))
+    header = (RESULTS / f"{base}.md").read_text().splitlines()[0]
+    if f"({members} members each, sample seed {seed};" not in header:
+        raise SystemExit(
+            f"{base}.md is not a table of {members} members of sample seed {seed}: rerun "
+            "the whole zoo instead"
+        )
+    for row in kept:
+        for key in ("baseline_psnr", "ours_psnr", "gain_db", "seconds"):
+            row[key] = float(row[key])
+    merged: list[dict] = []
+    for row in kept:
+        if row["system"] in systems:
+            if not any(r["system"] == row["system"] for r in merged):
+                merged += [r for r in rows if r["system"] == row["system"]]
+        else:
+            merged.append(row)
+    merged += [r for r in rows if r["system"] not in {m["system"] for m in merged}]
+    note = (
+        f"The rows of {', '.join(systems)} were rerun alone on {datetime.date.today()} "
+        "(`python -m bench.zoo --into-whole`); the others are from the last whole run."
+    )
+    return merged, note
+
+
+def write(rows: list[dict], members: int, seed: int, name: str = "zoo", note: str = "") -> None:
     import csv
 
     RESULTS.mkdir(exist_ok=True)
@@ -118,6 +165,8 @@ def write(rows: list[dict], members: int, seed: int, name: str = "zoo") -> None:
             f"{np.median(gains):+.2f} | {gains.max():+.2f} | "
             f"{np.median([r['seconds'] for r in sel]):.2f} |"
         )
+    if note:
+        lines += ["", note]
     (RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")
     _plot(rows, systems, name)
 

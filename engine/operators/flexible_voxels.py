@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.operators.base import LinearOperator, register_operator
+from engine.operators.base import LinearOperator, array_pytree, register_operator
 
 
 def multiresolution_order(block: int) -> np.ndarray:
@@ -22,11 +22,15 @@ def multiresolution_order(block: int) -> np.ndarray:
     return order
 
 
+@array_pytree("selector", "subinterval")
 class FlexibleVoxelSampling(LinearOperator):
+    """A pytree (its arrays the leaves), so GAP takes it as data; A A^T = I."""
+
     def __init__(self, order: np.ndarray, frames: int, height: int, width: int, dtype=np.float32):
         b = order.shape[0]
         self.block, self.k = b, b * b
         self.frames = frames
+        self.frames_per_snapshot = self.k  # a frame's sub-intervals: one block for 3-D priors
         self.in_shape = (frames * self.k, height, width)
         self.out_shape = (frames, height, width)
         self.dtype = np.dtype(dtype)

@@ -13,6 +13,9 @@ the score is the error times (1 - BIAS/r), averaged over a 2b x 2b window. With 
 frames, pixels whose same-bin samples did not change from frame to frame are static and read at
 full resolution. (Before, motion came only from flow between frames: at F = 1 every pixel was
 taken as static, up to 19 dB below the fastest interpretation on a translating scene.)
+The merge is then refined by GAP with the non-local low-rank prior (flexible_voxels_refine),
+unless recon.quality is fast: the merge alone lost to the better single interpretation on half
+of the zoo's moving members.
 """
 
 from __future__ import annotations
@@ -30,12 +33,14 @@ from engine.operators.flexible_voxels import FlexibleVoxelSampling, multiresolut
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome
+from engine.systems.flexible_voxels_refine import refine
 
 # Fitted on a zoo sample at F = 1 (scenes.zoo, seed 100: 9 members, natural / shapes / smooth,
 # translating, object, static; 0-2 % noise) from {0, 0.5, 0.75} and windows {b, 2b, 3b};
 # checked at F = 2 on the sample of seed 7 and in tests/engine/test_zoo.py.
 LEFT_OUT_BIAS = 0.5
 CHANGE_THRESHOLD = 0.02  # of the capture's range: a same-pixel change below this is no motion
+MERGE_SHARE = 0.2  # of the job's progress; the refinement (flexible_voxels_refine) the rest
 
 
 def _divisors(k: int) -> list[int]:
@@ -130,7 +135,7 @@ def solve(
     factors = _divisors(k)
     videos = {r: interpretation(op, y, r) for r in factors}
     if progress is not None:
-        progress(0.5)
+        progress(MERGE_SHARE / 2)
 
     from scipy.ndimage import uniform_filter
 
@@ -148,15 +153,32 @@ def solve(
     index = np.searchsorted(factors, choice)  # (F, H, W) into factors
     merged = np.take_along_axis(stack, index[None, :, None], axis=0)[0].reshape(op.in_shape)
     if progress is not None:
-        progress(1.0)
-
-    residual = float(relative_misfit(op.forward(jnp.asarray(merged)), y))
+        progress(MERGE_SHARE)
     trace = Trace(
         solver="rebin_and_motion_aware_merge",
         iterations=0,
         stop_reason="direct: rebinning and a per-pixel choice, no iterations",
         solve_s=time.perf_counter() - t0,
     )
+
+    if spec.recon.quality == "fast":
+        x, refined = merged, {
+            "refinement": None,
+            "refinement_reason": "recon.quality fast: the motion-aware merge alone",
+        }  # fmt: skip
+    else:
+        stage = None if progress is None else (
+            lambda f: progress(MERGE_SHARE + (1 - MERGE_SHARE) * f)
+        )  # fmt: skip
+        x, part, refined = refine(op, meas, merged, choice, stage)
+        if part is not None:
+            part.absorb(trace, earlier=True)
+            part.stop_reason = f"the merge, then {part.stop_reason}"
+            trace = part
+    if progress is not None:
+        progress(1.0)
+
+    residual = float(relative_misfit(op.forward(jnp.asarray(x)), y))
     shares = {str(r): float(np.mean(choice == r)) for r in factors}
     model = {
         "system": "flexible_voxels",
@@ -177,12 +199,13 @@ def solve(
             if frames > 1
             else ""
         ),
+        **refined,
     }
-    extras = {"interpretation_map": choice.astype(np.int32)}
+    extras = {"interpretation_map": choice.astype(np.int32), "merge": merged}
     for r in factors:
         extras[f"interpretation_r{r}"] = np.asarray(videos[r])
     return SystemOutcome(
-        x=merged,
+        x=x,
         trace=trace,
         residual=residual,
         model=model,

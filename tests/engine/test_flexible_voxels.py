@@ -1,4 +1,5 @@
-"""flexible_voxels: the multi-resolution order, rebinning, the motion-aware merge, bad input."""
+"""flexible_voxels: the multi-resolution order, rebinning, the motion-aware merge, its non-local
+refinement, bad input."""
 
 import numpy as np
 import pytest
@@ -7,6 +8,7 @@ import engine
 from api_schemas import InputProblem, parse_spec
 from engine.metrics import psnr_per_frame
 from engine.operators.flexible_voxels import multiresolution_order
+from engine.systems.flexible_voxels_refine import pinned_pixels
 from scenes import simulate_flexible_voxels
 
 SPEC = {"model": {"system": "flexible_voxels", "block": 4}}
@@ -61,6 +63,48 @@ def test_motion_aware_video_beats_every_single_interpretation(fast_object) -> No
     # measured 25.75 dB against the best single (r = 4) at 25.46
     assert merged > max(singles.values()) + 0.1
     assert result.report.residual < 1e-6  # every measured pixel is kept exactly
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_non_local_refinement_beats_the_merge_it_starts_from(seed: int) -> None:
+    capture = simulate_flexible_voxels(speed_px=1.0, seed=seed)
+    result = engine.reconstruct(SPEC, capture)
+    truth = capture["ground_truth"]
+
+    def db(video):
+        return psnr_per_frame(video, truth, truth.max()).mean()
+
+    # measured +1.31 / +1.65 / +1.52 dB over the merge (26.20 / 26.94 / 25.96 dB)
+    assert db(result.array) > db(result.extras["merge"]) + 1.0
+    assert result.report.model["refinement"] == "gap_nonlocal_lowrank"
+    # the background the disc never crosses is pinned at its full-resolution reading
+    assert 0.5 < result.report.model["refinement_pinned_fraction"] < 0.9
+    assert result.report.residual < 1e-6  # a last projection puts every measurement back
+
+
+def test_quality_fast_is_the_merge_alone(fast_object) -> None:
+    capture, refined = fast_object
+    fast = engine.reconstruct({**SPEC, "recon": {"quality": "fast"}}, capture)
+    np.testing.assert_array_equal(fast.array, refined.extras["merge"])
+    assert fast.report.model["refinement"] is None
+    assert "quality fast" in fast.report.model["refinement_reason"]
+
+
+def test_quality_best_is_refused_for_flexible_voxels() -> None:
+    with pytest.raises(InputProblem, match="it has no 'best'"):
+        parse_spec({**SPEC, "recon": {"quality": "best"}})
+
+
+def test_pinned_pixels_are_full_resolution_alike_in_every_frame_with_their_neighbours() -> None:
+    k, frames = 4, 2
+    choice = np.ones((frames, 16, 16), int)
+    choice[:, 8, 8] = 4  # one pixel read faster: its 5 x 5 neighbourhood is not pinned
+    merged = np.zeros((frames * k, 16, 16))
+    merged[k:, 0, 15] = 1.0  # full resolution in both frames but not alike: not pinned
+    mask, value = pinned_pixels(choice, merged, k)
+    assert not mask[6:11, 6:11].any() and mask[5, 5] and mask[11, 11]
+    assert not mask[0, 15] and mask[0, 0]  # the frame's border does not erode the pins
+    np.testing.assert_array_equal(value, merged[0])
 
 
 def test_the_map_says_which_interpretation_each_region_used(fast_object) -> None:
