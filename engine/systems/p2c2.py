@@ -15,10 +15,12 @@ projection applies. Recovery:
 4. How long each GAP run is (choose_iterations): 5, 10, 20 or 40 iterations, by hold-out. On
    still scenes with noise the long runs fit the noise (a smooth still member at 2 % noise:
    +0.5 dB over upsampling at 5, -4.2 at 40); panning scenes need them (+4.9 at 40, +1.6 at 5).
+   A fifth candidate: the 40-iteration pipeline followed by GAP rounds with the non-local
+   low-rank prior (NONLOCAL), kept where it predicts the held-out tenth better.
 Measured at T = 8, s = 2 on 64x64 scenes (scenes.zoo, 18 members of the sample of seed 100):
-+0.15 to +4.85 dB over the upsampled naive reading, median +0.79 (-4.25 / +0.71 with 40
-iterations always). The issue's goal (+2 dB over upsampling) is reached only on translating
-scenes.
++0.28 to +4.85 dB over the upsampled naive reading, median +1.51 (+0.15 / +0.79 without the
+non-local candidate; -4.25 / +0.71 with 40 iterations always). The issue's goal (+2 dB over
+upsampling) is reached on the fast-panning and on some still textured members, not on all.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ from engine.operators.p2c2 import P2C2
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap import gap_denoise
+from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
+from engine.systems.coded_exposure_quality import BALANCED
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT, TV_INNER, GAP_ITERATIONS = 0.3, 5, 40
@@ -179,6 +183,29 @@ def solve(
 
 
 ITERATION_CHOICES = (5, 10, 20, 40)  # GAP iterations a run, searched by hold-out
+# A fifth candidate of the hold-out: the 40-iteration pipeline, then GAP rounds with DeSCI's
+# non-local low-rank prior (coded_exposure's balanced groups and rounds). Its noise level from
+# 40/255 down to 1/255 was picked on the zoo sample of seed 100 (from starts {20, 40} and ends
+# {0.5, 1, 3}/255: median +1.38 dB over upsampling against +0.79 without it, but up to 5 dB
+# lost on smooth still members, which is why it is a hold-out candidate and not a step);
+# checked on the sample of seed 7 and the recorded SCI crops.
+NONLOCAL = f"{GAP_ITERATIONS}+nonlocal"
+NONLOCAL_SIGMA = (40 / 255, 1 / 255)
+
+
+def nonlocal_rounds(op: P2C2, y: jax.Array, x: jax.Array, terms, total: Trace) -> jax.Array:
+    """GAP with the non-local low-rank prior from x (the flow pipeline's result)."""
+    plan = BALANCED
+    x, trace = gap_nonlocal_lowrank(
+        op, y, x, *NONLOCAL_SIGMA, plan.rounds, plan.iterations_per_round, plan.config, terms=terms
+    )
+    total.absorb(trace)
+    return x
+
+
+def nonlocal_fits(op: P2C2) -> bool:
+    """The non-local prior's patches fit in a frame."""
+    return min(op.mask.shape[-2:]) >= BALANCED.config.patch
 
 
 def run_pipeline(
@@ -232,6 +259,13 @@ def holdout_share() -> float:
     return sum(ITERATION_CHOICES) / (sum(ITERATION_CHOICES) + GAP_ITERATIONS)
 
 
+def _share(progress: ProgressCallback | None, part: float):
+    """progress for a first stage that is `part` of what is left of the job."""
+    if progress is None:
+        return None
+    return lambda fraction: progress(part * fraction)
+
+
 def _rest_of_the_bar(progress: ProgressCallback | None, done: float):
     """progress for what follows once `done` of the job is: its fractions mapped onto the rest."""
     if progress is None:
@@ -268,13 +302,18 @@ def choose_iterations(
         done += iterations
         if progress is not None:  # in GAP iterations, of the hold-out's share of the job
             progress(holdout_share() * done / sum(ITERATION_CHOICES))
+        if iterations == GAP_ITERATIONS and nonlocal_fits(op):
+            refined = nonlocal_rounds(op, capture.y, x, split.fit_terms, Trace("holdout"))
+            predictions[NONLOCAL] = op.forward(refined)
     choice = choose_over_default(predictions, capture.y, split, str(GAP_ITERATIONS))
-    chosen = int(choice.chosen)
+    chosen = GAP_ITERATIONS if choice.chosen == NONLOCAL else int(choice.chosen)
     report = {
         "iterations": chosen,
+        "nonlocal_rounds": choice.chosen == NONLOCAL,
         "iterations_scores": choice.scores,
         "iterations_reason": (
-            f"auto: of {', '.join(map(str, ITERATION_CHOICES))} GAP iterations a run, each "
+            f"auto: of {', '.join(predictions)} GAP iterations a run (the last: then "
+            f"{BALANCED.rounds} rounds of GAP with the non-local low-rank prior), each "
             f"pipeline fitted to all but {split.count} randomly held-out measurements "
             f"({HELD_OUT_FRACTION:.0%}) and scored by how well it predicts them; " + choice.reason
         ),
@@ -314,6 +353,7 @@ def reconstruct_mono(
         )
         progress = _rest_of_the_bar(progress, holdout_share())
     start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
+    with_nonlocal = bool(choice.get("nonlocal_rounds")) and nonlocal_fits(op)
     x, rounds = run_pipeline(
         op,
         y,
@@ -323,13 +363,16 @@ def reconstruct_mono(
         weights,
         flow_iterations,
         total,
-        progress,
+        _share(progress, 0.5) if with_nonlocal else progress,
     )
     total.stop_reason = (
         f"GAP-TV (3-D) from the upsampled level, then {flow_iterations} "
         "brightness-constancy GAP runs "
         f"of {iterations} iterations"
     )
+    if with_nonlocal:
+        x = nonlocal_rounds(op, y, x, data_terms, total)
+        total.stop_reason += f", then {BALANCED.rounds} rounds of the non-local low-rank prior"
     if progress is not None:
         progress(1.0)
     model = {

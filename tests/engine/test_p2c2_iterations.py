@@ -12,7 +12,7 @@ import numpy as np
 import engine
 from api_schemas import parse_spec
 from engine.auto.holdout import choose_over_default, held_out_split
-from engine.systems.p2c2 import GAP_ITERATIONS
+from engine.systems.p2c2 import GAP_ITERATIONS, NONLOCAL
 from scenes.zoo import Member
 from scenes.zoo_captures import case, psnr
 
@@ -99,3 +99,23 @@ def test_progress_moves_while_the_hold_out_fits_run() -> None:
     during = [p for p in seen if p <= holdout_share() + 1e-9]
     assert len(during) >= len(ITERATION_CHOICES) and 0 < during[0] < holdout_share()
     assert seen == sorted(seen) and seen[-1] == 1.0, seen
+
+
+# still textured members of the zoo (natural and piecewise-constant, 1 % noise, the sample of
+# seed 100's members 7 and 17): the hold-out keeps the non-local candidate, which measured
+# +2.14 and +2.56 dB over upsampling there (+0.64 and +0.46 without it)
+STILL_TEXTURED = [
+    Member("natural", "static", 0.0, 90.0, 0.01, 155294652),
+    Member("shapes", "static", 0.0, 200.0, 0.01, 192824038),
+]
+
+
+def test_still_textured_scenes_keep_the_non_local_rounds_and_gain_over_upsampling() -> None:
+    for member in STILL_TEXTURED:
+        c = case("p2c2", member)
+        result = _run(c)
+        model = result.report.model
+        assert model["nonlocal_rounds"] is True, (member, model["iterations_scores"])
+        assert NONLOCAL in model["iterations_scores"]
+        gain = psnr(result.array, c.truth) - psnr(c.baseline, c.truth)
+        assert gain > 1.5, (member, gain)

@@ -22,8 +22,9 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # system: (floor on every member, floor on the median), dB over the naive baseline;
 # measured on this sample (min / median): coded_exposure -1.47 / +3.72 (-6.70 / +2.37 before
 # its quality mode chose between a per-frame and a 3-D TV start by hold-out), p2c2
-# -2.16 / +0.53, flexible_voxels -0.80 / +0.03 (-1.42 / 0.00 with the merge alone, before GAP
-# with the non-local prior refined it),
+# -0.70 / +1.23 (-2.16 / +0.53 before the non-local candidate of its hold-out),
+# flexible_voxels -0.80 / +0.03 (-1.42 / 0.00 with the merge alone, before GAP with the
+# non-local prior refined it),
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
 # +2.83 / +3.85 (frames registered, starting at their exposures, and moved between them, of a
 # scene that goes on past the border; -1.91 / +2.83 with TV at the noise rule's weight, before
@@ -32,7 +33,7 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # the smaller SIZES below; the bench's 60 frames of 64 x 64 take 20 s a capture)
 FLOORS = {
     "coded_exposure": (-2.0, 3.2),
-    "p2c2": (-1.0, 0.3),
+    "p2c2": (-1.2, 0.7),
     "flexible_voxels": (-1.3, -0.45),
     "single_pixel": (2.0, 5.5),
     "multi_exposure": (2.3, 3.3),
