@@ -193,11 +193,21 @@ NONLOCAL = f"{GAP_ITERATIONS}+nonlocal"
 NONLOCAL_SIGMA = (40 / 255, 1 / 255)
 
 
-def nonlocal_rounds(op: P2C2, y: jax.Array, x: jax.Array, terms, total: Trace) -> jax.Array:
+def nonlocal_rounds(
+    op: P2C2, y: jax.Array, x: jax.Array, terms, total: Trace, progress=None
+) -> jax.Array:
     """GAP with the non-local low-rank prior from x (the flow pipeline's result)."""
     plan = BALANCED
     x, trace = gap_nonlocal_lowrank(
-        op, y, x, *NONLOCAL_SIGMA, plan.rounds, plan.iterations_per_round, plan.config, terms=terms
+        op,
+        y,
+        x,
+        *NONLOCAL_SIGMA,
+        plan.rounds,
+        plan.iterations_per_round,
+        plan.config,
+        progress=progress,
+        terms=terms,
     )
     total.absorb(trace)
     return x
@@ -371,7 +381,8 @@ def reconstruct_mono(
         f"of {iterations} iterations"
     )
     if with_nonlocal:
-        x = nonlocal_rounds(op, y, x, data_terms, total)
+        rest = None if progress is None else (lambda f: progress(0.5 + 0.5 * f))
+        x = nonlocal_rounds(op, y, x, data_terms, total, rest)
         total.stop_reason += f", then {BALANCED.rounds} rounds of the non-local low-rank prior"
     if progress is not None:
         progress(1.0)
