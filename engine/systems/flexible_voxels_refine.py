@@ -27,7 +27,8 @@ from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 # Fitted on the zoo sample of seed 100 at F = 1 (18 members: natural / shapes / smooth,
 # panning, a crossing object, still; 0-2 % noise), the start level from {20, 40, 60}/255 and
 # the pin window from {none, 3, 5, 9}; checked on the recorded SCI crops (9 members), on the
-# zoo sample of seed 7 at F = 1 and F = 2, and in tests/engine/test_zoo.py (seed 11). The
+# zoo sample of seed 7 at F = 1 and F = 2 (with the prototype, which scaled by the zoo's peak
+# of 255 instead of the capture's), and in tests/engine/test_zoo.py (seed 11). The
 # rest is coded_exposure's balanced schedule (engine.systems.coded_exposure_quality).
 SIGMA_START = 40 / 255  # of the capture's peak
 SIGMA_END = 3 / 255

@@ -188,7 +188,7 @@ ITERATION_CHOICES = (5, 10, 20, 40)  # GAP iterations a run, searched by hold-ou
 # 40/255 down to 1/255 was picked on the zoo sample of seed 100 (from starts {20, 40} and ends
 # {0.5, 1, 3}/255: median +1.38 dB over upsampling against +0.79 without it, but up to 5 dB
 # lost on smooth still members, which is why it is a hold-out candidate and not a step);
-# checked on the sample of seed 7 and the recorded SCI crops.
+# checked on the recorded SCI crops (9 members) and the test sample (seed 11).
 NONLOCAL = f"{GAP_ITERATIONS}+nonlocal"
 NONLOCAL_SIGMA = (40 / 255, 1 / 255)
 
