@@ -33,7 +33,7 @@ from engine.operators.flexible_voxels import FlexibleVoxelSampling, multiresolut
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome
-from engine.systems.flexible_voxels_refine import refine
+from engine.systems.flexible_voxels_refine import merge_alone, refine
 
 # Fitted on a zoo sample at F = 1 (scenes.zoo, seed 100: 9 members, natural / shapes / smooth,
 # translating, object, static; 0-2 % noise) from {0, 0.5, 0.75} and windows {b, 2b, 3b};
@@ -162,10 +162,7 @@ def solve(
     )
 
     if spec.recon.quality == "fast":
-        x, refined = merged, {
-            "refinement": None,
-            "refinement_reason": "recon.quality fast: the motion-aware merge alone",
-        }  # fmt: skip
+        x, refined = merged, merge_alone("recon.quality fast: the motion-aware merge alone")
     else:
         stage = None if progress is None else (
             lambda f: progress(MERGE_SHARE + (1 - MERGE_SHARE) * f)

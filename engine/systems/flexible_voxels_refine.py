@@ -52,6 +52,11 @@ def pinned_pixels(choice: np.ndarray, merged: np.ndarray, k: int) -> tuple[np.nd
     return binary_erosion(full, window, border_value=1), level[0]
 
 
+def merge_alone(reason: str) -> dict:
+    """The report of a capture that the refinement does not touch, and why."""
+    return {"refinement": None, "refinement_reason": reason}
+
+
 def refine(
     op, meas: np.ndarray, merged: np.ndarray, choice: np.ndarray, progress: ProgressCallback | None
 ) -> tuple[np.ndarray, Trace | None, dict]:
@@ -59,16 +64,16 @@ def refine(
     height, width = meas.shape[-2:]
     peak = float(np.max(np.abs(meas)))
     if min(height, width) < CONFIG.patch:
-        return merged, None, {
-            "refinement": None,
-            "refinement_reason": f"frames of {height}x{width} are smaller than the "
-            f"{CONFIG.patch}x{CONFIG.patch} patches of the non-local prior: the merge alone",
-        }  # fmt: skip
+        return (
+            merged,
+            None,
+            merge_alone(
+                f"frames of {height}x{width} are smaller than the {CONFIG.patch}x{CONFIG.patch} "
+                "patches of the non-local prior: the merge alone"
+            ),
+        )
     if peak == 0:
-        return merged, None, {
-            "refinement": None,
-            "refinement_reason": "an all-zero capture: the merge (zeros) is exact",
-        }  # fmt: skip
+        return merged, None, merge_alone("an all-zero capture: the merge (zeros) is exact")
     mask, value = pinned_pixels(choice, merged, op.k)
     y = jnp.asarray(meas / peak, op.dtype)
     x, trace = gap_nonlocal_lowrank(
