@@ -20,9 +20,9 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.ndimage import binary_erosion
 
-from engine.priors.nonlocal_lowrank import NonlocalConfig
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
+from engine.systems.coded_exposure_quality import BALANCED
 
 # Fitted on the zoo sample of seed 100 at F = 1 (18 members: natural / shapes / smooth,
 # panning, a crossing object, still; 0-2 % noise), the start level from {20, 40, 60}/255 and
@@ -31,10 +31,12 @@ from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 # of 255 instead of the capture's), and in tests/engine/test_zoo.py (seed 11). The
 # rest is coded_exposure's balanced schedule (engine.systems.coded_exposure_quality).
 SIGMA_START = 40 / 255  # of the capture's peak
-SIGMA_END = 3 / 255
-ROUNDS = 5
-ITERATIONS_PER_ROUND = 5
-CONFIG = NonlocalConfig(patch=8, stride=6, radius=6, frames_apart=1, group=16, shrink=1.0)
+SIGMA_END = BALANCED.sigma_end
+ROUNDS, ITERATIONS_PER_ROUND, CONFIG = (
+    BALANCED.rounds,
+    BALANCED.iterations_per_round,
+    BALANCED.config,
+)
 PIN_WINDOW = 5
 SAME_ACROSS_FRAMES = 0.02  # of the capture's range: a full-resolution pixel alike in all frames
 
