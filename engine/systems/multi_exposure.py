@@ -43,6 +43,7 @@ OFFSET_SLACK_PX, OFFSET_PASSES = 4.0, 2  # offsets searched over +-(L_max / 2 + 
 # the scene goes on past the border: frames are padded (reflected) by the longest blur plus
 # the offsets before the Fourier-exact solves, which then never wrap one border onto the other
 PAD_SLACK_PX = 8
+MIN_SCORED_PX = 16  # the left-out misses are scored over at least this much of each frame
 REGULARIZERS = ("tv", "l2")  # what regularizer "auto" chooses between
 # The left-out folds' TV fits run half the final solve's iterations: on zoo seeds 100, 11, 23,
 # 41 and 53 (51 members) half and all of them ended at the same PSNR on every member (not
@@ -130,16 +131,16 @@ def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarr
     return offsets - offsets.mean(), best
 
 
-def left_out_frames_score(frames, otf, pad: int, fit, weight: float) -> float:
+def left_out_frames_score(frames, otf, border: int, fit, weight: float) -> float:
     """Each frame left out in turn: the squared miss of the fit to the other frames (at this
-    weight) blurred by the left-out frame's box, over the frame inside its padding, summed. A
-    left-out frame keeps its place with zero weight, so every fit has one shape."""
+    weight) blurred by the left-out frame's box, `border` px inside the padded frames' edge,
+    summed. A left-out frame keeps its place with zero weight, so every fit has one shape."""
     total = 0.0
     for j in range(frames.shape[0]):
         keep = jnp.asarray(np.arange(frames.shape[0]) != j, frames.dtype)[:, None, None]
         x = fit(frames * keep, otf * keep, weight)
         miss = blur(x, otf[j : j + 1]) - frames[j : j + 1]
-        total += float(jnp.sum(miss[:, pad:-pad, pad:-pad] ** 2))
+        total += float(jnp.sum(miss[:, border:-border, border:-border] ** 2))
     return total if np.isfinite(total) else np.inf  # a fit that failed predicts nothing
 
 
@@ -167,7 +168,7 @@ def _fit(regularizer: str, iterations: int):
 
 
 def choose_weight(
-    given, regularizer: str, noise: float, frames, otf, pad: int, iterations, deadline=None
+    given, regularizer: str, noise: float, frames, otf, border: int, iterations, deadline=None
 ):
     """recon.weight as given; with one frame the rule; else the weight whose fits best predict
     each left-out frame, searched from the rule (log_bracket_minimum, steps of x2). Past the
@@ -185,7 +186,7 @@ def choose_weight(
             cut.append(True)
         if cut:
             return np.inf  # reads as a rise: the search stops at the best so far
-        return left_out_frames_score(frames, otf, pad, fit, w)
+        return left_out_frames_score(frames, otf, border, fit, w)
 
     best, trials, ended = log_bracket_minimum(score, rule)
     trials = {w: v for w, v in trials.items() if np.isfinite(v)}
@@ -205,13 +206,13 @@ def choose_weight(
 
 
 def choose_regularizer(
-    option: str, given_weight, noise, frames, otf, pad, iterations, deadline=None
+    option: str, given_weight, noise, frames, otf, border, iterations, deadline=None
 ):
     """(regulariser, its WeightChoice, why): as asked, or with `auto` whichever of TV and l2
     predicts the left-out frames better at its own best weight (TV with one frame)."""
 
     def weight_for(regularizer: str, given=None) -> WeightChoice:
-        return choose_weight(given, regularizer, noise, frames, otf, pad, iterations, deadline)
+        return choose_weight(given, regularizer, noise, frames, otf, border, iterations, deadline)
 
     if option != "auto":
         return option, weight_for(option, given_weight), "requested"
@@ -228,6 +229,15 @@ def choose_regularizer(
         f"left-out frames ({scores})"
     )
     return best, choices[best], why
+
+
+def _scored_margin(lengths, offsets, shape) -> int:
+    """How far inside the frame's border a left-out frame's miss is not counted: a blur's reach
+    (half the longest box plus the largest offset). Within it the reflected padding is not the
+    blur of any scene, and scoring it there chose too large weights (0.9-1.5 dB lost on five
+    shapes and smooth members of zoo seed 100). Shrunk so that MIN_SCORED_PX stay scored."""
+    reach = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets))))
+    return min(reach, max((min(shape) - MIN_SCORED_PX) // 2, 0))
 
 
 def solve(
@@ -276,7 +286,8 @@ def solve(
     t0 = time.perf_counter()
     budget = recon.time_budget_s
     regularizer, choice, regularizer_reason = choose_regularizer(
-        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf, pad,
+        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf,
+        pad + _scored_margin(lengths, offsets, shape),
         max(iterations // FOLD_ITERATION_SHARE, 1),
         None if budget is None else t0 + max(budget - trace.solve_s, 0.0) / 2,
     )  # fmt: skip

@@ -38,7 +38,7 @@ def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> Non
         ours = psnr(chosen.array, c.truth)
         over_rule.append(ours - psnr(ruled.array, c.truth))
         over_single.append(ours - psnr(c.baseline, c.truth))
-    # measured on this sample: over TV at the rule's weight +0.42 .. +9.95 dB (mean +3.93; l2
+    # measured on this sample: over TV at the rule's weight +0.42 .. +9.95 dB (mean +4.18; l2
     # chosen on the smooth members and one photograph), over the oracle single frame
     # +2.82 .. +9.55
     assert picks == {"tv", "l2"}
