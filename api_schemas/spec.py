@@ -166,18 +166,25 @@ class JobSpec(_Strict):
         recon, quality = self.recon, self.recon.quality
         if quality == "auto":
             return
-        if self.system == "flexible_voxels":
+        two_levels = {
+            "flexible_voxels": "'fast' (the motion-aware merge) or 'balanced' (the merge "
+            "refined by the non-local prior, as auto)",
+            "multi_exposure": "'fast' (the joint TV or l2 deconvolution) or 'balanced' (TV "
+            "refined by the non-local prior where leaving each frame out says it predicts "
+            "better, as auto)",
+        }
+        if self.system in two_levels:
             if quality == "best":
                 raise ValueError(
-                    "recon.quality for flexible_voxels is 'fast' (the motion-aware merge) or "
-                    "'balanced' (the merge refined by the non-local prior, as auto); it has no "
-                    "'best'"
+                    f"recon.quality for {self.system} is {two_levels[self.system]}; it has "
+                    "no 'best'"
                 )
             return
         if self.system != "coded_exposure" or getattr(self.model, "bayer", None) is not None:
             what = "a Bayer capture" if self.system == "coded_exposure" else repr(self.system)
             raise ValueError(
-                "recon.quality is for monochrome coded_exposure and flexible_voxels; "
+                "recon.quality is for monochrome coded_exposure, flexible_voxels and "
+                "multi_exposure; "
                 f"{what} has one reconstruction, so leave recon.quality at auto"
             )
         allowed = ("auto", "tv") if quality == "fast" else ("auto", "nonlocal_lowrank")

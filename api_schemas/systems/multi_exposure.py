@@ -16,7 +16,7 @@ class MultiExposureModel(Strict):
     normalised per frame. The frames need not be registered: each box may sit anywhere along
     the motion (frame_offsets_px), and the scene goes on past the frame's border."""
 
-    model_config = honouring("max_iter", "tol", "time_budget_s", "weight", "data_scale")
+    model_config = honouring("max_iter", "tol", "time_budget_s", "weight", "data_scale", "quality")
 
     system: Literal["multi_exposure"] = "multi_exposure"
     blur_lengths_px: list[Annotated[float, Field(ge=0, le=1000)]] | Literal["estimate"]

@@ -27,6 +27,7 @@ from engine.auto.bracket import log_bracket_minimum
 from engine.operators.multi_exposure import blur, box_otf
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
+from engine.systems import multi_exposure_refine as refine_step
 from engine.systems.common import SystemOutcome, data_scale
 
 # On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure) at
@@ -240,6 +241,32 @@ def _scored_margin(lengths, offsets, shape) -> int:
     return min(reach, max((min(shape) - MIN_SCORED_PX) // 2, 0))
 
 
+def _weighted_noise(frames, frame_noise, weights) -> float:
+    """The weighted frames' smallest noise level (each frame's by MAD)."""
+    if frame_noise is None:
+        frame_noise = [float(estimate_noise_mad(np.asarray(f))) for f in frames]
+    return float(np.min(np.asarray(frame_noise) * np.sqrt(weights)))
+
+
+def _refine(x, frames, otf, border, iterations, weight, sigma, seconds_left) -> dict:
+    """The TV result x refined with the non-local prior where leaving each frame out says it
+    predicts better (engine.systems.multi_exposure_refine); the report's entry, with "x"."""
+    entry = {"used": False, "x": x}
+    if min(x.shape) < refine_step.CONFIG.patch:
+        return entry | {"reason": "the frame is smaller than the refinement's patches"}
+    if seconds_left is not None and seconds_left <= 0:
+        return entry | {"reason": "the time budget was spent before it"}
+    fit = _fit("tv", iterations)
+    helps, z, why = refine_step.refinement_helps(frames, otf, border, fit, weight, sigma)
+    entry |= {"reason": why, "z": z}
+    if helps:
+        refined = refine_step.refine(frames, otf, x, sigma)
+        if bool(jnp.all(jnp.isfinite(refined))):
+            return entry | {"used": True, "x": refined}
+        entry["reason"] += "; the refinement was not finite: TV as it is"
+    return entry
+
+
 def solve(
     spec: JobSpec,
     arrays: dict[str, np.ndarray],
@@ -314,6 +341,19 @@ def solve(
         trace.stop_reason = "closed form (diagonal in Fourier)"
         trace.solve_s += time.perf_counter() - t0
 
+    refinement = {"used": False, "reason": "l2 chosen: the refinement is TV's"}
+    if recon.quality == "fast":
+        refinement["reason"] = "recon.quality fast: the joint deconvolution alone"
+    elif regularizer == "tv":
+        t0 = time.perf_counter()
+        refinement = _refine(
+            x, weighted_frames, weighted_otf, pad + _scored_margin(lengths, offsets, shape),
+            max(iterations // FOLD_ITERATION_SHARE, 1), weight,
+            _weighted_noise(frames, frame_noise, weights),
+            None if budget is None else budget - trace.solve_s,
+        )  # fmt: skip
+        x = refinement.pop("x")
+        trace.solve_s += time.perf_counter() - t0
     x = x[pad:-pad, pad:-pad]
     otf = box_otf(shape, jnp.asarray(lengths, dtype), direction, dtype, offsets)
     worst, where = deblur.shared_null(np.asarray(otf), lengths, direction)
@@ -348,6 +388,7 @@ def solve(
         "boundary": f"frames padded by {pad} px (reflected); the scene is not taken to wrap",
         "weight": float(weight),
         "weight_reason": choice.reason,
+        "refinement": refinement,
         "weight_trials": choice.trials,
         "noise_estimate": noise,
         "shared_null_ratio": worst,

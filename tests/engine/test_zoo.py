@@ -26,10 +26,10 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # flexible_voxels -0.80 / +0.03 (-1.42 / 0.00 with the merge alone, before GAP with the
 # non-local prior refined it),
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
-# +3.47 / +4.78 (frames registered, starting at their exposures, and moved between them, of a
+# +3.66 / +4.78 (frames registered, starting at their exposures, and moved between them, of a
 # scene that goes on past the border; -1.91 / +2.83 with TV at the noise rule's weight, before
 # the regulariser and weight were chosen by leaving each frame out; +2.83 / +3.85 while the
-# left-out misses were scored up to the border),
+# left-out misses were scored up to the border; +3.47 / +4.78 before the non-local refinement),
 # structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48, cs_lds +10.70 / +12.29 (at
 # the smaller SIZES below; the bench's 60 frames of 64 x 64 take 20 s a capture)
 FLOORS = {
