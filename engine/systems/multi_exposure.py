@@ -312,9 +312,9 @@ def solve(
     iterations = recon.max_iter or ADMM_ITERATIONS
     t0 = time.perf_counter()
     budget = recon.time_budget_s
+    border = pad + _scored_margin(lengths, offsets, shape)  # where left-out frames are scored
     regularizer, choice, regularizer_reason = choose_regularizer(
-        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf,
-        pad + _scored_margin(lengths, offsets, shape),
+        model.regularizer, recon.weight, noise, weighted_frames, weighted_otf, border,
         max(iterations // FOLD_ITERATION_SHARE, 1),
         None if budget is None else t0 + max(budget - trace.solve_s, 0.0) / 2,
     )  # fmt: skip
@@ -347,7 +347,7 @@ def solve(
     elif regularizer == "tv":
         t0 = time.perf_counter()
         refinement = _refine(
-            x, weighted_frames, weighted_otf, pad + _scored_margin(lengths, offsets, shape),
+            x, weighted_frames, weighted_otf, border,
             max(iterations // FOLD_ITERATION_SHARE, 1), weight,
             _weighted_noise(frames, frame_noise, weights),
             None if budget is None else budget - trace.solve_s,
