@@ -26,7 +26,7 @@ def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> Non
     over_rule, over_single, picks = [], [], set()
     for member in SAMPLE:
         c = case("multi_exposure", member)
-        chosen = _run(c)
+        chosen = _run(c, quality="fast")  # the weight's choice alone, before any refinement
         model = chosen.report.model
         trials = dict((w, s) for w, s in model["weight_trials"])
         assert model["weight"] == min(trials, key=trials.get)
@@ -34,7 +34,7 @@ def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> Non
         assert model["regularizer_reason"].startswith("auto: the regulariser whose fit")
         picks.add(model["regularizer"])
         rule = TV_WEIGHT * (max(model["noise_estimate"], 1e-6) / NOISE_REFERENCE) ** NOISE_POWER
-        ruled = _run(c, weight=rule)
+        ruled = _run(c, weight=rule, quality="fast")
         ours = psnr(chosen.array, c.truth)
         over_rule.append(ours - psnr(ruled.array, c.truth))
         over_single.append(ours - psnr(c.baseline, c.truth))
