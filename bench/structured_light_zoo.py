@@ -3,6 +3,7 @@ cs_3d, time and NRMSE, at compressions 1/16 .. 1/2, and the temporal coupling on
 plume.
 
     .venv/bin/python -m bench structured_light_zoo [--quick]
+    .venv/bin/python -m bench.structured_light_zoo rows    (part 4 alone)
 
 1. Every still kind x seeds x m = D/16 .. D/2, D = 32 on a 24 x 24 grid of rays (quick: 2
    seeds, 1/8 and 1/4): NRMSE and engine seconds for ls, cs_gradient, cs_both, cs_3d, auto.
@@ -10,6 +11,9 @@ plume.
    ACROSS_SHARE) on the same members, so the constant's choice can be checked off its
    fitting set.
 3. The drifting plume (6 steps, 0.5 voxel per step): independent and smooth, per ray and cs_3d.
+4. Per-row codes (patterns (m, D, H), one code per camera row), the still kinds at 1/8 and
+   1/4: cs_3d and the per-ray programs on that capture, and per-ray cs_both on the same medium
+   under stripes (the capture Gu et al. make).
 Writes bench/results/structured_light_zoo*.{md,csv} and structured_light_zoo.png.
 """
 
@@ -190,7 +194,75 @@ def main(quick: bool = False) -> int:
         "Structured light zoo: a drifting plume, 6 steps, 0.5 voxel a step, m = D/4",
         ["temporal smooth: the L1 of each voxel's change between steps, weight 1."],
     )
+    write_row_codes(seeds[:2] if quick else seeds)
     return 0
+
+
+def row_code_rows(seeds: tuple[int, ...], divisors: tuple[int, ...]) -> list[dict]:
+    """Per member: NRMSE and seconds of cs_3d and the per-ray programs under per-row codes,
+    and of per-ray cs_both under stripes; cs_3d's ratios to both."""
+    from scenes.structured_light_zoo import STILL_KINDS, capture
+
+    rows = []
+    for kind in STILL_KINDS:
+        for seed in seeds:
+            for k in divisors:
+                m = DEPTH // k
+                stripes = _run(capture(kind, DEPTH, SIZE, m, seed), method="cs_both")[0]
+                member = capture(kind, DEPTH, SIZE, m, seed, codes="rows")
+                per_ray = min(_run(member, method=p)[0] for p in ("cs_gradient", "cs_both"))
+                coupled, seconds, _ = _run(member, method="cs_3d")
+                rows.append(
+                    {
+                        "kind": kind,
+                        "seed": seed,
+                        "compression": 1 / k,
+                        "stripes_cs_both": stripes,
+                        "rows_best_per_ray": per_ray,
+                        "rows_cs_3d": coupled,
+                        "cs_3d_seconds": seconds,
+                        "over_stripes_cs_both": coupled / stripes,
+                        "over_rows_best_per_ray": coupled / per_ray,
+                    }
+                )
+                print(rows[-1], flush=True)
+    return rows
+
+
+def write_row_codes(seeds: tuple[int, ...]) -> None:
+    rows = row_code_rows(seeds, (8, 4))
+    summary = []
+    for compression in sorted({r["compression"] for r in rows}):
+        for kind in dict.fromkeys(r["kind"] for r in rows):
+            these = [r for r in rows if r["kind"] == kind and r["compression"] == compression]
+            summary.append(
+                {
+                    "kind": kind,
+                    "compression": compression,
+                    **{
+                        key: float(np.median([r[key] for r in these]))
+                        for key in (
+                            "stripes_cs_both",
+                            "rows_best_per_ray",
+                            "rows_cs_3d",
+                            "over_stripes_cs_both",
+                            "over_rows_best_per_ray",
+                            "cs_3d_seconds",
+                        )
+                    },
+                }
+            )
+    notes = [
+        f"D = {DEPTH}, {SIZE} x {SIZE} rays, noise-free, seeds {', '.join(map(str, seeds))} "
+        "(medians). stripes_cs_both: per-ray cs_both on the medium under random stripes (m, D); "
+        "rows_*: the same medium under random per-row codes (m, D, H); rows_best_per_ray: the "
+        "better of per-ray cs_gradient and cs_both there; the ratios are per member, then the "
+        "median; seconds: the whole engine call of cs_3d (with the held-out share at m >= 8)."
+    ]
+    write_table("structured_light_zoo_rows", summary, "Structured light zoo: per-row codes", notes)
+    write_table(
+        "structured_light_zoo_rows_members", rows, "Structured light zoo: per-row codes", notes
+    )
 
 
 def summary_rows_for_plot(rows: list[dict]) -> list[dict]:
@@ -209,4 +281,9 @@ def summary_rows_for_plot(rows: list[dict]) -> list[dict]:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import sys
+
+    if sys.argv[1:] == ["rows"]:
+        write_row_codes((0, 1, 2, 3))
+        raise SystemExit(0)
+    raise SystemExit(main(quick="--quick" in sys.argv[1:]))

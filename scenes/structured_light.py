@@ -66,6 +66,7 @@ def simulate_structured_light(
     seed: int = 0,
     projector_from: str = "left",
     drift: float = 1.0,
+    codes: str = "stripes",
 ) -> dict[str, np.ndarray]:
     """Inputs for a structured_light job with ground truth: (m, H, W) measurements for one
     time step, (T, m, H, W) for several; noise is Gaussian, relative to the largest image."""
@@ -77,15 +78,20 @@ def simulate_structured_light(
     runtime.configure()
     rng = np.random.default_rng(seed)
     volume = smoke_volume(depth, height, width, rng, frames=frames, drift=drift)
-    codes = stripe_patterns(patterns, depth, rng)
+    if codes == "stripes":
+        code = stripe_patterns(patterns, depth, rng)
+    elif codes == "rows":  # one code per camera row: patterns (m, D, H)
+        code = np.stack([stripe_patterns(patterns, depth, rng) for _ in range(height)], axis=-1)
+    else:
+        raise ValueError(f"unknown codes {codes!r}; stripes or rows")
     images = np.asarray(
-        render(jnp.asarray(volume), jnp.asarray(codes), sigma_t, projector_from), np.float64
+        render(jnp.asarray(volume), jnp.asarray(code), sigma_t, projector_from), np.float64
     )
     if noise > 0:
         images = images + noise * images.max() * rng.standard_normal(images.shape)
     if frames == 1:
         volume, images = volume[0], images[0]
-    return {"measurements": images, "patterns": codes, "ground_truth": volume}
+    return {"measurements": images, "patterns": code, "ground_truth": volume}
 
 
 def simulate_smoke_rays(

@@ -81,15 +81,23 @@ def capture(
     frames: int = 1,
     noise: float = 0.0,
     drift: float = 0.5,
+    codes: str = "stripes",
 ) -> dict[str, np.ndarray]:
     """A noise-free (or Gaussian-noise, relative to the largest image) capture of one member
-    under its own random binary stripes (their own seed stream), with its ground truth."""
+    under its own random binary codes (their own seed stream), with its ground truth: `stripes`
+    (m, D), the same on every camera row, or `rows` (m, D, H), each row its own."""
     volume = medium(kind, depth, size, size, seed, frames, drift)
     rng = np.random.default_rng([seed, 100 + KINDS.index(kind)])
-    codes = stripe_patterns(patterns, depth, rng)
-    images = np.einsum("kd,tdhw->tkhw", codes, volume)
+    if codes == "stripes":
+        code = stripe_patterns(patterns, depth, rng)
+        images = np.einsum("kd,tdhw->tkhw", code, volume)
+    elif codes == "rows":
+        code = np.stack([stripe_patterns(patterns, depth, rng) for _ in range(size)], axis=-1)
+        images = np.einsum("kdh,tdhw->tkhw", code, volume)
+    else:
+        raise ValueError(f"unknown codes {codes!r}; stripes or rows")
     if noise > 0:
         images = images + noise * images.max() * rng.standard_normal(images.shape)
     if frames == 1:
         volume, images = volume[0], images[0]
-    return {"measurements": images, "patterns": codes, "ground_truth": volume}
+    return {"measurements": images, "patterns": code, "ground_truth": volume}

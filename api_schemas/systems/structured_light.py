@@ -38,7 +38,9 @@ class Attenuation(Strict):
 class StructuredLightModel(Strict):
     """b_k(h, w) = sum_d patterns[k, d] * a(d, h, w) * rho(d, h, w): each camera ray crosses the
     D depth slices, slice 0 nearest the camera; pattern k lights slice d with patterns[k, d];
-    a = 1 without attenuation. Result: rho (D, H, W), or (T, D, H, W) for (T, m, H, W)."""
+    a = 1 without attenuation. Per-row patterns (m, D, H): row h of the camera image is lit by
+    patterns[k, d, h] (a projector to the left or right casting a 2-D code whose rows land on
+    the camera's rows). Result: rho (D, H, W), or (T, D, H, W) for (T, m, H, W)."""
 
     model_config = honouring(
         "max_iter",
@@ -73,7 +75,7 @@ class StructuredLightModel(Strict):
     # each role's canonical axis order, one per accepted rank (api_schemas.layout)
     role_axes: ClassVar[dict[str, tuple[str, ...]]] = {
         "measurements": ("MHW", "TMHW"),
-        "patterns": ("MD",),
+        "patterns": ("MD", "MDH"),
         "ground_truth": ("DHW", "TDHW"),
     }
 
@@ -86,13 +88,16 @@ class StructuredLightModel(Strict):
                 f"for a medium that changes; got shape {list(meas)}.",
                 role="measurements",
             )
-        if len(pat) != 2:
+        if len(pat) not in (2, 3):
             raise InputProblem(
                 "patterns must be (m, D): the light each pattern puts on each of the D depth "
-                f"slices; got shape {list(pat)}.",
+                "slices, or (m, D, H): one code per camera row; "
+                f"got shape {list(pat)}.",
                 role="patterns",
             )
-        m, depth = pat
+        m, depth = pat[:2]
+        if len(pat) == 3:
+            self._check_rows(pat[2], meas[-2])
         if meas[-3] != m:
             raise InputProblem(
                 f"patterns has {m} patterns (rows) but measurements has {meas[-3]} images per "
@@ -110,6 +115,26 @@ class StructuredLightModel(Strict):
         h, w = meas[-2:]
         result = (depth, h, w) if len(meas) == 3 else (meas[0], depth, h, w)
         return check_truth(shapes, result, "(D, H, W)" if len(meas) == 3 else "(T, D, H, W)")
+
+    def _check_rows(self, rows: int, height: int) -> None:
+        if rows != height:
+            raise InputProblem(
+                f"patterns (m, D, H) has codes for {rows} camera rows but the images have "
+                f"{height} rows; give one code per image row.",
+                role="patterns",
+            )
+        if self.attenuation is None:
+            return
+        sides = self.attenuation.projector_from
+        used = {sides} if isinstance(sides, str) else set(sides)
+        if used & {"top", "bottom"}:
+            raise InputProblem(
+                "per-row patterns (m, D, H) need the projector's light to run along the image "
+                "rows (attenuation.projector_from left or right); with the projector above or "
+                "below, its code varies along the image's columns: transpose the images and "
+                "the codes so that the light runs along rows.",
+                role="patterns",
+            )
 
     def _check_sides(self, m: int) -> None:
         att = self.attenuation

@@ -1,7 +1,9 @@
 """Many small problems that share one m x D matrix A: one per camera ray (structured light).
 
 The volume is held as x (T, R, D): T time steps, R rays, D depth samples along each ray; every
-product with A or with a D x D matrix is one matmul over all T*R rays together.
+product with A or with a D x D matrix is one matmul over all T*R rays together. Per-row
+patterns (m, D, H) give each row of the H x W grid of rays (R = H W, row-major) its own A:
+the same algebra, batched over rows (engine.operators.structured_light.code_apply).
 
 `ConstraintSolve` is the one piece of linear algebra: for a right-hand side r it returns
     x = argmin_x  1/2 ||x||_M^2 - r.x + 1/(2 eps) ||A_a x - b||^2       (eps > 0)
@@ -32,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine.operators.differences import difference, difference_adjoint, difference_norm_sq
-from engine.operators.structured_light import Sided, ray_adjoint, ray_forward
+from engine.operators.structured_light import Sided, by_rows, ray_adjoint, ray_forward
 from engine.priors.base import soft_threshold
 from engine.solvers.common import fista_momentum, penalty_factor, reference_norm, x_of
 from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
@@ -98,28 +100,37 @@ def _per_pattern(attenuation) -> np.ndarray:
 
 class XStep(NamedTuple):
     """The arrays of one x-step (a pytree, so compiled loops take it as data). Fused: k, c set
-    and the rest unused; otherwise the general form with s, v shared (m,) or per ray."""
+    and the rest unused; otherwise the general form with s, v shared (m,), per row (H, m) or
+    per ray (T, R, m)."""
 
-    a: jax.Array  # (m, D)
+    a: jax.Array  # (m, D) or per row (m, D, H)
     m_inv: jax.Array  # (D, D)
     attenuation: jax.Array | Sided | None  # (T, R, D), Sided, or None
-    s: jax.Array  # (m,) or (T, R, m): eigenvalues of S
-    v: jax.Array  # (m, m) or (T, R, m, m)
+    s: jax.Array  # (m,), (H, m) or (T, R, m): eigenvalues of S
+    v: jax.Array  # (m, m), (H, m, m) or (T, R, m, m)
     cutoff: jax.Array
-    k: jax.Array | None = None  # fused: x = r @ k + c
+    k: jax.Array | None = None  # fused: x = r @ k + c, k (D, D) or per row (H, D, D)
     c: jax.Array | None = None
 
 
 def _per_ray_eig(a64, m_inv, attenuation, chunk: int = 2048):
     chol = np.linalg.cholesky(m_inv)  # M^-1 = L L^T, so S = (A_a L)(A_a L)^T
-    m, depth = a64.shape
+    m, depth = a64.shape[:2]
     factors = _per_pattern(attenuation)  # (T, R, m or 1, D)
     shape = factors.shape[:-2]
+    rays = shape[-1]
     flat = factors.reshape(-1, factors.shape[-2], depth)
+    per_row = a64.ndim == 3
+    rows = a64.transpose(2, 0, 1) if per_row else None  # (H, m, D)
     s_all, v_all = [], []
     for start in range(0, len(flat), chunk):
         block = flat[start : start + chunk]
-        f = ((a64[None] * block).reshape(-1, depth) @ chol).reshape(-1, m, depth)
+        if per_row:  # each ray's row code: ray r of the row-major grid is in row r // W
+            ray = np.arange(start, start + len(block)) % rays
+            a = rows[ray // (rays // rows.shape[0])]
+        else:
+            a = a64[None]
+        f = ((a * block).reshape(-1, depth) @ chol).reshape(-1, m, depth)
         s, v = np.linalg.eigh(f @ f.transpose(0, 2, 1))
         s_all.append(s)
         v_all.append(v)
@@ -131,7 +142,10 @@ def make_x_step(patterns, m_matrix, attenuation, dtype, fused_b=None) -> XStep:
     data) and no attenuation, the constrained x-step is folded into x = K r + c."""
     a64 = np.asarray(patterns, np.float64)
     m_inv = np.linalg.inv(m_matrix)
-    if attenuation is None:
+    if attenuation is None and a64.ndim == 3:  # one S per row
+        rows = a64.transpose(2, 0, 1)
+        s, v = np.linalg.eigh(rows @ m_inv @ rows.transpose(0, 2, 1))
+    elif attenuation is None:
         s, v = np.linalg.eigh(a64 @ m_inv @ a64.T)
     else:
         s, v = _per_ray_eig(a64, m_inv, attenuation)
@@ -146,8 +160,14 @@ def make_x_step(patterns, m_matrix, attenuation, dtype, fused_b=None) -> XStep:
     )
     if fused_b is None or attenuation is not None:
         return xs
-    depth = a64.shape[1]
-    k = x_step_apply(xs, jnp.eye(depth, dtype=dtype), jnp.zeros((depth, len(a64)), dtype), 0.0)
+    m, depth = a64.shape[:2]
+    if a64.ndim == 3:  # row h's K from D unit rays in row h: a (1, H D, D) grid of rays
+        rows = a64.shape[2]
+        unit = jnp.tile(jnp.eye(depth, dtype=dtype), (rows, 1))[None]
+        k = x_step_apply(xs, unit, jnp.zeros((1, rows * depth, m), dtype), 0.0)
+        k = k.reshape(rows, depth, depth)
+    else:
+        k = x_step_apply(xs, jnp.eye(depth, dtype=dtype), jnp.zeros((depth, m), dtype), 0.0)
     c = x_step_apply(xs, jnp.zeros((*fused_b.shape[:-1], depth), dtype), fused_b, 0.0)
     return xs._replace(k=k, c=c)
 
@@ -167,12 +187,18 @@ def _inverse_s(xs: XStep, q, eps):
     inv = jnp.where(shifted > xs.cutoff, 1.0 / jnp.where(shifted > 0, shifted, 1.0), 0.0)
     if xs.s.ndim == 1:  # one S for every ray
         return ((q @ xs.v) * inv) @ xs.v.T
+    if xs.s.ndim == 2:  # one S per row of rays
+        rows = xs.s.shape[0]
+        qv = jnp.matmul(by_rows(q, rows), xs.v)
+        return jnp.matmul(qv * inv[:, None, :], jnp.swapaxes(xs.v, 1, 2)).reshape(q.shape)
     qv = jnp.einsum("...m,...mk->...k", q, xs.v)
     return jnp.einsum("...k,...mk->...m", qv * inv, xs.v)
 
 
 def x_step_apply(xs: XStep, r, b, eps):
     if xs.k is not None:
+        if xs.k.ndim == 3:  # per row
+            return jnp.matmul(by_rows(r, xs.k.shape[0]), xs.k).reshape(r.shape) + xs.c
         return r @ xs.k + xs.c
     p = r @ xs.m_inv
     lam = _inverse_s(xs, forward(xs, p) - b, eps)
@@ -350,8 +376,10 @@ def nnls_rays(
     (or x0). Step 1 / ||A||^2: valid for every ray, as a <= 1."""
     dtype = b.dtype
     # ||A||^2 exactly: A is m x D and small, so its SVD costs less than compiling the engine's
-    # power-iteration loop would for every job
-    norm_sq = float(np.linalg.norm(np.asarray(xs.a, np.float64), 2)) ** 2
+    # power-iteration loop would for every job (per-row codes: the largest row's)
+    a64 = np.asarray(xs.a, np.float64)
+    stack = a64.transpose(2, 0, 1) if a64.ndim == 3 else a64[None]
+    norm_sq = float(np.max(np.linalg.norm(stack, 2, axis=(1, 2)))) ** 2
     step_size = jnp.asarray(1.0 / max(norm_sq, float(np.finfo(np.float64).tiny)), dtype)
     b_norm = reference_norm(b)
     start = jnp.zeros((*b.shape[:-1], xs.a.shape[1]), dtype) if x0 is None else x0

@@ -1,14 +1,19 @@
 """structured_light: coded stripe images of a participating medium -> its density volume.
 
 Every camera ray is one small problem b = A_a rho (m equations, D unknowns) with the same A
-for all rays, so each method does its m x D and D x D algebra once and treats all T*H*W rays
-as one batch (engine.solvers.per_ray). Methods: ls (minimum-norm least squares), nnls, and the
+for all rays (stripes) or for all rays of a camera row (per-row patterns), so each method does
+its m x D and D x D algebra once (per row) and treats all T*H*W rays as one batch
+(engine.solvers.per_ray). Methods: ls (minimum-norm least squares), nnls, and the
 three L1 programs of Gu et al. (cs_value, cs_gradient, cs_both) by ADMM with the data as an
 exact constraint, or, given recon.weight or recon.noise_sigma, as a penalty. cs_3d is 3-D TV:
 cs_gradient with the L1 of the differences between neighbouring rays as well
 (engine.solvers.volume_admm), one problem over the volume, started from per-ray cs_gradient,
 whose gradients set the weight between the two directions. (With cs_both's value term as well
 it was worse: median NRMSE 1.00 x per-ray cs_gradient's over 40 zoo members against 0.93.)
+With stripes every ray has the same null space, and the coupling cannot tell one ray's unseen
+part from its neighbour's: cs_3d gains little over per-ray methods on smooth media. With
+per-row patterns neighbouring rows see the medium through different codes, and the coupling
+pools them (bench.structured_light_zoo measures both).
 `auto` holds out a quarter of the patterns at a time and keeps the method that predicts them
 best, on the brightest block of rays.
 
@@ -20,7 +25,7 @@ factors, and repeat; sigma_t null is chosen among a range by the same held-out p
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import jax.numpy as jnp
 import numpy as np
@@ -44,6 +49,19 @@ VOLUME_ITERATIONS = 400  # cs_3d's relative change and residual settle by 200-40
 # compressions 1/4 and 1/8), where the best fixed weight was 0.25-0.5 and the rule gave 0.7-1.3;
 # checked on the structured-light zoo (bench.structured_light_zoo), other seeds.
 ACROSS_SHARE = 0.5
+# With per-row codes the held-out patterns see what the coupling adds (neighbouring rows'
+# codes differ), and the share is chosen among these by their prediction on the brightest
+# block: on the zoo (24 x 24 rays, D = 32, seed 1, five kinds, m = 8, shares 0.5 .. 4) the
+# held-out minimum was the NRMSE minimum on every member (0.5 on none); with stripes it was on
+# 2 of 10 and lost up to 0.08 NRMSE against the fixed share, which stripes keep. The held-out
+# fits stop at SHARE_ITERATIONS (a ranking, not a result: at 128^3 the search took as long as
+# the solve at the full count).
+ROW_CODE_SHARES = (1.0, 2.0, 4.0)
+SHARE_ITERATIONS = 150
+# per-row codes with too few patterns to hold a quarter out: the share that was best or
+# within 0.03 NRMSE of it on the five zoo kinds at m = 4 (24 x 24 x 32, seed 0; checked on
+# seed 1 by bench.structured_light_zoo)
+ROW_CODE_FEW = 2.0
 CS_3D_START = "cs_gradient"  # cs_3d's per-ray start: its own objective without the coupling
 ACROSS_MAX = 4.0  # rays that barely differ: tie them, but not past 4x the along-ray weight
 NNLS_ITERATIONS = 500
@@ -165,9 +183,17 @@ def held_out_error(settings, patterns, b, factors_of=None, passes: int = 0) -> f
     return float(np.sqrt(errors / max(norms, 1e-300)))
 
 
-def brightest_block(b: np.ndarray, grid: tuple[int, int], rays: int) -> tuple[np.ndarray, tuple]:
+def code_rows(patterns: np.ndarray, rows) -> np.ndarray:
+    """The patterns of the camera rows `rows` (indices or a slice): per-row patterns (m, D, H)
+    restricted to them; stripes (m, D) as they are."""
+    return patterns[..., rows] if patterns.ndim == 3 else patterns
+
+
+def brightest_block(
+    b: np.ndarray, grid: tuple[int, int], rays: int
+) -> tuple[np.ndarray, tuple, slice]:
     """The indices (row-major) of the block of at most `rays` neighbouring rays, as square as
-    the grid allows, that holds the most light, and the block's (rows, cols)."""
+    the grid allows, that holds the most light, the block's (rows, cols) and its grid rows."""
     h, w = grid
     rows = min(h, max(1, int(np.sqrt(rays))))
     cols = min(w, max(1, rays // rows))
@@ -175,11 +201,12 @@ def brightest_block(b: np.ndarray, grid: tuple[int, int], rays: int) -> tuple[np
     window = np.lib.stride_tricks.sliding_window_view(energy, (rows, cols)).sum(axis=(-2, -1))
     top, left = np.unravel_index(int(np.argmax(window)), window.shape)
     index = np.arange(h * w).reshape(h, w)[top : top + rows, left : left + cols]
-    return index.ravel(), (rows, cols)
+    return index.ravel(), (rows, cols), slice(int(top), int(top) + rows)
 
 
-def across_weight(x, grid: tuple[int, int]) -> tuple[float, str]:
-    """cs_3d's weight across rays from a per-ray solution x (T, R, D)."""
+def across_weight(x, grid: tuple[int, int], share: float = ACROSS_SHARE) -> tuple[float, str]:
+    """cs_3d's weight across rays from a per-ray solution x (T, R, D): `share` x the ratio of
+    its mean |difference| along rays to that across, at most ACROSS_MAX x share / ACROSS_SHARE."""
     frames, _, depth = np.shape(x)
     v = np.asarray(x, np.float64).reshape(frames, *grid, depth)
     along = float(np.mean(np.abs(np.diff(v, axis=-1))))
@@ -187,13 +214,43 @@ def across_weight(x, grid: tuple[int, int]) -> tuple[float, str]:
     if not across:
         return 0.0, "one ray: nothing to couple"
     level = float(np.mean(across))
-    if level <= 0:
-        weight = ACROSS_MAX
-    else:
-        weight = min(ACROSS_MAX, ACROSS_SHARE * along / level)
+    cap = ACROSS_MAX * share / ACROSS_SHARE
+    weight = cap if level <= 0 else min(cap, share * along / level)
     return weight, (
-        f"{ACROSS_SHARE:g} x the per-ray solution's mean |difference| along rays ({along:.3g}) "
-        f"over that across rays ({level:.3g}), at most {ACROSS_MAX:g}"
+        f"{share:g} x the per-ray solution's mean |difference| along rays ({along:.3g}) "
+        f"over that across rays ({level:.3g}), at most {cap:g}"
+    )
+
+
+def across_share(settings_of, codes, sample, block, pilot) -> tuple[float, str, dict]:
+    """The share of across_weight's ratio for cs_3d: ACROSS_SHARE for stripes; for per-row
+    codes, the one of ROW_CODE_SHARES whose cs_3d best predicts held-out patterns on the
+    sample of rays (a block of the grid, `pilot` its per-ray solution)."""
+    if codes.ndim == 2:
+        return ACROSS_SHARE, f"stripes: the fixed share {ACROSS_SHARE:g}", {}
+    if codes.shape[0] < FOLDS * 2:
+        return (
+            ROW_CODE_FEW,
+            (
+                f"per-row codes, only {codes.shape[0]} patterns (too few to hold a quarter out): "
+                f"the fixed share {ROW_CODE_FEW:g}"
+            ),
+            {},
+        )
+    scores = {}
+    for share in ROW_CODE_SHARES:
+        weight, _ = across_weight(pilot, block, share)
+        settings = settings_of("cs_3d", grid=block, across=weight)
+        settings = replace(settings, max_iter=min(settings.max_iter, SHARE_ITERATIONS))
+        scores[share] = held_out_error(settings, codes, sample)
+    best = min(scores, key=scores.get)
+    return (
+        best,
+        (
+            f"per-row codes: the share whose cs_3d best predicts held-out patterns ({FOLDS}-fold, "
+            f"the brightest {block[0]} x {block[1]} block of rays)"
+        ),
+        {f"{k:g}": v for k, v in scores.items()},
     )
 
 
@@ -208,12 +265,13 @@ def choose_method(settings_of, patterns, b, grid) -> tuple[str, str, dict[str, f
             "prior knowledge (cs_3d: the differences along and across rays)",
             {},
         )
-    rays, block = brightest_block(np.asarray(b), grid, CV_RAYS)
-    sample = b[:, rays]
-    pilot, _ = solve_rays(settings_of(CS_3D_START), patterns, sample)
-    across, _ = across_weight(pilot, block)
+    rays, block, block_rows = brightest_block(np.asarray(b), grid, CV_RAYS)
+    sample, codes = b[:, rays], code_rows(patterns, block_rows)
+    pilot, _ = solve_rays(settings_of(CS_3D_START), codes, sample)
+    share, _, _ = across_share(settings_of, codes, sample, block, pilot)
+    across, _ = across_weight(pilot, block, share)
     scores = {
-        name: held_out_error(settings_of(name, grid=block, across=across), patterns, sample)
+        name: held_out_error(settings_of(name, grid=block, across=across), codes, sample)
         for name in METHODS
     }
     best = min(scores, key=scores.get)
@@ -306,6 +364,8 @@ def estimate_sigma(settings, patterns, b, shape, attenuation_spec, x0):
         lines = np.unique(np.linspace(0, w - 1, min(SIGMA_LINES, w)).round().astype(int))
         rays, sub_shape = grid[:, lines].ravel(), (1, depth, h, len(lines))
     sub_b = b[:1, rays]
+    if patterns.ndim == 3:  # per-row codes: the schema admits them with light along rows only
+        patterns = code_rows(patterns, lines)
     sub_x = jnp.asarray(to_volume(x0[:1, rays], sub_shape))
     depth_max = max(
         float(jnp.max(-jnp.log(jnp.maximum(attenuation_factors(sub_x, 1.0, side), 1e-30))))
@@ -364,7 +424,9 @@ def solve(
     shape = (frames, depth, h, w)
 
     # the density a ray would have if it were uniform: b_k / (light pattern k puts on the ray)
-    light = patterns.sum(axis=1)
+    light = patterns.sum(axis=1)  # (m,), or (m, H) per row
+    if light.ndim == 2:
+        light = light.T[:, None, :]
     level = np.abs(meas).transpose(0, 2, 3, 1) / np.where(light > 0, light, np.inf)
     scale, scale_reason = data_scale(
         spec.recon.data_scale, level.max(axis=-1), np.ones(level.shape[:-1], bool)
@@ -411,8 +473,18 @@ def solve(
             progress=stage_progress(0),
             budget_s=remaining(0.5),  # the start gets half of what is left, the volume the rest
         )
-        across, across_reason = across_weight(pilot, (h, w))
-        report.update(across_weight=across, across_weight_reason=across_reason)
+        rays, block, block_rows = brightest_block(np.asarray(b), (h, w), CV_RAYS)
+        share, share_reason, share_scores = across_share(
+            settings_of, code_rows(patterns, block_rows), b[:, rays], block, pilot[:, rays]
+        )
+        across, across_reason = across_weight(pilot, (h, w), share)
+        report.update(
+            across_weight=across,
+            across_weight_reason=across_reason,
+            across_share=share,
+            across_share_reason=share_reason,
+            across_share_scores=share_scores,
+        )
         settings = settings_of(method, frames, (h, w), across)
         first_stage = 1
     else:

@@ -231,6 +231,22 @@ def test_noise_sigma_turns_the_constraint_into_a_penalty() -> None:
             {"attenuation": {"sigma_t": 0.1, "projector_from": ["left", "right"]}},
             "attenuation.projector_from lists 2 sides but there are 8 patterns",
         ),
+        (
+            {"measurements": (4, 8, 6), "patterns": (4, 16, 6)},
+            {},
+            "patterns (m, D, H) has codes for 6 camera rows but the images have 8 rows",
+        ),
+        (
+            {"measurements": (4, 8, 8), "patterns": (4, 16, 8, 8)},
+            {},
+            "patterns must be (m, D): the light each pattern puts on each of the D depth "
+            "slices, or (m, D, H): one code per camera row",
+        ),
+        (
+            {"measurements": (4, 8, 8), "patterns": (4, 16, 8)},
+            {"attenuation": {"sigma_t": 0.1, "projector_from": "top"}},
+            "per-row patterns (m, D, H) need the projector's light to run along the image rows",
+        ),
     ],
 )
 def test_bad_shapes_are_refused_with_a_sentence(shapes, model, message) -> None:

@@ -157,3 +157,65 @@ def test_an_all_zero_capture_gives_zero_and_a_finite_residual(method: str) -> No
     result = engine.reconstruct({"model": {"system": "structured_light", "method": method}}, arrays)
     assert result.report.residual == 0.0
     assert not result.array.any()
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_per_row_codes_match_the_rows_solved_alone(precision: str) -> None:
+    # per-row patterns batch one code per row: without coupling each row must come out as a
+    # stripe capture of that row alone under that row's code; least squares exactly (its
+    # minimum-norm solution is unique), cs_gradient at the same optimum of its objective (its
+    # minimisers need not be unique), consistent with the data
+    runtime.configure()
+    rng = np.random.default_rng(3)
+    depth, h, w, m = 16, 3, 4, 6
+    truth = smoke_volume(depth, h, w, rng, puffs=4, radius=(0.2, 0.4))[0]
+    codes = np.stack([stripe_patterns(m, depth, rng) for _ in range(h)], axis=-1)
+    meas = np.einsum("kdh,dhw->khw", codes, truth)
+
+    def run(method: str, measurements, patterns):
+        spec = {"model": {"system": "structured_light", "method": method}}
+        spec["recon"] = {"precision": precision, "tol": 1e-7, "max_iter": 5000}
+        arrays = {"measurements": measurements, "patterns": patterns}
+        return engine.reconstruct(spec, arrays).array.astype(np.float64)
+
+    scale = float(truth.max())
+    whole_ls, whole_tv = run("ls", meas, codes), run("cs_gradient", meas, codes)
+    images = np.einsum("kdh,dhw->khw", codes, whole_tv)
+    np.testing.assert_allclose(images, meas, rtol=0, atol=1e-3 * float(meas.max()))
+    for row in range(h):
+        alone = {"measurements": meas[:, row : row + 1], "patterns": codes[:, :, row]}
+        ls = run("ls", **alone)
+        np.testing.assert_allclose(whole_ls[:, row : row + 1], ls, rtol=0, atol=1e-5 * scale)
+        tv = run("cs_gradient", **alone)
+        ours = np.abs(np.diff(whole_tv[:, row], axis=0)).sum()
+        theirs = np.abs(np.diff(tv[:, 0], axis=0)).sum()
+        assert ours == pytest.approx(theirs, rel=2e-3)
+
+
+def test_per_row_codes_take_attenuation_and_auto() -> None:
+    from scenes import simulate_structured_light
+
+    # measured: NRMSE per pass 0.435, 0.396, 0.392, 0.392 (auto took cs_both); 0.442 from the
+    # same medium and codes without attenuation
+    def member(sigma_t: float) -> dict:
+        return simulate_structured_light(
+            depth=24, height=12, width=12, patterns=8, sigma_t=sigma_t, seed=4, codes="rows"
+        )
+
+    capture, clear = member(0.3), member(0.0)
+    assert capture["patterns"].shape == (8, 24, 12)
+    spec = {
+        "model": {
+            "system": "structured_light",
+            "method": "auto",
+            "attenuation": {"sigma_t": 0.3, "iterations": 3},
+        }
+    }
+    result = engine.reconstruct(spec, capture)
+    model = result.report.model
+    assert model["method"] in ("cs_gradient", "cs_both", "cs_3d")
+    passes = model["attenuation"]["iterations"]
+    unattenuated = engine.reconstruct({"model": {"system": "structured_light"}}, clear)
+    assert passes[-1]["nrmse"] < 0.95 * passes[0]["nrmse"]
+    assert passes[-1]["nrmse"] < 1.1 * unattenuated.report.metrics.nrmse
+    assert np.all(np.isfinite(result.array)) and result.array.min() >= 0
