@@ -42,6 +42,19 @@ class HeldOutChoice(NamedTuple):
     reason: str
 
 
+def paired_z(candidate, default) -> float:
+    """The mean of the paired differences candidate - default (squared errors, one per
+    measurement or pixel) in standard errors of that mean: below -SIGNIFICANCE_SE, the
+    candidate predicts better beyond the noise. With no spread (or one difference) the sign
+    alone, as +-inf or 0."""
+    diff = np.ravel(np.asarray(candidate, np.float64) - np.asarray(default, np.float64))
+    mean = float(diff.mean()) if diff.size else 0.0
+    se = float(np.std(diff, ddof=1) / np.sqrt(diff.size)) if diff.size > 1 else 0.0
+    if se > 0:
+        return mean / se
+    return float(np.sign(mean) * np.inf) if mean else 0.0
+
+
 def choose_over_default(
     predictions: dict[str, jax.Array], y: jax.Array, split: HeldOut, default: str
 ) -> HeldOutChoice:
@@ -67,12 +80,11 @@ def choose_over_default(
             return HeldOutChoice(default, {}, "every candidate's fit was not finite" + note)
         chosen = min(scores, key=scores.get)
         return HeldOutChoice(chosen, scores, f"{chosen}: the best finite candidate{note}")
-    significant = {}
-    for name, sq in squared.items():
-        diff = sq - squared[default]
-        se = float(np.std(diff, ddof=1) / np.sqrt(max(diff.size, 1))) if diff.size > 1 else 0.0
-        if name != default and diff.mean() < -SIGNIFICANCE_SE * se:
-            significant[name] = scores[name]
+    significant = {
+        name: scores[name]
+        for name, sq in squared.items()
+        if name != default and paired_z(sq, squared[default]) < -SIGNIFICANCE_SE
+    }
     if not significant:
         best = min(scores, key=scores.get)
         why = (

@@ -29,6 +29,7 @@ from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems import multi_exposure_refine as refine_step
 from engine.systems.common import SystemOutcome, data_scale
+from engine.systems.multi_exposure_folds import left_out_fits, left_out_misses
 
 # On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure) at
 # 1% noise, where the longest frame's MAD noise estimate was NOISE_REFERENCE. Other noise
@@ -134,14 +135,11 @@ def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarr
 
 def left_out_frames_score(frames, otf, border: int, fit, weight: float) -> float:
     """Each frame left out in turn: the squared miss of the fit to the other frames (at this
-    weight) blurred by the left-out frame's box, `border` px inside the padded frames' edge,
-    summed. A left-out frame keeps its place with zero weight, so every fit has one shape."""
-    total = 0.0
-    for j in range(frames.shape[0]):
-        keep = jnp.asarray(np.arange(frames.shape[0]) != j, frames.dtype)[:, None, None]
-        x = fit(frames * keep, otf * keep, weight)
-        miss = blur(x, otf[j : j + 1]) - frames[j : j + 1]
-        total += float(jnp.sum(miss[:, border:-border, border:-border] ** 2))
+    weight) predicting it, summed."""
+    total = sum(
+        float(left_out_misses(x, frames, otf, j, border).sum())
+        for j, _, _, x in left_out_fits(frames, otf, fit, weight)
+    )
     return total if np.isfinite(total) else np.inf  # a fit that failed predicts nothing
 
 
@@ -256,6 +254,8 @@ def _refine(x, frames, otf, border, iterations, weight, sigma, seconds_left) -> 
         return entry | {"reason": "the frame is smaller than the refinement's patches"}
     if seconds_left is not None and seconds_left <= 0:
         return entry | {"reason": "the time budget was spent before it"}
+    if not sigma > 0:  # noise-free frames: the schedule (in units of the noise) is empty
+        return entry | {"reason": "the frames' estimated noise is zero: nothing to refine"}
     fit = _fit("tv", iterations)
     helps, z, why = refine_step.refinement_helps(frames, otf, border, fit, weight, sigma)
     entry |= {"reason": why, "z": z}

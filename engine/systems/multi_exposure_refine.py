@@ -21,9 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine import deblur
-from engine.auto.holdout import SIGNIFICANCE_SE
-from engine.operators.multi_exposure import blur
+from engine.auto.holdout import SIGNIFICANCE_SE, paired_z
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
+from engine.systems.multi_exposure_folds import left_out_fits, left_out_misses
 
 # patches of 6 within +-8 px, every 3 px, 16 a group: a single image's groups (not tuned)
 CONFIG = NonlocalConfig(patch=6, stride=3, radius=8, frames_apart=0, group=16)
@@ -51,23 +51,17 @@ def refine(frames, otf, x, sigma: float) -> jax.Array:
 def refinement_helps(frames, otf, border: int, fit, weight: float, sigma: float):
     """(refine?, z of the paired difference, why): each frame left out in turn, the TV fit to
     the others and its refinement predict it, `border` px inside the padded frames' edge."""
-    k = frames.shape[0]
-    if k < 2:
+    if frames.shape[0] < 2:
         return False, None, "one frame leaves none out to compare by: TV as it is"
-    differences = []
-    for j in range(k):
-        keep = jnp.asarray(np.arange(k) != j, frames.dtype)[:, None, None]
-        plain = fit(frames * keep, otf * keep, weight)
-        refined = refine(frames * keep, otf * keep, plain, sigma)
-        misses = []
-        for x in (plain, refined):
-            miss = blur(x, otf[j : j + 1]) - frames[j : j + 1]
-            misses.append(np.asarray(miss[:, border:-border, border:-border], np.float64) ** 2)
-        differences.append((misses[1] - misses[0]).ravel())
-    d = np.concatenate(differences)
-    if not np.isfinite(d).all():
+    plain_sq, refined_sq = [], []
+    for j, data, transfer, plain in left_out_fits(frames, otf, fit, weight):
+        refined = refine(data, transfer, plain, sigma)
+        plain_sq.append(left_out_misses(plain, frames, otf, j, border).ravel())
+        refined_sq.append(left_out_misses(refined, frames, otf, j, border).ravel())
+    plain_sq, refined_sq = np.concatenate(plain_sq), np.concatenate(refined_sq)
+    if not (np.isfinite(plain_sq).all() and np.isfinite(refined_sq).all()):
         return False, None, "a left-out refinement was not finite: TV as it is"
-    z = float(d.mean() / max(d.std(ddof=1) / np.sqrt(d.size), 1e-300))
+    z = paired_z(refined_sq, plain_sq)
     helps = z < -SIGNIFICANCE_SE
     verdict = "refined" if helps else "TV as it is"
     return (

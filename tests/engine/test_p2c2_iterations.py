@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import engine
 from api_schemas import parse_spec
@@ -119,3 +120,20 @@ def test_still_textured_scenes_keep_the_non_local_rounds_and_gain_over_upsamplin
         assert NONLOCAL in model["iterations_scores"]
         gain = psnr(result.array, c.truth) - psnr(c.baseline, c.truth)
         assert gain > 1.5, (member, gain)
+
+
+def test_paired_z_is_the_mean_difference_in_standard_errors() -> None:
+    from engine.auto.holdout import paired_z
+
+    rng = np.random.default_rng(2)
+    default = rng.random(10_000)
+    diff = rng.normal(-0.01, 0.1, 10_000)
+    expected = diff.mean() / (diff.std(ddof=1) / np.sqrt(diff.size))
+    assert paired_z(default + diff, default) == pytest.approx(expected)
+    assert paired_z(default, default + diff) == pytest.approx(-expected)
+    # no spread: the sign alone
+    flat = np.zeros(100)
+    assert paired_z(flat - 1.0, flat) == -np.inf
+    assert paired_z(flat + 1.0, flat) == np.inf
+    assert paired_z(flat, flat) == 0.0
+    assert paired_z([0.5], [1.0]) == -np.inf

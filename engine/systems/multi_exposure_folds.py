@@ -1,0 +1,26 @@
+"""multi_exposure's folds: each frame left out in turn, and how well a fit to the others
+predicts it (the weight search of engine.systems.multi_exposure and the refinement test of
+engine.systems.multi_exposure_refine score the same folds)."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from engine.operators.multi_exposure import blur
+
+
+def left_out_fits(frames, otf, fit, weight: float):
+    """Each frame left out in turn: (j, the frames and transfer functions with frame j at zero
+    weight, the fit to them). A left-out frame keeps its place, so every fit has one shape."""
+    for j in range(frames.shape[0]):
+        keep = jnp.asarray(np.arange(frames.shape[0]) != j, frames.dtype)[:, None, None]
+        data, transfer = frames * keep, otf * keep
+        yield j, data, transfer, fit(data, transfer, weight)
+
+
+def left_out_misses(x, frames, otf, j: int, border: int) -> np.ndarray:
+    """The squared miss of x blurred by frame j's box against frame j, `border` px inside the
+    padded frames' edge (where the reflected padding is the blur of no scene)."""
+    miss = blur(x, otf[j : j + 1]) - frames[j : j + 1]
+    return np.asarray(miss[:, border:-border, border:-border], np.float64) ** 2
