@@ -236,6 +236,8 @@ def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
             est, seconds = results["estimated"]
             true = results["true"][0]
             found = est.report.model["attenuation"]["sigma_t"]
+            uncorrected = _job(capture, method="cs_both").report.metrics.nrmse
+            gap = uncorrected - true.report.metrics.nrmse
             rows.append(
                 {
                     "seed": seed,
@@ -246,11 +248,31 @@ def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
                     "nrmse_estimated": est.report.metrics.nrmse,
                     "nrmse_true_sigma": true.report.metrics.nrmse,
                     "nrmse_ratio": est.report.metrics.nrmse / true.report.metrics.nrmse,
+                    "nrmse_uncorrected": uncorrected,
+                    # how much of the true sigma_t's correction the estimate gives
+                    "correction_recovered": (uncorrected - est.report.metrics.nrmse) / gap,
                     "seconds_estimated": seconds,
                 }
             )
             print(rows[-1], flush=True)
     return rows
+
+
+def write_sigma_table(seeds: tuple[int, ...]) -> None:
+    """Part 6 alone:
+    python -c 'from bench.structured_light import write_sigma_table as w; w((0, 1))'."""
+    write_table(
+        "structured_light_sigma",
+        sigma_rows(seeds),
+        "Structured light: sigma_t estimated from patterns projected from two opposite sides",
+        [
+            "D = 32, 16 x 16 rays, m = 16 patterns alternately from the left and the right; "
+            "cs_both with 6 attenuation passes; optical_depth: the largest along the projector's "
+            "path; nrmse_uncorrected: cs_both without attenuation; correction_recovered: "
+            "(uncorrected - estimated) / (uncorrected - true sigma_t) NRMSE; seconds_estimated: "
+            "the whole job with the estimate."
+        ],
+    )
 
 
 def temporal_rows(size: int, frames: int) -> list[dict]:
@@ -342,16 +364,7 @@ def main(quick: bool = False) -> int:
             "projector and camera paths computed from the previous density."
         ],
     )
-    write_table(
-        "structured_light_sigma",
-        sigma_rows((0,) if quick else (0, 1)),
-        "Structured light: sigma_t estimated from patterns projected from two opposite sides",
-        [
-            "D = 32, 16 x 16 rays, m = 16 patterns alternately from the left and the right; "
-            "cs_both with 6 attenuation passes; optical_depth: the largest along the projector's "
-            "path; seconds_estimated: the whole job with the estimate."
-        ],
-    )
+    write_sigma_table((0,) if quick else (0, 1))
     write_table(
         "structured_light_temporal",
         temporal_rows(32 if quick else 64, 4 if quick else 8),
