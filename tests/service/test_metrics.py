@@ -81,6 +81,27 @@ def test_metrics_follow_submissions_queues_and_responses(client) -> None:
     assert samples[("recon_job_duration_seconds_sum", solve)] == pytest.approx(40.3)
 
 
+ACTIVE = ("QUEUED", "INITIALIZING", "RUNNING", "CANCELING")
+TOTAL = ("recon_job_duration_seconds_count", (("stage", "total"), ("system", "coded_exposure")))
+
+
+def _settled(http, timeout_s: float = 60.0) -> dict:
+    """The samples once no job of an earlier test on this service is still active and the
+    duration count has stopped moving (a worker records durations just after COMPLETE)."""
+    deadline, last = time.monotonic() + timeout_s, None
+    while True:
+        samples = _samples(http.get("/metrics").text)
+        active = sum(
+            v for (name, labels), v in samples.items()
+            if name == "recon_jobs" and dict(labels).get("state") in ACTIVE
+        )  # fmt: skip
+        count = samples.get(TOTAL, 0)
+        if (not active and count == last) or time.monotonic() > deadline:
+            return samples
+        last = count
+        time.sleep(0.5)
+
+
 def test_a_finished_job_is_counted_with_its_durations(service: RunningService) -> None:
     from scenes import simulate_coded_exposure
     from tests.service.uploads import wait_for_job
@@ -88,11 +109,12 @@ def test_a_finished_job_is_counted_with_its_durations(service: RunningService) -
     capture = simulate_coded_exposure(snapshots=1, frames_per_snapshot=4, height=16, width=16)
     spec = {"model": {"system": "coded_exposure"}, "recon": {"prior": "tv"}}
     with service.client() as http:
-        before = _samples(http.get("/metrics").text)
+        # the service is shared with the tests before this one, whose jobs may still finish
+        before = _settled(http)
         job = http.post("/v1/jobs", data={"spec": json.dumps(spec)}, files=capture_files(capture))
         assert wait_for_job(http, job.json()["id"])["state"] == "COMPLETE"
-        after = _samples(http.get("/metrics").text)
-    total = ("recon_job_duration_seconds_count", (("stage", "total"), ("system", "coded_exposure")))
+        after = _settled(http)
+    total = TOTAL
     assert after[total] == before.get(total, 0) + 1
     done = ("recon_jobs", (("state", "COMPLETE"), ("system", "coded_exposure")))
     assert after[done] == before[done] + 1
