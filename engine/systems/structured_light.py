@@ -63,6 +63,11 @@ SHARE_ITERATIONS = 150
 # seed 1 by bench.structured_light_zoo)
 ROW_CODE_FEW = 2.0
 CS_3D_START = "cs_gradient"  # cs_3d's per-ray start: its own objective without the coupling
+# the start runs this many ADMM steps, not ADMM_ITERATIONS: it sets the across weight and where
+# the volume's ADMM begins, and 100 steps gave the same cs_3d NRMSE as 300 (within 0.005 on 20
+# zoo members under per-row codes, 24 x 24 x 32, m = 4 and 8; the 128^3 smoke 0.0154 both) at
+# 32 s instead of 40 s a 128^3 volume with 32 per-row patterns
+PILOT_ITERATIONS = 100
 ACROSS_MAX = 4.0  # rays that barely differ: tie them, but not past 4x the along-ray weight
 NNLS_ITERATIONS = 500
 FOLDS, CV_RAYS = 4, 1024
@@ -222,6 +227,12 @@ def across_weight(x, grid: tuple[int, int], share: float = ACROSS_SHARE) -> tupl
     )
 
 
+def pilot_settings(settings_of, frames: int = 1) -> Settings:
+    """cs_3d's per-ray start: CS_3D_START for at most PILOT_ITERATIONS steps."""
+    settings = settings_of(CS_3D_START, frames)
+    return replace(settings, max_iter=min(settings.max_iter, PILOT_ITERATIONS))
+
+
 def across_share(settings_of, codes, sample, block, pilot) -> tuple[float, str, dict]:
     """The share of across_weight's ratio for cs_3d: ACROSS_SHARE for stripes; for per-row
     codes, the one of ROW_CODE_SHARES whose cs_3d best predicts held-out patterns on the
@@ -267,7 +278,7 @@ def choose_method(settings_of, patterns, b, grid) -> tuple[str, str, dict[str, f
         )
     rays, block, block_rows = brightest_block(np.asarray(b), grid, CV_RAYS)
     sample, codes = b[:, rays], code_rows(patterns, block_rows)
-    pilot, _ = solve_rays(settings_of(CS_3D_START), codes, sample)
+    pilot, _ = solve_rays(pilot_settings(settings_of), codes, sample)
     share, _, _ = across_share(settings_of, codes, sample, block, pilot)
     across, _ = across_weight(pilot, block, share)
     scores = {
@@ -467,7 +478,7 @@ def solve(
     pilot, pilot_trace, first_stage = None, None, 0
     if method == "cs_3d":
         pilot, pilot_trace = solve_rays(
-            settings_of(CS_3D_START, frames),
+            pilot_settings(settings_of, frames),
             patterns,
             b,
             progress=stage_progress(0),
