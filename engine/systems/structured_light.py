@@ -58,10 +58,11 @@ ACROSS_SHARE = 0.5
 # the solve at the full count).
 ROW_CODE_SHARES = (1.0, 2.0, 4.0)
 SHARE_ITERATIONS = 150
-# per-row codes with too few patterns to hold a quarter out: the share that was best or
-# within 0.03 NRMSE of it on the five zoo kinds at m = 4 (24 x 24 x 32, seed 0; checked on
-# seed 1 by bench.structured_light_zoo)
-ROW_CODE_FEW = 2.0
+# per-row codes with too few patterns to hold a quarter out: among 2, 4 and 8, 4 was below 2
+# on 17 of 20 zoo members at m = 4 (24 x 24 x 32, seeds 0-3, five kinds; median NRMSE 0.43 ->
+# 0.40; 8 was lower still on sheets and the sphere, higher on small puffs); checked on seeds
+# 10-11 (16 x 16 x 32): below 2 on 9 of 10, median 0.57 -> 0.52
+ROW_CODE_FEW = 4.0
 CS_3D_START = "cs_gradient"  # cs_3d's per-ray start: its own objective without the coupling
 # the start runs this many ADMM steps, not ADMM_ITERATIONS: it sets the across weight and where
 # the volume's ADMM begins, and 100 steps gave the same cs_3d NRMSE as 300 (within 0.005 on 20
