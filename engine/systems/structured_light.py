@@ -234,36 +234,44 @@ def pilot_settings(settings_of, frames: int = 1) -> Settings:
     return replace(settings, max_iter=min(settings.max_iter, PILOT_ITERATIONS))
 
 
-def across_share(settings_of, codes, sample, block, pilot) -> tuple[float, str, dict]:
+def across_share(settings_of, patterns, b, grid, pilot, deadline=None) -> tuple[float, str, dict]:
     """The share of across_weight's ratio for cs_3d: ACROSS_SHARE for stripes; for per-row
     codes, the one of ROW_CODE_SHARES whose cs_3d best predicts held-out patterns on the
-    sample of rays (a block of the grid, `pilot` its per-ray solution)."""
-    if codes.ndim == 2:
+    brightest block of the grid of rays (`pilot` their per-ray solution). Past `deadline` (a
+    perf_counter time) no further share is tried (none: the fixed share)."""
+    if patterns.ndim == 2:
         return ACROSS_SHARE, f"stripes: the fixed share {ACROSS_SHARE:g}", {}
-    if codes.shape[0] < FOLDS * 2:
+    m = patterns.shape[0]
+    fixed = f"the fixed share {ROW_CODE_FEW:g}"
+    if m < FOLDS * 2:
         return (
             ROW_CODE_FEW,
-            (
-                f"per-row codes, only {codes.shape[0]} patterns (too few to hold a quarter out): "
-                f"the fixed share {ROW_CODE_FEW:g}"
-            ),
+            f"per-row codes, only {m} patterns (too few to hold a quarter out): {fixed}",
             {},
         )
+    rays, block, block_rows = brightest_block(np.asarray(b), grid, CV_RAYS)
+    codes, sample, start = code_rows(patterns, block_rows), b[:, rays], pilot[:, rays]
     scores = {}
     for share in ROW_CODE_SHARES:
-        weight, _ = across_weight(pilot, block, share)
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        weight, _ = across_weight(start, block, share)
         settings = settings_of("cs_3d", grid=block, across=weight)
         settings = replace(settings, max_iter=min(settings.max_iter, SHARE_ITERATIONS))
         scores[share] = held_out_error(settings, codes, sample)
+    if not scores:
+        return (
+            ROW_CODE_FEW,
+            f"per-row codes, recon.time_budget_s spent before the search: {fixed}",
+            {},
+        )
     best = min(scores, key=scores.get)
-    return (
-        best,
-        (
-            f"per-row codes: the share whose cs_3d best predicts held-out patterns ({FOLDS}-fold, "
-            f"the brightest {block[0]} x {block[1]} block of rays)"
-        ),
-        {f"{k:g}": v for k, v in scores.items()},
+    cut = "" if len(scores) == len(ROW_CODE_SHARES) else ", cut short by recon.time_budget_s"
+    why = (
+        f"per-row codes: the share whose cs_3d best predicts held-out patterns ({FOLDS}-fold, "
+        f"the brightest {block[0]} x {block[1]} block of rays{cut})"
     )
+    return best, why, {f"{k:g}": v for k, v in scores.items()}
 
 
 def choose_method(settings_of, patterns, b, grid) -> tuple[str, str, dict[str, float]]:
@@ -280,7 +288,7 @@ def choose_method(settings_of, patterns, b, grid) -> tuple[str, str, dict[str, f
     rays, block, block_rows = brightest_block(np.asarray(b), grid, CV_RAYS)
     sample, codes = b[:, rays], code_rows(patterns, block_rows)
     pilot, _ = solve_rays(pilot_settings(settings_of), codes, sample)
-    share, _, _ = across_share(settings_of, codes, sample, block, pilot)
+    share, _, _ = across_share(settings_of, codes, sample, block, pilot)  # the block: whole
     across, _ = across_weight(pilot, block, share)
     scores = {
         name: held_out_error(settings_of(name, grid=block, across=across), codes, sample)
@@ -485,9 +493,14 @@ def solve(
             progress=stage_progress(0),
             budget_s=remaining(0.5),  # the start gets half of what is left, the volume the rest
         )
-        rays, block, block_rows = brightest_block(np.asarray(b), (h, w), CV_RAYS)
+        left = remaining()
         share, share_reason, share_scores = across_share(
-            settings_of, code_rows(patterns, block_rows), b[:, rays], block, pilot[:, rays]
+            settings_of,
+            patterns,
+            b,
+            (h, w),
+            pilot,
+            None if left is None else time.perf_counter() + 0.25 * left,
         )
         across, across_reason = across_weight(pilot, (h, w), share)
         report.update(

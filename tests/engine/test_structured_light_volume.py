@@ -219,3 +219,20 @@ def test_per_row_codes_take_attenuation_and_auto() -> None:
     assert passes[-1]["nrmse"] < 0.95 * passes[0]["nrmse"]
     assert passes[-1]["nrmse"] < 1.1 * unattenuated.report.metrics.nrmse
     assert np.all(np.isfinite(result.array)) and result.array.min() >= 0
+
+
+def test_a_spent_time_budget_skips_the_per_row_share_search() -> None:
+    from scenes import simulate_structured_light
+
+    capture = simulate_structured_light(depth=24, height=12, width=12, patterns=8, codes="rows")
+    spec = {"model": {"system": "structured_light", "method": "cs_3d"}}
+    whole = engine.reconstruct(spec, capture).report.model
+    assert set(whole["across_share_scores"]) == {"1", "2", "4"}
+    # a budget spent by the per-ray start leaves no time for the search: the fixed share
+    spec["recon"] = {"time_budget_s": 0.001}
+    cut = engine.reconstruct(spec, capture)
+    model = cut.report.model
+    assert model["across_share_scores"] == {}
+    assert model["across_share"] == 4.0
+    assert "recon.time_budget_s spent before the search" in model["across_share_reason"]
+    assert np.all(np.isfinite(cut.array))
