@@ -55,6 +55,23 @@ def stripe_patterns(m: int, depth: int, rng, probability: float = 0.5) -> np.nda
     return (rng.uniform(size=(m, depth)) < probability).astype(np.float64)
 
 
+def coded_patterns(codes: str, m: int, depth: int, rows: int, rng) -> np.ndarray:
+    """Random binary codes: `stripes` (m, D), the same on every camera row, or `rows`
+    (m, D, H), each of the `rows` camera rows its own (drawn row after row from rng)."""
+    if codes == "stripes":
+        return stripe_patterns(m, depth, rng)
+    if codes == "rows":
+        return np.stack([stripe_patterns(m, depth, rng) for _ in range(rows)], axis=-1)
+    raise ValueError(f"unknown codes {codes!r}; stripes or rows")
+
+
+def coded_images(code: np.ndarray, volume: np.ndarray) -> np.ndarray:
+    """Noise-free, unattenuated images (..., m, H, W) of a (..., D, H, W) volume under
+    coded_patterns' codes."""
+    rule = "kdh,...dhw->...khw" if code.ndim == 3 else "kd,...dhw->...khw"
+    return np.einsum(rule, code, volume)
+
+
 def simulate_structured_light(
     depth: int = 32,
     height: int = 16,
@@ -78,12 +95,7 @@ def simulate_structured_light(
     runtime.configure()
     rng = np.random.default_rng(seed)
     volume = smoke_volume(depth, height, width, rng, frames=frames, drift=drift)
-    if codes == "stripes":
-        code = stripe_patterns(patterns, depth, rng)
-    elif codes == "rows":  # one code per camera row: patterns (m, D, H)
-        code = np.stack([stripe_patterns(patterns, depth, rng) for _ in range(height)], axis=-1)
-    else:
-        raise ValueError(f"unknown codes {codes!r}; stripes or rows")
+    code = coded_patterns(codes, patterns, depth, height, rng)
     images = np.asarray(
         render(jnp.asarray(volume), jnp.asarray(code), sigma_t, projector_from), np.float64
     )

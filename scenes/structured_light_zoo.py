@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.structured_light import smoke_volume, stripe_patterns
+from scenes.structured_light import coded_images, coded_patterns, smoke_volume
 
 STILL_KINDS = ("small_puffs", "large_puffs", "mixed_puffs", "thin_sheets", "sphere")
 KINDS = (*STILL_KINDS, "drifting_plume")
@@ -88,14 +88,8 @@ def capture(
     (m, D), the same on every camera row, or `rows` (m, D, H), each row its own."""
     volume = medium(kind, depth, size, size, seed, frames, drift)
     rng = np.random.default_rng([seed, 100 + KINDS.index(kind)])
-    if codes == "stripes":
-        code = stripe_patterns(patterns, depth, rng)
-        images = np.einsum("kd,tdhw->tkhw", code, volume)
-    elif codes == "rows":
-        code = np.stack([stripe_patterns(patterns, depth, rng) for _ in range(size)], axis=-1)
-        images = np.einsum("kdh,tdhw->tkhw", code, volume)
-    else:
-        raise ValueError(f"unknown codes {codes!r}; stripes or rows")
+    code = coded_patterns(codes, patterns, depth, size, rng)
+    images = coded_images(code, volume)
     if noise > 0:
         images = images + noise * images.max() * rng.standard_normal(images.shape)
     if frames == 1:

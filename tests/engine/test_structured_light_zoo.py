@@ -46,8 +46,8 @@ def test_per_row_codes_let_cs_3d_pool_neighbouring_rows() -> None:
     # with one code per camera row, neighbouring rows see the medium through different codes.
     # Measured cs_3d / best per-ray L1 program on the same per-row capture (16 x 16 rays,
     # D = 32, m = 8, seeds 10 / 11): small puffs 1.10 / 1.06 (about one ray across: nothing to
-    # pool), large 0.87 / 0.67, mixed 0.64 / 0.59, thin sheets 0.31 / 0.17, sphere 0.02 / 0.10
-    # (median 0.62); held-out share chosen (report across_share)
+    # pool), large 0.87 / 0.68, mixed 0.64 / 0.58, thin sheets 0.31 / 0.17, sphere 0.02 / 0.10
+    # (median 0.61); held-out share chosen (report across_share)
     ratios = {}
     for kind in STILL_KINDS:
         for seed in SEEDS:
