@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,11 +70,10 @@ def wait_until_healthy(url: str, process: subprocess.Popen, log: Path, timeout_s
         time.sleep(0.1)
 
 
-@pytest.fixture(scope="session")
-def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningService]:
-    """A real uvicorn API process and a real RQ worker process on the suite's Redis."""
-    data_dir = tmp_path_factory.mktemp("store")
-    log_dir = tmp_path_factory.mktemp("logs")
+@contextmanager
+def running_service(redis_url: str, data_dir: Path, log_dir: Path) -> Iterator[RunningService]:
+    """A real uvicorn API process and a real RQ worker process on the Redis at `redis_url`,
+    stopped on leaving."""
     env = {
         **os.environ,
         "REDIS_URL": redis_url,
@@ -98,12 +98,16 @@ def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterato
     url = f"http://127.0.0.1:{port}"
     try:
         wait_until_healthy(url, api, log_dir / "api.log")
-    except RuntimeError:
-        stop_process(worker)
-        stop_process(api)
-        raise
-    try:
         yield RunningService(url, redis_url, data_dir, worker, api)
     finally:
         stop_process(api)
         stop_process(worker)
+
+
+@pytest.fixture(scope="session")
+def service(redis_url: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningService]:
+    """The suite's shared API and worker, on database 0 of the suite's Redis."""
+    with running_service(
+        redis_url, tmp_path_factory.mktemp("store"), tmp_path_factory.mktemp("logs")
+    ) as running:
+        yield running

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -17,7 +18,7 @@ from jobqueue.job_index import JobIndex
 from scenes import simulate_structured_light
 from service.app import create_app
 from service.settings import Settings
-from tests.conftest import RunningService
+from tests.conftest import RunningService, running_service
 from tests.service.uploads import capture_files
 
 DB = 13
@@ -81,41 +82,46 @@ def test_metrics_follow_submissions_queues_and_responses(client) -> None:
     assert samples[("recon_job_duration_seconds_sum", solve)] == pytest.approx(40.3)
 
 
-ACTIVE = ("QUEUED", "INITIALIZING", "RUNNING", "CANCELING")
+OWN_DB = 8
 TOTAL = ("recon_job_duration_seconds_count", (("stage", "total"), ("system", "coded_exposure")))
 
 
-def _settled(http, timeout_s: float = 60.0) -> dict:
-    """The samples once no job of an earlier test on this service is still active and the
-    duration count has stopped moving (a worker records durations just after COMPLETE)."""
-    deadline, last = time.monotonic() + timeout_s, None
+@pytest.fixture()
+def own_service(redis_url: str, tmp_path: Path) -> Iterator[RunningService]:
+    """An API and a worker of this test's own, on a database no other test uses: on the shared
+    service the counters also moved with jobs other tests had left behind (CI once counted
+    two finished jobs for this one, with no job of theirs still active)."""
+    url = redis_url.rsplit("/", 1)[0] + f"/{OWN_DB}"
+    Redis.from_url(url).flushdb()
+    (tmp_path / "logs").mkdir()
+    with running_service(url, tmp_path / "store", tmp_path / "logs") as running:
+        yield running
+
+
+def _count_when_recorded(http, timeout_s: float = 60.0) -> dict:
+    """The samples once the job's durations are in (the worker records them just after it
+    marks the job COMPLETE), or at the deadline."""
+    deadline = time.monotonic() + timeout_s
     while True:
         samples = _samples(http.get("/metrics").text)
-        active = sum(
-            v for (name, labels), v in samples.items()
-            if name == "recon_jobs" and dict(labels).get("state") in ACTIVE
-        )  # fmt: skip
-        count = samples.get(TOTAL, 0)
-        if (not active and count == last) or time.monotonic() > deadline:
+        if samples.get(TOTAL, 0) or time.monotonic() > deadline:
             return samples
-        last = count
-        time.sleep(0.5)
+        time.sleep(0.2)
 
 
-def test_a_finished_job_is_counted_with_its_durations(service: RunningService) -> None:
+def test_a_finished_job_is_counted_with_its_durations(own_service: RunningService) -> None:
     from scenes import simulate_coded_exposure
     from tests.service.uploads import wait_for_job
 
     capture = simulate_coded_exposure(snapshots=1, frames_per_snapshot=4, height=16, width=16)
     spec = {"model": {"system": "coded_exposure"}, "recon": {"prior": "tv"}}
-    with service.client() as http:
-        # the service is shared with the tests before this one, whose jobs may still finish
-        before = _settled(http)
+    with own_service.client() as http:
+        before = _samples(http.get("/metrics").text)
         job = http.post("/v1/jobs", data={"spec": json.dumps(spec)}, files=capture_files(capture))
         assert wait_for_job(http, job.json()["id"])["state"] == "COMPLETE"
-        after = _settled(http)
-    total = TOTAL
-    assert after[total] == before.get(total, 0) + 1
+        after = _count_when_recorded(http)
+    assert before.get(TOTAL, 0) == 0 and after[TOTAL] == 1
+    assert after[(TOTAL[0].replace("_count", "_sum"), TOTAL[1])] > 0
     done = ("recon_jobs", (("state", "COMPLETE"), ("system", "coded_exposure")))
-    assert after[done] == before[done] + 1
+    assert before.get(done, 0) == 0 and after[done] == 1
     assert after[("recon_workers_alive", ())] >= 1
