@@ -18,9 +18,11 @@ Shape = tuple[int, ...]
 
 
 def array_pytree(*leaves: str):
-    """Register an operator class as a JAX pytree: the named array attributes are its leaves,
-    every other public attribute static. A solver then takes the operator as data (no solver
-    builds an operator by name) and the compile cache keys on its structure, not its values."""
+    """Register an operator class as a JAX pytree: the named attributes are its children (arrays,
+    or operators, or lists of either), every other public attribute static (so it must be
+    hashable: shapes, dtypes, numbers, tuples). A solver then takes the operator as data (no
+    solver builds an operator by name) and the compile cache keys on its structure, not its
+    values: a new capture under new codes of the same shapes reuses the compiled loop."""
 
     def register(cls):
         def flatten(op):
@@ -106,6 +108,7 @@ def power_iteration(
     return float(value)
 
 
+@array_pytree()
 class Identity(LinearOperator):
     def __init__(self, shape: Shape, dtype=np.float32) -> None:
         self.in_shape = self.out_shape = tuple(shape)
@@ -153,6 +156,7 @@ class Matrix(LinearOperator):
         return (self.matrix.T @ y.reshape(-1)).reshape(self.in_shape)
 
 
+@array_pytree("outer", "inner")
 class Composed(LinearOperator):
     """(A @ B) x = A (B x)."""
 
@@ -170,6 +174,7 @@ class Composed(LinearOperator):
         return self.inner.adjoint(self.outer.adjoint(y))
 
 
+@array_pytree("a", "b")
 class Summed(LinearOperator):
     def __init__(self, a: LinearOperator, b: LinearOperator) -> None:
         if (a.in_shape, a.out_shape) != (b.in_shape, b.out_shape):
@@ -185,6 +190,7 @@ class Summed(LinearOperator):
         return self.a.adjoint(y) + self.b.adjoint(y)
 
 
+@array_pytree("op")
 class Scaled(LinearOperator):
     def __init__(self, op: LinearOperator, scale: float) -> None:
         # a Python number stays weakly typed, so scaling never promotes float32 to float64
@@ -198,6 +204,7 @@ class Scaled(LinearOperator):
         return self.scale.conjugate() * self.op.adjoint(y)
 
 
+@array_pytree("op")
 class Adjoint(LinearOperator):
     def __init__(self, op: LinearOperator) -> None:
         self.op = op
@@ -210,6 +217,7 @@ class Adjoint(LinearOperator):
         return self.op.forward(y)
 
 
+@array_pytree("ops")
 class Stacked(LinearOperator):
     """[A; B; ...] x: the operators' flattened outputs concatenated (shape (sum of sizes,))."""
 
@@ -217,7 +225,7 @@ class Stacked(LinearOperator):
         if len({op.in_shape for op in ops}) != 1:
             raise ValueError("stacked operators must share an input shape")
         self.ops = list(ops)
-        self.sizes = [int(np.prod(op.out_shape)) for op in ops]
+        self.sizes = tuple(int(np.prod(op.out_shape)) for op in ops)
         self.in_shape = ops[0].in_shape
         self.out_shape = (sum(self.sizes),)
         self.dtype = np.result_type(*[op.dtype for op in ops])

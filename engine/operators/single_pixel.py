@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.operators.base import LinearOperator, register_operator
+from engine.operators.base import LinearOperator, array_pytree, register_operator
 
 
 def fwht(v: jax.Array) -> jax.Array:
@@ -40,6 +40,7 @@ class _Windows(LinearOperator):
         self.scale = float(1.0 / np.sqrt(self.n))
 
 
+@array_pytree("rows", "cols", "window")
 class HadamardPatterns(_Windows):
     def __init__(self, rows, cols, frames: int, shape, dtype=np.float32) -> None:
         self._setup(len(rows), frames, shape, dtype)
@@ -57,6 +58,7 @@ class HadamardPatterns(_Windows):
         return (fwht(e)[:, self.cols] * self.scale).reshape(self.in_shape)
 
 
+@array_pytree("patterns")
 class DensePatterns(_Windows):
     def __init__(self, patterns, frames: int, dtype=np.float32) -> None:
         patterns = jnp.asarray(patterns)
@@ -74,6 +76,7 @@ class DensePatterns(_Windows):
         return (back * self.scale).reshape(self.in_shape)
 
 
+@array_pytree("low", "codes", "flat_index")
 class DualScalePatterns(_Windows):
     """CS-MUVI's dual-scale patterns (api_schemas.systems.single_pixel.DualScaleGenerator)
     without the (M, N) matrix: pattern m is low[m, k] * codes[choice[m, k]] on block k, so

@@ -10,9 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.fft import dctn, idctn
 
-from engine.operators.base import LinearOperator, Shape, register_operator
+from engine.operators.base import LinearOperator, Shape, array_pytree, register_operator
 
 
+@array_pytree()
 class DCT(LinearOperator):
     """Orthonormal type-II DCT over the last `ndim` axes (1-D, 2-D or 3-D)."""
 
@@ -64,6 +65,7 @@ def _analysis_matrix(n: int, wavelet: str) -> np.ndarray:
     return w
 
 
+@array_pytree("matrices")
 class Wavelet(LinearOperator):
     """Periodised orthonormal wavelet transform over the last 2 or 3 axes (Mallat pyramid: each
     level transforms the low-pass corner again). Every transformed axis must be divisible by

@@ -8,11 +8,11 @@
 
 from __future__ import annotations
 
+from functools import cache
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from engine.operators.base import LinearOperator, stack
 from engine.operators.differences import FiniteDifference
@@ -25,7 +25,7 @@ from engine.solvers.common import (
     relative_residual,
     x_of,
 )
-from engine.solvers.driver import ProgressCallback, Trace, run_iterations
+from engine.solvers.driver import ProgressCallback, Trace, run_iterations, stable_kernel
 
 
 class AdmmState(NamedTuple):
@@ -42,7 +42,7 @@ def _z_of(state: AdmmState) -> jax.Array:
 class PdhgState(NamedTuple):
     x: jax.Array
     x_bar: jax.Array  # the over-relaxed primal point
-    v: jax.Array  # the dual, in K's range
+    v: tuple  # the dual, one part per block of K
 
 
 class TvL1State(NamedTuple):
@@ -115,6 +115,72 @@ def admm(
     return final.z, trace
 
 
+class PdhgProblem(NamedTuple):
+    """What a PDHG step reads, passed as data so one compiled loop serves every capture of the
+    same shapes: the operators (pytrees) and the weights and steps as traced scalars."""
+
+    op: LinearOperator
+    l1_op: LinearOperator | None  # None: no L1 term
+    y: jax.Array
+    sigma: jax.Array
+    tau: jax.Array
+    l1_weight: jax.Array
+    tv_weight: jax.Array
+
+
+def _pdhg_diff(problem: PdhgProblem, tv_ndim: int | None) -> FiniteDifference | None:
+    op = problem.op
+    return None if tv_ndim is None else FiniteDifference(op.in_shape, tv_ndim, op.dtype)
+
+
+def _pdhg_objective(problem: PdhgProblem, x, tv_ndim, tv_isotropic) -> jax.Array:
+    value = data_misfit(problem.op, x, problem.y)
+    if problem.l1_op is not None:
+        value = value + problem.l1_weight * jnp.sum(jnp.abs(problem.l1_op.forward(x)))
+    diff = _pdhg_diff(problem, tv_ndim)
+    if diff is not None:
+        g = diff.forward(x)
+        mag = jnp.sqrt(jnp.sum(g * g, axis=0)) if tv_isotropic else jnp.abs(g)
+        value = value + problem.tv_weight * jnp.sum(mag)
+    return value
+
+
+@cache
+def _pdhg_step(tv_ndim: int | None, tv_isotropic: bool, nonnegative: bool):
+    """One PDHG step per configuration (the operators, weights and steps come in as data), so
+    the driver reuses its compiled loop across weight candidates and captures."""
+
+    @stable_kernel
+    def step(state: PdhgState, problem: PdhgProblem):
+        op, sigma, tau = problem.op, problem.sigma, problem.tau
+        blocks = [op] + ([] if problem.l1_op is None else [problem.l1_op])
+        diff = _pdhg_diff(problem, tv_ndim)
+        if diff is not None:
+            blocks.append(diff)
+        # the dual, one part per block of K = [A; W; D]
+        parts = [v + sigma * b.forward(state.x_bar) for v, b in zip(state.v, blocks, strict=True)]
+        v = [(parts[0] - sigma * problem.y) / (1.0 + sigma)]  # conjugate of 0.5||. - y||^2
+        if problem.l1_op is not None:
+            v.append(jnp.clip(parts[1], -problem.l1_weight, problem.l1_weight))
+        if diff is not None:
+            p = parts[-1]
+            if tv_isotropic:
+                norm = jnp.sqrt(jnp.sum(p * p, axis=0))[None]
+                v.append(p / jnp.maximum(1.0, norm / problem.tv_weight))
+            else:
+                v.append(jnp.clip(p, -problem.tv_weight, problem.tv_weight))
+        back = sum(b.adjoint(part) for b, part in zip(blocks, v, strict=True))
+        x_new = state.x - tau * back
+        if nonnegative:
+            x_new = jnp.maximum(x_new, 0.0)
+        x_bar = 2.0 * x_new - state.x
+        residual = relative_residual(op, x_new, problem.y)
+        objective = _pdhg_objective(problem, x_new, tv_ndim, tv_isotropic)
+        return PdhgState(x_new, x_bar, tuple(v)), residual, objective
+
+    return step
+
+
 def pdhg(
     op: LinearOperator,
     y,
@@ -136,75 +202,43 @@ def pdhg(
     operator_norm: the stacked K's norm as an earlier run over the same blocks measured it
     (its trace.notes["operator_norm"]), so that fits under several weights power-iterate once."""
     y = jnp.asarray(y, op.dtype)
-    blocks = [op]
+    l1_op = None
     if l1_weight > 0:
         from engine.operators.base import Identity
 
-        blocks.append(l1_transform or Identity(op.in_shape, op.dtype))
-    diff = FiniteDifference(op.in_shape, tv_ndim, op.dtype) if tv_weight > 0 else None
-    if diff is not None:
-        blocks.append(diff)
-    k = stack(blocks)
-    norm_k = operator_norm or float(jnp.sqrt(k.norm_squared() * NORM_SAFETY))
-    tau = sigma = 0.99 / max(norm_k, float(jnp.finfo(op.dtype).tiny))
-    sizes = k.sizes
+        l1_op = l1_transform or Identity(op.in_shape, op.dtype)
+    ndim = tv_ndim if tv_weight > 0 else None
+    blocks = [op] + ([] if l1_op is None else [l1_op])
+    if ndim is not None:
+        blocks.append(FiniteDifference(op.in_shape, ndim, op.dtype))
+    if operator_norm is None:
+        operator_norm = float(jnp.sqrt(stack(blocks).norm_squared() * NORM_SAFETY))
+    tau = sigma = 0.99 / max(operator_norm, float(jnp.finfo(op.dtype).tiny))
+    real = jnp.zeros((), op.dtype).real.dtype
 
-    def split(v):
-        parts = jnp.split(v, np.cumsum(sizes)[:-1].tolist())
-        return [p.reshape(b.out_shape) for p, b in zip(parts, blocks, strict=True)]
+    def scalar(value: float) -> jax.Array:
+        return jnp.asarray(value, real)
 
-    def dual_prox(v):
-        parts = split(v)
-        out = [(parts[0] - sigma * y) / (1.0 + sigma)]  # conjugate of 0.5||. - y||^2
-        i = 1
-        if l1_weight > 0:
-            out.append(jnp.clip(parts[i], -l1_weight, l1_weight))
-            i += 1
-        if diff is not None:
-            p = parts[i]
-            if tv_isotropic:
-                norm = jnp.sqrt(jnp.sum(p * p, axis=0))[None]
-                out.append(p / jnp.maximum(1.0, norm / tv_weight))
-            else:
-                out.append(jnp.clip(p, -tv_weight, tv_weight))
-        return jnp.concatenate([o.reshape(-1) for o in out])
-
-    def objective(x, data):
-        value = data_misfit(op, x, data)
-        if l1_weight > 0:
-            w = blocks[1]
-            value = value + l1_weight * jnp.sum(jnp.abs(w.forward(x)))
-        if diff is not None:
-            g = diff.forward(x)
-            mag = jnp.sqrt(jnp.sum(g * g, axis=0)) if tv_isotropic else jnp.abs(g)
-            value = value + tv_weight * jnp.sum(mag)
-        return value
-
-    def step(state: PdhgState, data):
-        v = dual_prox(state.v + sigma * k.forward(state.x_bar))
-        x_new = state.x - tau * k.adjoint(v)
-        if nonnegative:
-            x_new = jnp.maximum(x_new, 0.0)
-        x_bar = 2.0 * x_new - state.x
-        residual = relative_residual(op, x_new, data)
-        return PdhgState(x_new, x_bar, v), residual, objective(x_new, data)
-
+    problem = PdhgProblem(
+        op, l1_op, y, scalar(sigma), scalar(tau), scalar(l1_weight), scalar(tv_weight)
+    )
     start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
-    state = PdhgState(start, start, jnp.zeros(k.out_shape, op.dtype))
+    dual = tuple(jnp.zeros(b.out_shape, op.dtype) for b in blocks)
     final, trace = run_iterations(
         "pdhg",
-        step,
+        _pdhg_step(ndim, tv_isotropic, nonnegative),
         x_of,
-        state,
-        y,
+        PdhgState(start, start, dual),
+        problem,
         max_iter=max_iter,
         tol=tol,
         time_budget_s=time_budget_s,
         progress=progress,
         has_objective=True,
+        reuse=True,
     )
     trace.step_size = tau
-    trace.notes["operator_norm"] = norm_k
+    trace.notes["operator_norm"] = operator_norm
     return final.x, trace
 
 
