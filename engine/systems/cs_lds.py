@@ -56,35 +56,47 @@ def _operators(psi, shape):
     return partial(lds_forward, psi, shape), partial(lds_adjoint, psi, shape)
 
 
-def cosamp_rows(forward, adjoint, z, data, shape_theta, k: int, iterations: int, steps: int):
-    """Model-based CoSaMP: Theta (d, H, W) with k nonzero rows (pixels of the coefficient
-    images) shared by all d columns."""
-    d, h, w = shape_theta
+def _row_norms(theta):
+    return jnp.sum(theta.reshape(theta.shape[0], -1) ** 2, axis=0)
+
+
+@partial(jax.jit, static_argnames=("shape", "k", "steps"))
+def _cosamp_iteration(psi, theta, z, data, shape, k: int, steps: int):
+    """One model-based CoSaMP iteration. Module-level, with the basis (a pytree) and the data
+    as arguments, so it compiles once per shape and basis kind, not once per capture."""
+    forward, adjoint = _operators(psi, shape)
+    h, w = shape
     n = h * w
 
-    def row_norms(theta):
-        return jnp.sum(theta.reshape(d, n) ** 2, axis=0)
+    def masked(mask):
+        return lambda t: adjoint(forward(t * mask, data), data) * mask
 
-    @jax.jit
-    def one(theta, z, data):
-        def masked(mask):
-            return lambda t: adjoint(forward(t * mask, data), data) * mask
+    proxy = adjoint(z - forward(theta, data), data)
+    candidates = jax.lax.top_k(_row_norms(proxy), 2 * k)[1]
+    support = (_row_norms(theta) > 0).astype(z.dtype)
+    support = support.at[candidates].set(1.0).reshape(1, h, w)
+    rhs = adjoint(z, data) * support
+    solved = cg_fixed(masked(support), rhs, theta * support, steps)
+    keep = jax.lax.top_k(_row_norms(solved), k)[1]
+    mask = jnp.zeros(n, z.dtype).at[keep].set(1.0).reshape(1, h, w)
+    pruned = solved * mask
+    return pruned, jnp.linalg.norm(z - forward(pruned, data))
 
-        proxy = adjoint(z - forward(theta, data), data)
-        candidates = jax.lax.top_k(row_norms(proxy), 2 * k)[1]
-        support = (row_norms(theta) > 0).astype(z.dtype)
-        support = support.at[candidates].set(1.0).reshape(1, h, w)
-        rhs = adjoint(z, data) * support
-        solved = cg_fixed(masked(support), rhs, theta * support, steps)
-        keep = jax.lax.top_k(row_norms(solved), k)[1]
-        mask = jnp.zeros(n, z.dtype).at[keep].set(1.0).reshape(1, h, w)
-        pruned = solved * mask
-        return pruned, jnp.linalg.norm(z - forward(pruned, data))
 
+@jax.jit
+def _frames(psi, theta, states):
+    """The video (T, N) of coefficients theta: y_t = C x_t, C = Psi^T theta. Jitted as one,
+    since the wavelet's many small ops would otherwise each compile per shape."""
+    return states.T @ psi.adjoint(theta).reshape(theta.shape[0], -1)
+
+
+def cosamp_rows(psi, z, data, shape_theta, k: int, iterations: int, steps: int):
+    """Model-based CoSaMP: Theta (d, H, W) with k nonzero rows (pixels of the coefficient
+    images) shared by all d columns."""
     theta = jnp.zeros(shape_theta, z.dtype)
     history = []
     for _ in range(iterations):
-        theta, res = one(theta, z, data)
+        theta, res = _cosamp_iteration(psi, theta, z, data, shape_theta[1:], k, steps)
         history.append(float(res))
     return theta, history
 
@@ -116,10 +128,8 @@ def _basis(candidate, d: int, shape, dtype):
 
 def _fit(candidate, z, data, d, shape, k):
     psi = _basis(candidate, d, shape, z.dtype)
-    forward, adjoint = _operators(psi, shape)
-    theta, history = cosamp_rows(
-        forward, adjoint, z, data, (d, *shape), k, COSAMP_ITERATIONS, CG_STEPS
-    )
+    forward, _ = _operators(psi, shape)
+    theta, history = cosamp_rows(psi, z, data, (d, *shape), k, COSAMP_ITERATIONS, CG_STEPS)
     return psi, forward, theta, history
 
 
@@ -138,7 +148,7 @@ def choose_basis(candidates, z, data, d, shape, k, mc: int) -> tuple[int, list[f
     scores = []
     for candidate in candidates:
         psi, _, theta, _ = _fit(candidate, z_fit, fit_data, d, shape, k)
-        frames = states.T @ psi.adjoint(theta).reshape(d, -1)  # (T, N)
+        frames = _frames(psi, theta, states)  # (T, N)
         predicted = jnp.einsum("tmn,tn->tm", phi_i[:, held], frames)
         scores.append(float(relative_misfit(predicted, z_held)))
     return int(np.argmin(scores)), scores
@@ -191,8 +201,7 @@ def solve(
     if len(candidates) > 1 and phi_i.shape[1] >= HOLD_OUT_EVERY:
         chosen, scores = choose_basis(candidates, z, data, d, (h, w), k, mc)
     psi, forward, theta, history = _fit(candidates[chosen], z, data, d, (h, w), k)
-    c = psi.adjoint(theta).reshape(d, n)
-    video = np.asarray(states.T @ c).reshape(frames, h, w)
+    video = np.asarray(_frames(psi, theta, states)).reshape(frames, h, w)
     solve_s = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
