@@ -42,6 +42,7 @@ class P2C2(LinearOperator):
         return up[:, None] * self.mask[None]
 
 
+@array_pytree("u", "v", "valid", "coords")
 class BrightnessConstancy(LinearOperator):
     """x (..., H, W) as one sequence of N frames (all leading axes) -> (N-1, H, W):
     r_n = valid_n * (x_{n+1} sampled at p + flow_n(p) - x_n(p)). Adjoint by JAX's transpose."""
@@ -55,7 +56,6 @@ class BrightnessConstancy(LinearOperator):
         self.dtype = np.dtype(self.u.dtype)
         rows, cols = jnp.meshgrid(jnp.arange(h), jnp.arange(w), indexing="ij")
         self.coords = (rows[None] + self.v, cols[None] + self.u)
-        self._transpose = jax.linear_transpose(self.forward, jnp.zeros(self.in_shape, self.dtype))
 
     def forward(self, x):
         frames = x.reshape(-1, *self.in_shape[-2:])
@@ -67,7 +67,9 @@ class BrightnessConstancy(LinearOperator):
         return self.valid * (warped - frames[:-1])
 
     def adjoint(self, y):
-        return self._transpose(y)[0]
+        # transposed where it is used (inside a solver's trace the flow arrays are tracers)
+        zeros = jnp.zeros(self.in_shape, self.dtype)
+        return jax.linear_transpose(self.forward, zeros)(y)[0]
 
 
 @register_operator("p2c2")

@@ -242,6 +242,58 @@ def pdhg(
     return final.x, trace
 
 
+class TvL1Problem(NamedTuple):
+    op: LinearOperator
+    l1_op: LinearOperator
+    y: jax.Array
+    aty: jax.Array
+    l1_weight: jax.Array
+    tv_weight: jax.Array
+
+
+def _shrink_tv(p, t):
+    norm = jnp.sqrt(jnp.sum(p * p, axis=0))[None]
+    return p * jnp.maximum(1.0 - t / jnp.maximum(norm, jnp.finfo(p.dtype).tiny), 0.0)
+
+
+@cache
+def _tv_l1_step(tv_ndim: int, cg_steps: int):
+    """One admm_tv_l1 step per configuration, the operators and weights coming as data, so
+    every round and capture of the same shapes reuses one compiled loop."""
+
+    @stable_kernel
+    def step(state: TvL1State, problem: TvL1Problem):
+        op, l1_op, rho = problem.op, problem.l1_op, state.rho
+        diff = FiniteDifference(op.in_shape, tv_ndim, op.dtype)
+
+        def normal(v):
+            split = diff.adjoint(diff.forward(v)) + l1_op.adjoint(l1_op.forward(v))
+            return op.adjoint(op.forward(v)) + rho * split
+
+        rhs = problem.aty + rho * (
+            diff.adjoint(state.z1 - state.u1) + l1_op.adjoint(state.z2 - state.u2)
+        )
+        x = cg_fixed(normal, rhs, state.x, cg_steps)
+        dx, lx = diff.forward(x), l1_op.forward(x)
+        z1 = _shrink_tv(dx + state.u1, problem.tv_weight / rho)
+        z2 = soft_threshold(lx + state.u2, problem.l1_weight / rho)
+        u1, u2 = state.u1 + dx - z1, state.u2 + lx - z2
+        primal_sq = jnp.sum((dx - z1) ** 2) + jnp.sum((lx - z2) ** 2)
+        dual_sq = rho**2 * (
+            jnp.sum(diff.adjoint(z1 - state.z1) ** 2) + jnp.sum(l1_op.adjoint(z2 - state.z2) ** 2)
+        )
+        factor = penalty_factor(primal_sq, dual_sq, rho.dtype)
+        objective = (
+            data_misfit(op, x, problem.y)
+            + problem.tv_weight * jnp.sum(jnp.sqrt(jnp.sum(dx * dx, axis=0)))
+            + problem.l1_weight * jnp.sum(jnp.abs(lx))
+        )
+        state = TvL1State(x, z1, z2, u1 / factor, u2 / factor, rho * factor)
+        return state, relative_residual(op, x, problem.y), objective
+
+    return step
+
+
 def admm_tv_l1(
     op: LinearOperator,
     y,
@@ -264,52 +316,31 @@ def admm_tv_l1(
     y = jnp.asarray(y, op.dtype)
     diff = FiniteDifference(op.in_shape, tv_ndim, op.dtype)
     rho0 = max(op.norm_squared(), float(jnp.finfo(op.dtype).tiny))
-    aty = op.adjoint(y)
-
-    def normal(v, rho):
-        split = diff.adjoint(diff.forward(v)) + l1_op.adjoint(l1_op.forward(v))
-        return op.adjoint(op.forward(v)) + rho * split
-
-    def shrink_tv(p, t):
-        norm = jnp.sqrt(jnp.sum(p * p, axis=0))[None]
-        return p * jnp.maximum(1.0 - t / jnp.maximum(norm, jnp.finfo(p.dtype).tiny), 0.0)
-
-    def step(state: TvL1State, data):
-        rho = state.rho
-        rhs = aty + rho * (diff.adjoint(state.z1 - state.u1) + l1_op.adjoint(state.z2 - state.u2))
-        x = cg_fixed(lambda v: normal(v, rho), rhs, state.x, cg_steps)
-        dx, lx = diff.forward(x), l1_op.forward(x)
-        z1 = shrink_tv(dx + state.u1, tv_weight / rho)
-        z2 = soft_threshold(lx + state.u2, l1_weight / rho)
-        u1, u2 = state.u1 + dx - z1, state.u2 + lx - z2
-        primal_sq = jnp.sum((dx - z1) ** 2) + jnp.sum((lx - z2) ** 2)
-        dual_sq = rho**2 * (
-            jnp.sum(diff.adjoint(z1 - state.z1) ** 2) + jnp.sum(l1_op.adjoint(z2 - state.z2) ** 2)
-        )
-        factor = penalty_factor(primal_sq, dual_sq, rho.dtype)
-        objective = (
-            data_misfit(op, x, data)
-            + tv_weight * jnp.sum(jnp.sqrt(jnp.sum(dx * dx, axis=0)))
-            + l1_weight * jnp.sum(jnp.abs(lx))
-        )
-        state = TvL1State(x, z1, z2, u1 / factor, u2 / factor, rho * factor)
-        return state, relative_residual(op, x, data), objective
-
+    real = jnp.zeros((), op.dtype).real.dtype
+    problem = TvL1Problem(
+        op,
+        l1_op,
+        y,
+        op.adjoint(y),
+        jnp.asarray(l1_weight, real),
+        jnp.asarray(tv_weight, real),
+    )
     start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
     z1, z2 = diff.forward(start), l1_op.forward(start)
     rho = jnp.asarray(rho0, op.dtype)
     state = TvL1State(start, z1, z2, jnp.zeros_like(z1), jnp.zeros_like(z2), rho)
     final, trace = run_iterations(
         "admm_tv_l1",
-        step,
+        _tv_l1_step(tv_ndim, cg_steps),
         x_of,
         state,
-        y,
+        problem,
         max_iter=max_iter,
         tol=tol,
         time_budget_s=time_budget_s,
         progress=progress,
         has_objective=True,
+        reuse=True,
     )
     _report_penalty(trace, rho0, final.rho)
     return final.x, trace
