@@ -122,7 +122,8 @@ def _compiled_loop(step, x_of, chunk: int, state, data, tol_value, reuse: bool):
                     "module-level function, or mark the closure of a cached factory with "
                     "stable_kernel"
                 )
-    key = (step, x_of, chunk, _signature(state), _signature(data))
+    # x64 in the key: a loop compiled before engine.runtime enabled it takes int32 counters
+    key = (step, x_of, chunk, _signature(state), _signature(data), jax.config.jax_enable_x64)
     if reuse and key in _COMPILED:
         _COMPILED.move_to_end(key)
         return _COMPILED[key], 0.0

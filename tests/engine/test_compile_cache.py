@@ -4,7 +4,9 @@ bound on its size."""
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import engine
@@ -79,3 +81,14 @@ def test_gap_operators_are_pytrees_that_solvers_take_as_data() -> None:
     same_leaves = [P2C2(mask, snapshots=2, factor=f) for f in (1, 2)]
     treedefs = {jax.tree_util.tree_structure(op) for op in same_leaves}
     assert len(treedefs) == 2
+
+
+def test_a_loop_compiled_without_x64_is_not_reused_with_it() -> None:
+    """A solver called before engine.runtime enabled x64 (a script calling it directly) compiled
+    its loop with int32 counters; the same call afterwards must compile again, not fail."""
+    state, data = jnp.zeros(3, jnp.float32), jnp.ones(3, jnp.float32)
+    with jax.enable_x64(False):
+        driver.run_iterations("t", _step, _x_of, state, data, max_iter=2, reuse=True)
+    with jax.enable_x64(True):
+        out, trace = driver.run_iterations("t", _step, _x_of, state, data, max_iter=2, reuse=True)
+    assert trace.iterations == 2 and np.allclose(out, 2.0)
