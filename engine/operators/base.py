@@ -84,7 +84,22 @@ class LinearOperator(ABC):
 def power_iteration(
     op: LinearOperator, max_iterations: int = 1000, seed: int = 0, rtol: float = 1e-6
 ) -> float:
-    """Largest eigenvalue of A^T A: power iteration until the Rayleigh quotient settles."""
+    """Largest eigenvalue of A^T A: power iteration until the Rayleigh quotient settles.
+
+    An operator that is a pytree of arrays goes through one jitted loop that takes it as an
+    argument, compiled once per operator structure and shape (every capture of a kind reuses
+    it); any other operator is closed over, which compiles the loop afresh each call."""
+    if _is_array_pytree(op):
+        return float(_power_iteration_jit(op, max_iterations, seed, rtol))
+    return float(_power_iteration(op, max_iterations, seed, rtol))
+
+
+def _is_array_pytree(op: LinearOperator) -> bool:
+    leaves = jax.tree_util.tree_leaves(op)
+    return all(isinstance(leaf, jax.Array | np.ndarray) for leaf in leaves)
+
+
+def _power_iteration(op: LinearOperator, max_iterations: int, seed: int, rtol: float):
     x = jax.random.normal(jax.random.PRNGKey(seed), op.in_shape, dtype=op.dtype)
     tiny = jnp.finfo(op.dtype).tiny
 
@@ -105,7 +120,10 @@ def power_iteration(
         jnp.asarray(0.0, x.real.dtype),
     )
     _, _, value, _ = jax.lax.while_loop(cond, body, start)
-    return float(value)
+    return value
+
+
+_power_iteration_jit = jax.jit(_power_iteration, static_argnums=(1, 2, 3))
 
 
 @array_pytree()

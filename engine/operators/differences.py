@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.operators.base import LinearOperator, Shape, register_operator
+from engine.operators.base import LinearOperator, Shape, array_pytree, register_operator
 
 Boundary = Literal["zero", "periodic", "valid"]
 BOUNDARIES: tuple[str, ...] = get_args(Boundary)
@@ -73,6 +73,7 @@ def difference_norm_sq(n: int, boundary: Boundary) -> float:
     return float(2.0 - 2.0 * np.cos(np.pi * (n - 1) / n))
 
 
+@array_pytree()
 class FiniteDifference(LinearOperator):
     """Forward differences along several axes of one array: the gradient TV measures.
 
@@ -98,13 +99,14 @@ class FiniteDifference(LinearOperator):
         self.axes = tuple(a % rank for a in chosen)
         self.boundary = boundary
         self.dtype = np.dtype(dtype)
-        self._part_shapes = []
+        parts = []
         for a in self.axes:
             part = list(self.in_shape)
             part[a] -= boundary == "valid"
-            self._part_shapes.append(tuple(part))
+            parts.append(tuple(part))
+        self.part_shapes = tuple(parts)
         if boundary == "valid":
-            self.out_shape = (int(sum(np.prod(p) for p in self._part_shapes)),)
+            self.out_shape = (int(sum(np.prod(p) for p in self.part_shapes)),)
         else:
             self.out_shape = (len(self.axes), *self.in_shape)
 
@@ -127,7 +129,7 @@ class FiniteDifference(LinearOperator):
         if self.boundary != "valid":
             return self.parts_adjoint(tuple(y[i] for i in range(len(self.axes))))
         parts, start = [], 0
-        for shape in self._part_shapes:
+        for shape in self.part_shapes:
             n = int(np.prod(shape))
             parts.append(y[start : start + n].reshape(shape))
             start += n

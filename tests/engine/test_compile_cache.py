@@ -92,3 +92,25 @@ def test_a_loop_compiled_without_x64_is_not_reused_with_it() -> None:
     with jax.enable_x64(True):
         out, trace = driver.run_iterations("t", _step, _x_of, state, data, max_iter=2, reuse=True)
     assert trace.iterations == 2 and np.allclose(out, 2.0)
+
+
+@pytest.mark.parametrize("generator", ["hadamard_scrambled", "rademacher"])
+def test_a_new_single_pixel_capture_of_the_same_shape_compiles_nothing(generator: str) -> None:
+    """Its weight candidates and its final fit share one PDHG loop, and a capture under new
+    patterns (other seed, other scene) reuses that loop and the power iteration's."""
+    from engine.operators.base import _power_iteration_jit
+    from scenes import simulate_single_pixel
+
+    def job(seed: int) -> None:
+        capture = simulate_single_pixel(32, 32, ratio=0.25, generator=generator, seed=seed)
+        gen = capture.pop("patterns_generator")  # its seed follows the capture's
+        spec = {
+            "model": {"system": "single_pixel", "image_shape": [32, 32], "patterns_generator": gen}
+        }
+        engine.reconstruct(spec, capture)
+
+    job(1)
+    loops, norms = len(driver._COMPILED), _power_iteration_jit._cache_size()
+    job(2)
+    assert len(driver._COMPILED) == loops
+    assert _power_iteration_jit._cache_size() == norms
