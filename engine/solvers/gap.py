@@ -32,6 +32,9 @@ class GapState(NamedTuple):
     y1: jax.Array  # accelerated GAP's running sum of residuals (unused by plain GAP)
 
 
+# tv_3d_time: a change in time costs this many times a change in space (3 and 10 gave starts
+# within 0.4 dB of each other on every member of zoo seed 100; 4 between them, not tuned)
+TIME_RATIO = 4.0
 DENOISERS = (
     "tv_per_frame",
     "tv_colour_3d",
@@ -40,6 +43,8 @@ DENOISERS = (
     "tv_per_frame_constancy",
     "tv_3d",
     "tv_3d_static",
+    "tv_3d_time",
+    "tv_3d_time_static",
     "dct_3d",
     "wavelet_3d",
 )
@@ -83,7 +88,7 @@ def _denoise(
         return tv_denoise_per_frame(x, weight, inner)
     if name == "tv_colour_3d":  # (sub-frame, colour) stacks of a Bayer capture: engine.colour
         return tv_colour_3d(x, weight, inner, frames // 3)
-    if name in ("tv_per_frame_static", "tv_3d_static"):
+    if name in ("tv_per_frame_static", "tv_3d_static", "tv_3d_time_static"):
         # static pixels (extra = (static (H, W) bool, value (H, W))) are modelled once: pinned
         # Pinned before the TV too: GAP's projection moves them off their value (their residual
         # is always zero, so the accelerated y1 stops tracking y there), and TV must not see that.
@@ -100,6 +105,9 @@ def _denoise(
     block = x.reshape(-1, frames, *x.shape[-2:])
     if name == "tv_3d":
         out = TotalVariation(weight, ndim=3, iterations=inner).prox(block, 1.0)
+    elif name == "tv_3d_time":
+        prior = TotalVariation(weight, ndim=3, iterations=inner, time_ratio=TIME_RATIO)
+        out = prior.prox(block, 1.0)
     elif name == "dct_3d":
         out = L1(weight, DCT(block.shape, 3, block.dtype)).prox(block, 1.0)
     elif name == "wavelet_3d":

@@ -57,6 +57,10 @@ GAP_PRIORS = {
     # GAP-TV first; the non-local rounds follow (_nonlocal_rounds)
     "nonlocal_lowrank": ("tv_per_frame", TV_WEIGHT, TV_INNER_ITERATIONS, "published GAP-TV weight"),
 }
+# the third start's weight (spatial TV plus TIME_RATIO times the L1 of the changes in time):
+# from 0.1 and 0.3 on zoo seed 100 (0.1: +2 to +8 dB over 3-D TV on still scenes and crossing
+# objects, 0.3 closer to 3-D TV everywhere); checked on seeds 11 and 23 and the recorded crops
+TIME_TV_WEIGHT = 0.1
 MOTION_ROUNDS = 2  # flow rounds of the tv_motion prior; neither it nor the weight was tuned
 
 GAP_TV_SHARE = 0.05  # of the quality mode's progress
@@ -156,6 +160,11 @@ def _gap(
             "tv_3d": Start(
                 tv_3d if static is None else "tv_3d_static",
                 weight_3d if recon.weight is None else recon.weight,
+                inner_3d,
+            ),
+            "tv_3d_time": Start(
+                "tv_3d_time" if static is None else "tv_3d_time_static",
+                TIME_TV_WEIGHT if recon.weight is None else recon.weight,
                 inner_3d,
             ),
         }
@@ -308,7 +317,11 @@ def _nonlocal_rounds(
     )
     remember_round(plan.level, shape, trace.notes["seconds_per_round"])
     trace.absorb(gap_tv_trace, earlier=True)
-    first = "GAP-TV" if chosen == "tv" else "GAP with 3-D TV"
+    first = {
+        "tv": "GAP-TV",
+        "tv_3d": "GAP with 3-D TV",
+        "tv_3d_time": "GAP with spatial TV and sparse changes in time",
+    }[chosen]
     trace.stop_reason = f"{first} ({gap_tv_trace.stop_reason}), then {trace.stop_reason}"
     budget_note = "" if budget is None else f", within the {budget:g} s budget"
     return (

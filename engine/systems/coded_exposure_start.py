@@ -1,12 +1,17 @@
-"""Which GAP start coded_exposure's quality mode refines: per-frame TV or 3-D TV.
+"""Which GAP start coded_exposure's quality mode refines: per-frame TV, 3-D TV, or spatial TV
+with sparse changes in time.
 
 The non-local rounds keep much of what their start got wrong. Per-frame TV (the published
 GAP-TV) leaves every sub-frame free, which fast motion needs (the SCI benchmark scenes: 1.4-1.6
 dB better than a 3-D TV start at both levels); 3-D TV makes the sub-frames agree where the scene
 does not move, which still backgrounds and crossing objects need (the zoo's still and object
-members: up to 10 dB better). Neither is right for every capture, so the capture decides: each
+members: up to 10 dB better). Isotropic 3-D TV still lets noise into the sub-frames of a still
+scene (zoo seed 100: its two still members at 1 % noise ended 2.6-2.9 dB below the held
+snapshot); spatial TV plus the L1 of the changes in time (engine.priors.TotalVariation's
+time_ratio) keeps a still background still and lets a crossing object change where it passes.
+No one start is right for every capture, so the capture decides: each
 start runs GAP on all but a tenth of the linear measurements (chosen at random, the same for
-both) and the one whose result predicts the left-out tenth better is kept. The hold-out fits
+all) and the one whose result predicts the left-out tenth best is kept. The hold-out fits
 run on the capture's central window of at most 128 x 128 pixels (on every snapshot of the three
 SCI scenes the choice was the same on windows of 96, 128 and 256 px, at a fifth of the time on
 128), as many GAP iterations as the start itself (at 20 instead of 40, one zoo member of 27

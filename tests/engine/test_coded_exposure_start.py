@@ -1,7 +1,8 @@
-"""coded_exposure's quality mode chooses its start (per-frame TV, the published GAP-TV, or 3-D
-TV) by hold-out (engine.systems.coded_exposure_start): on a zoo sample that no constant was
-chosen on, the choice gains on the mean over always starting from per-frame TV and never
-costs much on a member where it picks the start that ends worse."""
+"""coded_exposure's quality mode chooses its start (per-frame TV, the published GAP-TV, 3-D
+TV, or spatial TV with sparse changes in time) by hold-out
+(engine.systems.coded_exposure_start): on a zoo sample that no constant was chosen on, the
+choice gains on the mean over always starting from per-frame TV and never costs much on a
+member where it picks the start that ends worse."""
 
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ def test_the_held_out_start_beats_always_starting_from_per_frame_tv(monkeypatch)
         c = case("coded_exposure", member)
         score, model = _psnr(c)
         assert model["prior"] == f"gap_{model['start']}+nonlocal_lowrank"
-        assert set(model["start_scores"]) == {"tv", "tv_3d"}
+        assert set(model["start_scores"]) == {"tv", "tv_3d", "tv_3d_time"}
         assert model["start"] == min(model["start_scores"], key=model["start_scores"].get)
         chosen.append(score)
         picks.append(model["start"])
@@ -44,20 +45,23 @@ def test_the_held_out_start_beats_always_starting_from_per_frame_tv(monkeypatch)
             patch.setattr(coded_exposure, "choose_start", _per_frame_only)
             per_frame.append(_psnr(c)[0])
     gains = np.asarray(chosen) - np.asarray(per_frame)
-    # measured on this sample: 0.00 .. +4.41 dB, mean +1.07; 3-D TV chosen on 5 of 9 (every
-    # still member); on scenes.simulate_coded_exposure seed 0 the choice cost 1.13 dB
-    assert "tv" in picks and "tv_3d" in picks
+    # measured on this sample: 0.00 .. +7.70 dB, mean +1.96 (0.00 .. +4.41, mean +1.07 with the
+    # first two starts alone); 3-D TV chosen on 3 of 9, sparse changes in time on 3 (both
+    # crossing objects that are not smooth, the still shapes); on
+    # scenes.simulate_coded_exposure seed 0 the choice of the first two cost 1.13 dB
+    assert {"tv", "tv_3d", "tv_3d_time"} <= set(picks)
     assert gains.min() >= -1.2, gains
-    assert gains.mean() >= 0.5, gains
+    assert gains.mean() >= 1.4, gains
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 def test_the_choice_is_the_same_in_either_precision(precision: str) -> None:
-    c = case("coded_exposure", SAMPLE[4])  # shapes crossing: 3-D TV ends 4.4 dB better
+    c = case("coded_exposure", SAMPLE[4])  # shapes crossing: this start ends 4.1 dB better
     result = engine.reconstruct(
         parse_spec({"model": c.model, "recon": {"precision": precision}}), c.arrays
     )
     model = result.report.model
-    assert model["start"] == "tv_3d"
-    assert model["start_scores"]["tv_3d"] < 0.95 * model["start_scores"]["tv"]  # 0.149 / 0.159
+    assert model["start"] == "tv_3d_time"
+    scores = model["start_scores"]
+    assert scores["tv_3d_time"] < 0.9 * min(scores["tv"], scores["tv_3d"])  # 0.132 / 0.149
     assert "held-out measurements" in model["start_reason"]

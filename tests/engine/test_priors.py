@@ -20,9 +20,12 @@ def _dense(op, shape) -> np.ndarray:
     return jac.reshape(-1, int(np.prod(shape)))
 
 
-def _tv_expr(u, shape, ndim, isotropic):
+def _tv_expr(u, shape, ndim, isotropic, time_ratio=None):
     d = _dense(FiniteDifference(shape, ndim, np.float64), shape).reshape(ndim, -1, u.size)
     comps = [d[k] @ u for k in range(ndim)]
+    if time_ratio is not None:  # axis 0 is time: its own L1, the spatial ones isotropic
+        space = cp.sum(cp.norm(cp.vstack(comps[1:]), 2, axis=0))
+        return time_ratio * cp.norm1(comps[0]) + space
     if isotropic:
         return cp.sum(cp.norm(cp.vstack(comps), 2, axis=0))
     return sum(cp.norm1(c) for c in comps)
@@ -77,6 +80,22 @@ def test_total_variation(shape, ndim, isotropic) -> None:
     brute, best = _solve(x, lambda u: 0.3 * _tv_expr(u, shape, ndim, isotropic))
     assert _objective(prior, ours, x) <= best + 1e-6
     np.testing.assert_allclose(ours, brute, atol=1e-4)
+
+
+@pytest.mark.parametrize("time_ratio", [0.5, 4.0])
+def test_total_variation_with_its_own_weight_in_time(time_ratio: float) -> None:
+    shape = (4, 4, 5)
+    x = np.random.default_rng(2).standard_normal(shape)
+    prior = TotalVariation(0.3, ndim=3, iterations=3000, time_ratio=time_ratio)
+    ours = np.asarray(prior.prox(x, STEP))
+    brute, best = _solve(x, lambda u: 0.3 * _tv_expr(u, shape, 3, True, time_ratio))
+    assert _objective(prior, ours, x) <= best + 1e-6
+    np.testing.assert_allclose(ours, brute, atol=1e-4)
+
+
+def test_time_ratio_is_refused_where_there_is_no_time_axis() -> None:
+    with pytest.raises(ValueError, match="isotropic 3-D"):
+        TotalVariation(0.3, ndim=2, time_ratio=4.0)
 
 
 def test_indicators_are_projections() -> None:

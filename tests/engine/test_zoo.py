@@ -20,8 +20,9 @@ from scenes.zoo_captures import case, psnr
 
 SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object, and still
 # system: (floor on every member, floor on the median), dB over the naive baseline;
-# measured on this sample (min / median): coded_exposure -1.47 / +3.72 (-6.70 / +2.37 before
-# its quality mode chose between a per-frame and a 3-D TV start by hold-out), p2c2
+# measured on this sample (min / median): coded_exposure +1.20 / +3.66 (-1.51 / +3.68 before
+# its hold-out also tried spatial TV with sparse changes in time; -6.70 / +2.37 before it
+# chose between a per-frame and a 3-D TV start by hold-out), p2c2
 # -0.70 / +1.23 (-2.16 / +0.53 before the non-local candidate of its hold-out),
 # flexible_voxels -0.80 / +0.03 (-1.42 / 0.00 with the merge alone, before GAP with the
 # non-local prior refined it),
@@ -33,7 +34,7 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48, cs_lds +10.70 / +12.29 (at
 # the smaller SIZES below; the bench's 60 frames of 64 x 64 take 20 s a capture)
 FLOORS = {
-    "coded_exposure": (-2.0, 3.2),
+    "coded_exposure": (0.7, 3.1),
     "p2c2": (-1.2, 0.7),
     "flexible_voxels": (-1.3, -0.45),
     "single_pixel": (2.0, 5.5),
