@@ -5,12 +5,14 @@ one fundamental f0: x_j = a_0 + sum_h a_h cos(2 pi h f0 t_j) + b_h sin(2 pi h f0
 dictionary is built for any f0, not only DFT-grid frequencies. Frame i sees
 y_i = sum over its L slots of code_j x_j, so the measurement matrix is (code-weighted frame
 sums) x (dictionary), M x (2Q + 1), the same for every pixel: all pixels are fitted at once.
+
+All in numpy: the arrays are small, and their shapes follow what each capture holds (the
+harmonics kept, the period's length in slots), so eager JAX compiled 30-44 small ops for every
+capture, most of a coded-strobing job's time in a warm worker.
 """
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 
@@ -21,16 +23,16 @@ def dictionary(f0, harmonics: int, slots: int, slot_seconds: float, dtype):
     a harmonic near the slots' Nyquist rate runs through slots / 2 cycles, and float32 would
     lose 2 pi (slots / 2) 2^-24 rad of phase (0.01 rad at 16 000 slots, growing with the
     capture); everything after (frame sums, least squares, the period search) is in dtype."""
-    f = jnp.asarray(f0, jnp.float64) * slot_seconds  # cycles per slot
-    n = jnp.arange(slots, dtype=jnp.float64) + 0.5
-    h = jnp.arange(1, harmonics + 1, dtype=jnp.float64)
+    f = np.float64(f0) * slot_seconds  # cycles per slot
+    n = np.arange(slots, dtype=np.float64) + 0.5
+    h = np.arange(1, harmonics + 1, dtype=np.float64)
     cycles = f * n[:, None] * h[None, :]
-    phase = 2 * jnp.pi * (cycles - jnp.floor(cycles))
-    waves = jnp.concatenate([jnp.cos(phase), jnp.sin(phase)], axis=1).astype(dtype)
-    return jnp.concatenate([jnp.ones((slots, 1), dtype), waves], axis=1)
+    phase = 2 * np.pi * (cycles - np.floor(cycles))
+    waves = np.concatenate([np.cos(phase), np.sin(phase)], axis=1).astype(dtype)
+    return np.concatenate([np.ones((slots, 1), dtype), waves], axis=1)
 
 
-def frame_sums(code: jax.Array, columns: jax.Array, slots_per_frame: int) -> jax.Array:
+def frame_sums(code: np.ndarray, columns: np.ndarray, slots_per_frame: int) -> np.ndarray:
     """Each frame's code-weighted sum of the rows of `columns` (N, p) -> (M, p)."""
     n, p = columns.shape
     weighted = columns * code[:, None]
@@ -86,8 +88,8 @@ def residuals(
 
 def fit(
     f0: float,
-    code: jax.Array,
-    y: jax.Array,
+    code: np.ndarray,
+    y: np.ndarray,
     harmonics: int,
     slots_per_frame: int,
     slot_seconds: float,
@@ -99,5 +101,5 @@ def fit(
     d = dictionary(f0, harmonics, code.shape[0], slot_seconds, dtype)
     cols = np.arange(1 + 2 * harmonics) if keep is None else columns_of(np.asarray(keep), harmonics)
     a = frame_sums(code, d[:, cols], slots_per_frame)
-    coef, *_ = jnp.linalg.lstsq(a, y)
+    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
     return coef, cols, a

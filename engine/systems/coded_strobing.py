@@ -14,12 +14,10 @@ from __future__ import annotations
 import math
 import time
 
-import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
 from engine import periodic
-from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems.common import SystemOutcome, data_scale
 
@@ -107,7 +105,7 @@ def _search(model, code, y_basis, frames: int, total: float, trace: Trace) -> di
 def _select_harmonics(f0, code, y, q, model, frames):
     """Keep the harmonics whose energy over all pixels stands out of the noise; refit."""
     coef, cols, a = periodic.fit(f0, code, y, q, model.slots_per_frame, model.slot_seconds)
-    residual = float(jnp.sum((a @ coef - y) ** 2))
+    residual = float(np.sum((a @ coef - y) ** 2))
     pixels = y.shape[1]
     dof = max(frames - a.shape[1], 1) * pixels
     sigma2 = residual / dof
@@ -151,8 +149,8 @@ def solve(
     # candidate as ||Y||^2 - ||Q^T Y||^2, differences of nearly equal energies, so it is float64
     # numpy whatever the precision (engine.periodic.residuals), and so are the phases.
     y_np = meas.reshape(frames, -1) / scale
-    y = jnp.asarray(y_np, dtype)
-    code = jnp.asarray(code_np, dtype)
+    y = np.asarray(y_np, dtype)
+    code = np.asarray(code_np, dtype)
 
     trace = Trace(solver="harmonic_least_squares")
     search = {}
@@ -181,7 +179,8 @@ def solve(
         if search
         else "least squares at the given period"
     )
-    residual = float(relative_misfit(a @ coef, y))
+    y_norm = float(np.linalg.norm(y))
+    residual = float(np.linalg.norm(a @ coef - y)) / (y_norm if y_norm > 0 else 1.0)
     if progress is not None:
         progress(1.0)
 

@@ -135,13 +135,13 @@ def test_float32_is_computed_in_float32_and_agrees_with_float64(seed: int, monke
     from engine import periodic
 
     solved = []
-    lstsq = periodic.jnp.linalg.lstsq
+    lstsq = periodic.np.linalg.lstsq
 
     def recording(a, b, *args, **kwargs):
         solved.append(a.dtype)
         return lstsq(a, b, *args, **kwargs)
 
-    monkeypatch.setattr(periodic.jnp.linalg, "lstsq", recording)
+    monkeypatch.setattr(periodic.np.linalg, "lstsq", recording)
     capture = simulate_coded_strobing(frames=50, period_seconds=PERIOD, harmonics=4, seed=seed)
     capture.pop("noise_sigma")
     truth = capture["ground_truth"]
