@@ -56,14 +56,26 @@ def _operators(psi, shape):
     return partial(lds_forward, psi, shape), partial(lds_adjoint, psi, shape)
 
 
+def max_support(shape: tuple[int, int]) -> int:
+    """The most rows a support may hold: the merged support (3k rows) must fit in the frame."""
+    return max(1, shape[0] * shape[1] // 3)
+
+
+# The states are padded with zero rows to a multiple of this: their coefficients stay zero
+# (the measurements do not see them), and captures whose state dimensions differ by a few
+# share one compiled CoSaMP (a new d compiled some 50 ops, 4 of a 5.5 s job).
+STATE_BUCKET = 4
+
+
 def _row_norms(theta):
     return jnp.sum(theta.reshape(theta.shape[0], -1) ** 2, axis=0)
 
 
-@partial(jax.jit, static_argnames=("shape", "k", "steps"))
-def _cosamp_iteration(psi, theta, z, data, shape, k: int, steps: int):
-    """One model-based CoSaMP iteration. Module-level, with the basis (a pytree) and the data
-    as arguments, so it compiles once per shape and basis kind, not once per capture."""
+@partial(jax.jit, static_argnames=("shape", "k_max", "steps"))
+def _cosamp_iteration(psi, theta, z, data, k, shape, k_max: int, steps: int):
+    """One model-based CoSaMP iteration. Module-level, with the basis (a pytree), the data and
+    the support size k (traced; k_max, its largest value for this frame shape, is static) as
+    arguments, so it compiles once per shape and basis kind, not once per capture."""
     forward, adjoint = _operators(psi, shape)
     h, w = shape
     n = h * w
@@ -71,14 +83,17 @@ def _cosamp_iteration(psi, theta, z, data, shape, k: int, steps: int):
     def masked(mask):
         return lambda t: adjoint(forward(t * mask, data), data) * mask
 
+    # the k (2k) largest rows: the first of top_k's k_max (2 k_max), which come sorted
     proxy = adjoint(z - forward(theta, data), data)
-    candidates = jax.lax.top_k(_row_norms(proxy), 2 * k)[1]
+    candidates = jax.lax.top_k(_row_norms(proxy), 2 * k_max)[1]
+    first_2k = (jnp.arange(2 * k_max) < 2 * k).astype(z.dtype)
     support = (_row_norms(theta) > 0).astype(z.dtype)
-    support = support.at[candidates].set(1.0).reshape(1, h, w)
+    support = support.at[candidates].max(first_2k).reshape(1, h, w)
     rhs = adjoint(z, data) * support
     solved = cg_fixed(masked(support), rhs, theta * support, steps)
-    keep = jax.lax.top_k(_row_norms(solved), k)[1]
-    mask = jnp.zeros(n, z.dtype).at[keep].set(1.0).reshape(1, h, w)
+    keep = jax.lax.top_k(_row_norms(solved), k_max)[1]
+    first_k = (jnp.arange(k_max) < k).astype(z.dtype)
+    mask = jnp.zeros(n, z.dtype).at[keep].set(first_k).reshape(1, h, w)
     pruned = solved * mask
     return pruned, jnp.linalg.norm(z - forward(pruned, data))
 
@@ -90,13 +105,24 @@ def _frames(psi, theta, states):
     return states.T @ psi.adjoint(theta).reshape(theta.shape[0], -1)
 
 
+@partial(jax.jit, static_argnames=("shape",))
+def _relative_residual(psi, theta, z, data, shape):
+    return relative_misfit(lds_forward(psi, shape, theta, data), z)
+
+
 def cosamp_rows(psi, z, data, shape_theta, k: int, iterations: int, steps: int):
     """Model-based CoSaMP: Theta (d, H, W) with k nonzero rows (pixels of the coefficient
     images) shared by all d columns."""
     theta = jnp.zeros(shape_theta, z.dtype)
+    shape = shape_theta[1:]
+    k_max = max_support(shape)
+    if not 1 <= k <= k_max:
+        raise ValueError(f"support size {k} outside 1..{k_max} for frames of {shape}")
     history = []
     for _ in range(iterations):
-        theta, res = _cosamp_iteration(psi, theta, z, data, shape_theta[1:], k, steps)
+        theta, res = _cosamp_iteration(
+            psi, theta, z, data, jnp.asarray(k, jnp.int32), shape, k_max, steps
+        )
         history.append(float(res))
     return theta, history
 
@@ -128,9 +154,8 @@ def _basis(candidate, d: int, shape, dtype):
 
 def _fit(candidate, z, data, d, shape, k):
     psi = _basis(candidate, d, shape, z.dtype)
-    forward, _ = _operators(psi, shape)
     theta, history = cosamp_rows(psi, z, data, (d, *shape), k, COSAMP_ITERATIONS, CG_STEPS)
-    return psi, forward, theta, history
+    return psi, theta, history
 
 
 def choose_basis(candidates, z, data, d, shape, k, mc: int) -> tuple[int, list[float]]:
@@ -147,7 +172,7 @@ def choose_basis(candidates, z, data, d, shape, k, mc: int) -> tuple[int, list[f
     fit_data = (phi_c, phi_i[:, kept], states)
     scores = []
     for candidate in candidates:
-        psi, _, theta, _ = _fit(candidate, z_fit, fit_data, d, shape, k)
+        psi, theta, _ = _fit(candidate, z_fit, fit_data, d, shape, k)
         frames = _frames(psi, theta, states)  # (T, N)
         predicted = jnp.einsum("tmn,tn->tm", phi_i[:, held], frames)
         scores.append(float(relative_misfit(predicted, z_held)))
@@ -189,24 +214,27 @@ def solve(
     # X = V_d^T: orthonormal states (C absorbs S_d). With X = S_d V_d^T the least squares in
     # C had the condition number (s_1 / s_d)^2 (3.6e4 on the DCT texture) and CG's 30 steps
     # stopped at 15-20 dB SNR; whitened, the same CoSaMP reaches 44-50 dB.
-    states = jnp.asarray(vt[:d], dtype)  # (d, T)
+    padded = STATE_BUCKET * -(-d // STATE_BUCKET)
+    states = np.zeros((padded, frames))
+    states[:d] = vt[:d]
+    states = jnp.asarray(states, dtype)  # (d padded, T)
     n = h * w
     # merged support (3k rows) must fit in the frame and in the measurements
     k = model.sparsity or max(1, min(n // 3, (m * frames) // (3 * d)))
-    k = min(k, n // 3)
+    k = min(k, max_support((h, w)))
     data = (phi_c, phi_i, states)
     candidates = basis_candidates(model, (h, w))
     scores = None
     chosen = 0
     if len(candidates) > 1 and phi_i.shape[1] >= HOLD_OUT_EVERY:
-        chosen, scores = choose_basis(candidates, z, data, d, (h, w), k, mc)
-    psi, forward, theta, history = _fit(candidates[chosen], z, data, d, (h, w), k)
+        chosen, scores = choose_basis(candidates, z, data, padded, (h, w), k, mc)
+    psi, theta, history = _fit(candidates[chosen], z, data, padded, (h, w), k)
     video = np.asarray(_frames(psi, theta, states)).reshape(frames, h, w)
     solve_s = time.perf_counter() - t0
     if progress is not None:
         progress(1.0)
 
-    residual = float(relative_misfit(forward(theta, data), z))
+    residual = float(_relative_residual(psi, theta, z, data, (h, w)))
     trace = Trace(
         solver="svd_states_then_model_based_cosamp",
         iterations=COSAMP_ITERATIONS,

@@ -77,6 +77,28 @@ def test_a_given_state_dim_is_used() -> None:
     assert result.report.model["state_dim_reason"] == "given"
 
 
+def test_state_dimensions_of_one_bucket_share_a_compiled_cosamp() -> None:
+    """The states are padded to a multiple of STATE_BUCKET and the support size is traced, so
+    a capture whose state dimension (and so support) differs by a little compiles nothing new;
+    the padding leaves the result as it was (the rows it adds are never measured)."""
+    from engine.systems import cs_lds
+
+    capture = simulate_cs_lds(frames=40, height=32, width=32, compression=10.0, support=60)
+    gen = capture.pop("generator")
+    first = engine.reconstruct(_spec((32, 32), gen, state_dim=9, basis="dct"), capture)
+    compiled = [f._cache_size() for f in (cs_lds._cosamp_iteration, cs_lds._frames)]
+    second = engine.reconstruct(_spec((32, 32), gen, state_dim=11, basis="dct"), capture)
+    assert [f._cache_size() for f in (cs_lds._cosamp_iteration, cs_lds._frames)] == compiled
+    assert first.report.model["support_rows"] != second.report.model["support_rows"]
+    # unpadded (a bucket of one), the same fit to round-off
+    cs_lds.STATE_BUCKET, bucket = 1, cs_lds.STATE_BUCKET
+    try:
+        unpadded = engine.reconstruct(_spec((32, 32), gen, state_dim=11, basis="dct"), capture)
+    finally:
+        cs_lds.STATE_BUCKET = bucket
+    np.testing.assert_allclose(unpadded.array, second.array, atol=1e-3 * 255)
+
+
 @pytest.mark.parametrize(
     ("model", "extra", "phrase"),
     [
