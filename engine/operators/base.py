@@ -89,13 +89,16 @@ def power_iteration(
     An operator that is a pytree of arrays goes through one jitted loop that takes it as an
     argument, compiled once per operator structure and shape (every capture of a kind reuses
     it); any other operator is closed over, which compiles the loop afresh each call."""
-    if _is_array_pytree(op):
+    if is_array_pytree(op):
         return float(_power_iteration_jit(op, max_iterations, seed, rtol))
     return float(_power_iteration(op, max_iterations, seed, rtol))
 
 
-def _is_array_pytree(op: LinearOperator) -> bool:
-    leaves = jax.tree_util.tree_leaves(op)
+def is_array_pytree(tree) -> bool:
+    """Whether every leaf of tree is an array: an operator (or a problem holding operators)
+    that a jitted function can take as an argument. A class not registered by array_pytree is
+    a leaf itself, and is not."""
+    leaves = jax.tree_util.tree_leaves(tree)
     return all(isinstance(leaf, jax.Array | np.ndarray) for leaf in leaves)
 
 

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from engine.operators.base import LinearOperator, stack
+from engine.operators.base import LinearOperator, is_array_pytree, stack
 from engine.operators.differences import FiniteDifference
 from engine.priors.base import Prior, soft_threshold
 from engine.solvers.common import (
@@ -59,6 +59,19 @@ def _report_penalty(trace: Trace, rho_initial: float, rho_final) -> None:
     trace.step_size = 1.0 / float(rho_final)
     trace.notes["rho_initial"] = rho_initial
     trace.notes["rho_final"] = float(rho_final)
+
+
+def _run_kernel(name: str, kernel, state, problem, **stops) -> tuple:
+    """run_iterations with the problem as data and the compiled loop reused, where every part
+    of the problem is an array; an operator class of a caller's own (not registered by
+    engine.operators.base.array_pytree) is closed over instead, compiled for this call."""
+    if is_array_pytree(problem):
+        return run_iterations(name, kernel, x_of, state, problem, reuse=True, **stops)
+
+    def step(st, _):
+        return kernel(st, problem)
+
+    return run_iterations(name, step, x_of, state, problem.y, **stops)
 
 
 def admm(
@@ -224,10 +237,9 @@ def pdhg(
     )
     start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
     dual = tuple(jnp.zeros(b.out_shape, op.dtype) for b in blocks)
-    final, trace = run_iterations(
+    final, trace = _run_kernel(
         "pdhg",
         _pdhg_step(ndim, tv_isotropic, nonnegative),
-        x_of,
         PdhgState(start, start, dual),
         problem,
         max_iter=max_iter,
@@ -235,7 +247,6 @@ def pdhg(
         time_budget_s=time_budget_s,
         progress=progress,
         has_objective=True,
-        reuse=True,
     )
     trace.step_size = tau
     trace.notes["operator_norm"] = operator_norm
@@ -329,10 +340,9 @@ def admm_tv_l1(
     z1, z2 = diff.forward(start), l1_op.forward(start)
     rho = jnp.asarray(rho0, op.dtype)
     state = TvL1State(start, z1, z2, jnp.zeros_like(z1), jnp.zeros_like(z2), rho)
-    final, trace = run_iterations(
+    final, trace = _run_kernel(
         "admm_tv_l1",
         _tv_l1_step(tv_ndim, cg_steps),
-        x_of,
         state,
         problem,
         max_iter=max_iter,
@@ -340,7 +350,6 @@ def admm_tv_l1(
         time_budget_s=time_budget_s,
         progress=progress,
         has_objective=True,
-        reuse=True,
     )
     _report_penalty(trace, rho0, final.rho)
     return final.x, trace

@@ -9,6 +9,7 @@ import pytest
 
 from engine import runtime
 from engine.operators import Matrix
+from engine.operators.base import is_array_pytree
 from engine.priors import L1, NonNegative, TotalVariation
 from engine.solvers import (
     admm,
@@ -89,6 +90,29 @@ def test_admm_and_pdhg_solve_the_same_lasso() -> None:
     assert rel_err(x_admm, u.value) < 1e-3
     assert rel_err(x_pdhg, u.value) < 1e-3
     assert trace.step_size > 0
+
+
+class _OwnMatrix(Matrix):
+    """A caller's own operator class, not registered as a pytree: the solvers must close over
+    it rather than pass it to their compiled loop."""
+
+    def forward(self, x):
+        return super().forward(x)
+
+
+def test_pdhg_and_admm_tv_l1_take_an_operator_that_is_not_a_pytree() -> None:
+    from engine.operators import Identity
+
+    a, _, y = sparse_problem(seed=3)
+    registered, own = Matrix(a), _OwnMatrix(a)
+    assert not is_array_pytree(own) and is_array_pytree(registered)
+    ours, _ = pdhg(own, y, l1_weight=0.02, max_iter=300)
+    reference, _ = pdhg(registered, y, l1_weight=0.02, max_iter=300)
+    np.testing.assert_allclose(ours, reference, rtol=1e-5, atol=1e-6)
+    coupling = Identity(registered.in_shape, registered.dtype)
+    tv_ours, _ = admm_tv_l1(own, y, coupling, 0.01, 0.01, tv_ndim=1, max_iter=20)
+    tv_reference, _ = admm_tv_l1(registered, y, coupling, 0.01, 0.01, tv_ndim=1, max_iter=20)
+    np.testing.assert_allclose(tv_ours, tv_reference, rtol=1e-5, atol=1e-6)
 
 
 def test_pdhg_l1_plus_tv_under_an_operator_nonnegative() -> None:
