@@ -282,6 +282,7 @@ def _nonlocal_rounds(
         max_iter,
         None if data_terms is None else data_terms[(slice(None), *window)],
         () if static is None else tuple(a[window] for a in static),
+        challengers=("tv_3d_time",),
     )
     trace.solve_s += seconds
     if chosen != next(iter(starts)):  # x is the first start's: the other is run in full

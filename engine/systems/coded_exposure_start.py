@@ -23,7 +23,9 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
-from engine.auto.holdout import HELD_OUT_FRACTION, held_out_split
+import numpy as np
+
+from engine.auto.holdout import HELD_OUT_FRACTION, held_out_split, paired_z
 from engine.solvers.common import relative_misfit
 from engine.solvers.gap import gap_denoise
 
@@ -62,27 +64,61 @@ def fit_start(op, y, start: Start, max_iter: int, terms=None, extra=(), **stops)
     )
 
 
+# A challenger start (right for fewer captures) replaces the best of the others only where it
+# predicts the held-out measurements better by this many standard errors of the paired
+# difference. Not the project's 2 (engine.auto.holdout.SIGNIFICANCE_SE): at 2 the sparse-changes
+# start was kept from most still scenes where it gains (zoo seed 100: paired z -1.3 to -1.6 on
+# two still members 10-13 dB better with it); at 0 (the plain minimum) it was chosen on four
+# SCI snapshots where it loses (z -0.11 to -0.94; Traffic under the second mask -1.2 dB over its
+# six). Fitted on zoo seed 100 and the SCI scenes under both masks; checked on seeds 11 and 23.
+CHALLENGER_SE = 1.0
+
+
 def choose_start(
-    op, y, candidates: dict[str, Start], max_iter: int, data_terms=None, extra=()
+    op,
+    y,
+    candidates: dict[str, Start],
+    max_iter: int,
+    data_terms=None,
+    extra=(),
+    challengers: tuple[str, ...] = (),
 ) -> tuple[str, dict, float]:
     """The name of the candidate whose GAP run on the kept measurements best predicts the
-    held-out ones; the report (scores, how); the seconds the hold-out fits took."""
+    held-out ones; the report (scores, how); the seconds the hold-out fits took. A challenger
+    replaces the best of the others only where it predicts better beyond CHALLENGER_SE standard
+    errors of the paired difference in squared error."""
     split = held_out_split(y, data_terms)
-    scores, seconds = {}, 0.0
+    scores, squared, seconds = {}, {}, 0.0
     for name, start in candidates.items():
         t0 = time.perf_counter()
         x, _ = fit_start(op, y, start, max_iter, split.fit_terms, extra)
+        predicted = np.asarray(op.forward(x), np.float64)
+        squared[name] = (predicted[split.held] - np.asarray(y, np.float64)[split.held]) ** 2
         scores[name] = float(relative_misfit(op.forward(x), y, split.weights))
         seconds += time.perf_counter() - t0
-    chosen = min(scores, key=scores.get)
+    base = [name for name in candidates if name not in challengers]
+    chosen = min(base, key=scores.get)
+    beaten = {
+        name: scores[name]
+        for name in challengers
+        if paired_z(squared[name], squared[chosen]) < -CHALLENGER_SE
+    }
+    if beaten:
+        chosen = min(beaten, key=beaten.get)
+    challenge = (
+        f"; {', '.join(challengers)} only where it predicts them better than the best of the "
+        f"others by more than {CHALLENGER_SE:g} standard error of the paired difference"
+        if challengers
+        else ""
+    )
     report = {
         "start": chosen,
         "start_scores": scores,
         "start_reason": (
-            f"auto: of {', '.join(candidates)}, the GAP start whose fit ({max_iter} "
+            f"auto: of {', '.join(base)}, the GAP start whose fit ({max_iter} "
             f"iterations, the central {y.shape[-2]}x{y.shape[-1]} window) to all but "
             f"{split.count} randomly held-out measurements "
-            f"({HELD_OUT_FRACTION:.0%}) predicts them best (relative misfit)"
+            f"({HELD_OUT_FRACTION:.0%}) predicts them best (relative misfit){challenge}"
         ),
     }
     return chosen, report, seconds
