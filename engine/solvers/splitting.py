@@ -146,11 +146,10 @@ def _pdhg_diff(problem: PdhgProblem, tv_ndim: int | None) -> FiniteDifference | 
     return None if tv_ndim is None else FiniteDifference(op.in_shape, tv_ndim, op.dtype)
 
 
-def _pdhg_objective(problem: PdhgProblem, x, tv_ndim, tv_isotropic) -> jax.Array:
+def _pdhg_objective(problem: PdhgProblem, x, diff, tv_isotropic) -> jax.Array:
     value = data_misfit(problem.op, x, problem.y)
     if problem.l1_op is not None:
         value = value + problem.l1_weight * jnp.sum(jnp.abs(problem.l1_op.forward(x)))
-    diff = _pdhg_diff(problem, tv_ndim)
     if diff is not None:
         g = diff.forward(x)
         mag = jnp.sqrt(jnp.sum(g * g, axis=0)) if tv_isotropic else jnp.abs(g)
@@ -188,7 +187,7 @@ def _pdhg_step(tv_ndim: int | None, tv_isotropic: bool, nonnegative: bool):
             x_new = jnp.maximum(x_new, 0.0)
         x_bar = 2.0 * x_new - state.x
         residual = relative_residual(op, x_new, problem.y)
-        objective = _pdhg_objective(problem, x_new, tv_ndim, tv_isotropic)
+        objective = _pdhg_objective(problem, x_new, diff, tv_isotropic)
         return PdhgState(x_new, x_bar, tuple(v)), residual, objective
 
     return step

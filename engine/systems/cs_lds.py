@@ -220,8 +220,7 @@ def solve(
     states = jnp.asarray(states, dtype)  # (d padded, T)
     n = h * w
     # merged support (3k rows) must fit in the frame and in the measurements
-    k = model.sparsity or max(1, min(n // 3, (m * frames) // (3 * d)))
-    k = min(k, max_support((h, w)))
+    k = min(model.sparsity or max(1, (m * frames) // (3 * d)), max_support((h, w)))
     data = (phi_c, phi_i, states)
     candidates = basis_candidates(model, (h, w))
     scores = None
