@@ -9,7 +9,8 @@ pixels of its bin (the same normalised convolution); that error holds both costs
 interpretation (the spatial interpolation of a sparse bin, and the motion inside a long bin),
 so it needs no flow and works within one frame. The left-out error overstates the error of an
 interpretation by the share 1/r of sub-frames where the pixel is measured, not interpolated;
-the score is the error times (1 - BIAS/r), averaged over a 2b x 2b window. With two or more
+the score is the error times (1 - BIAS/r), averaged over a 2b x 2b window, with a smaller BIAS
+in a frame that shows the firing order's motion signature (motion_evidence). With two or more
 frames, pixels whose same-bin samples did not change from frame to frame are static and read at
 full resolution. (Before, motion came only from flow between frames: at F = 1 every pixel was
 taken as static, up to 19 dB below the fastest interpretation on a translating scene.)
@@ -39,6 +40,14 @@ from engine.systems.flexible_voxels_refine import merge_alone, refine
 # translating, object, static; 0-2 % noise) from {0, 0.5, 0.75} and windows {b, 2b, 3b};
 # checked at F = 2 on the sample of seed 7 and in tests/engine/test_zoo.py.
 LEFT_OUT_BIAS = 0.5
+# A frame whose full-resolution reading carries the firing order's motion signature (z-score
+# above MOTION_Z, motion_evidence) takes the smaller bias: the larger one kept a moving recorded
+# video at r = 1 over 20-30 % of its pixels (the recorded SCI crops' merge 1-3 dB below the
+# fastest interpretation). MOTION_Z is above every still member of the zoo samples of seeds
+# 1-29 (174 still captures, the largest 3.76); MOVING_BIAS from {0, 0.25} on the sample of seed
+# 100 (18 members) and the recorded crops (9); checked on seed 11 at F = 1 and seed 7 at F = 2.
+MOTION_Z = 4.0
+MOVING_BIAS = 0.25
 CHANGE_THRESHOLD = 0.02  # of the capture's range: a same-pixel change below this is no motion
 MERGE_SHARE = 0.2  # of the job's progress; the refinement (flexible_voxels_refine) the rest
 
@@ -93,6 +102,32 @@ def left_out_error(op: FlexibleVoxelSampling, y: jnp.ndarray, r: int) -> jnp.nda
     return error
 
 
+def motion_evidence(op: FlexibleVoxelSampling, meas: np.ndarray) -> np.ndarray:
+    """(F,): a z-score per frame that it holds motion, from the firing order's signature in
+    its full-resolution reading. Left out and predicted from its eight neighbours, a pixel of a
+    still scene misses by its texture alone, whatever the times its neighbours fired; in a
+    moving scene the miss grows with how far apart in time they fired. The score is the
+    correlation over the frame between the squared miss and that spread of firing times, times
+    the square root of the number of pixels."""
+    from scipy.ndimage import convolve
+
+    t = np.asarray(op.subinterval, np.float64)
+    kernel = np.outer([0.5, 1.0, 0.5], [0.5, 1.0, 0.5])
+    kernel[1, 1] = 0.0
+    weight = convolve(np.ones_like(t), kernel, mode="mirror")
+    spread = (
+        convolve(t**2, kernel, mode="mirror") - 2 * t * convolve(t, kernel, mode="mirror")
+    ) / weight + t**2  # the weighted mean squared difference of firing times to neighbours
+    scores = []
+    for frame in np.asarray(meas, np.float64):
+        miss = (frame - convolve(frame, kernel, mode="mirror") / weight) ** 2
+        if np.ptp(miss) == 0 or np.ptp(spread) == 0:
+            scores.append(0.0)
+            continue
+        scores.append(float(np.corrcoef(miss.ravel(), spread.ravel())[0, 1]) * np.sqrt(t.size))
+    return np.asarray(scores)
+
+
 def _unchanged(fastest: jnp.ndarray, block: int) -> np.ndarray:
     """(F, H, W) True where the same pixels saw the same value in consecutive frames (within
     CHANGE_THRESHOLD of the range), a block around included: nothing moved there. A single
@@ -140,10 +175,13 @@ def solve(
     from scipy.ndimage import uniform_filter
 
     window = 2 * b
+    evidence = motion_evidence(op, meas)
+    moving = evidence > MOTION_Z
+    bias = np.where(moving, MOVING_BIAS, LEFT_OUT_BIAS)[:, None, None]
     scores = np.stack(
         [
             uniform_filter(np.asarray(left_out_error(op, y, r)), size=(1, window, window))
-            * (1 - LEFT_OUT_BIAS / r)
+            * (1 - bias / r)
             for r in factors
         ]
     )
@@ -187,9 +225,15 @@ def solve(
         else "default multi-resolution (ordered-dither) order",
         "interpretations": factors,
         "share_of_pixels_per_interpretation": shares,
+        "motion_evidence": [round(float(z), 2) for z in evidence],
         "merge_reason": "per pixel, the interpretation r that best predicts left-out pixels "
-        f"of its own bins over a {window}x{window} window (error times (1 - "
-        f"{LEFT_OUT_BIAS:g}/r): a measured pixel is exact in 1/r of its sub-frames)"
+        f"of its own bins over a {window}x{window} window (error times (1 - bias/r): a "
+        f"measured pixel is exact in 1/r of its sub-frames; bias {MOVING_BIAS:g} in frames "
+        f"whose motion evidence is above {MOTION_Z:g}, "
+        + ", ".join(
+            f"frame {i}: {'moving' if m else 'no sign of motion'}" for i, m in enumerate(moving)
+        )
+        + f", {LEFT_OUT_BIAS:g} elsewhere)"
         + (
             f"; pixels whose same-bin samples changed by under {CHANGE_THRESHOLD:g} of the "
             "range between frames are static (r = 1)"

@@ -136,3 +136,37 @@ def test_bad_firing_orders_are_refused(model, phrase: str) -> None:
 def test_frames_not_divisible_by_the_block_are_refused() -> None:
     with pytest.raises(InputProblem, match="not divisible by the block 4"):
         engine.reconstruct(SPEC, {"measurements": np.zeros((2, 30, 32), np.float32)})
+
+
+def test_the_motion_evidence_tells_still_captures_from_moving_ones() -> None:
+    """At F = 1 nothing compares frames: the firing order's signature must. Over zoo samples
+    that MOTION_Z was not fitted on (seeds 31-33), every still capture scores below it, every
+    panning smooth field above, and the moving members mostly above."""
+    from engine.operators.flexible_voxels import FlexibleVoxelSampling
+    from engine.systems.flexible_voxels import MOTION_Z, motion_evidence
+    from scenes import zoo
+    from scenes.zoo_captures import flexible_voxels as capture_of
+
+    op = FlexibleVoxelSampling(multiresolution_order(4), 1, 64, 64)
+    scores: dict[str, list[float]] = {"static": [], "pan_smooth": [], "moving": []}
+    for seed in (31, 32, 33):
+        for member in zoo.sample(18, seed):
+            z = float(motion_evidence(op, capture_of(member).arrays["measurements"])[0])
+            if member.motion == "static":
+                scores["static"].append(z)
+            else:
+                scores["moving"].append(z)
+                if member.motion == "translate" and member.family == "smooth":
+                    scores["pan_smooth"].append(z)
+    assert len(scores["static"]) >= 9 and len(scores["pan_smooth"]) >= 3
+    assert max(scores["static"]) < MOTION_Z
+    assert min(scores["pan_smooth"]) > MOTION_Z
+    assert np.median(scores["moving"]) > MOTION_Z
+
+
+def test_the_report_says_which_frames_showed_motion(fast_object) -> None:
+    _, result = fast_object
+    model = result.report.model
+    assert len(model["motion_evidence"]) == 2  # the fixture's two frames
+    assert "frame 0: moving" in model["merge_reason"]
+    assert "frame 1: moving" in model["merge_reason"]

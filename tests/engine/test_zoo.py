@@ -24,8 +24,9 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # its hold-out also tried spatial TV with sparse changes in time; -6.70 / +2.37 before it
 # chose between a per-frame and a 3-D TV start by hold-out), p2c2
 # -0.70 / +1.23 (-2.16 / +0.53 before the non-local candidate of its hold-out),
-# flexible_voxels -0.80 / +0.03 (-1.42 / 0.00 with the merge alone, before GAP with the
-# non-local prior refined it),
+# flexible_voxels -0.80 / +1.32 (-0.80 / +0.03 before a frame with the firing order's motion
+# signature took the smaller left-out bias; -1.42 / 0.00 with the merge alone, before GAP with
+# the non-local prior refined it),
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
 # +3.66 / +4.78 (frames registered, starting at their exposures, and moved between them, of a
 # scene that goes on past the border; -1.91 / +2.83 with TV at the noise rule's weight, before
@@ -36,7 +37,7 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 FLOORS = {
     "coded_exposure": (0.7, 3.1),
     "p2c2": (-1.2, 0.7),
-    "flexible_voxels": (-1.3, -0.45),
+    "flexible_voxels": (-1.3, 0.8),
     "single_pixel": (2.0, 5.5),
     "multi_exposure": (2.9, 4.2),
     "structured_light": (3.8, 7.0),
