@@ -124,11 +124,32 @@ def _into_whole(
         else:
             merged.append(row)
     merged += [r for r in rows if r["system"] not in {m["system"] for m in merged}]
-    note = (
-        f"The rows of {', '.join(systems)} were rerun alone on {datetime.date.today()} "
-        "(`python -m bench.zoo --into-whole`); the others are from the last whole run."
-    )
-    return merged, note
+    return merged, _rerun_note((RESULTS / f"{base}.md").read_text(), systems, datetime.date.today())
+
+
+RERUN_HEADING = (
+    "Rows rerun alone (`python -m bench.zoo --into-whole`); the others are from the last whole run:"
+)
+
+
+def _rerun_note(old_md: str, systems: list[str], day) -> str:
+    """The table's footnote with these systems' rerun dated today: the earlier systems' lines and
+    any remarks written under the table are kept (a rerun must not erase when the others ran)."""
+    after_table = old_md.split("\n")
+    while after_table and not after_table[0].startswith("|"):
+        after_table.pop(0)
+    while after_table and after_table[0].startswith("|"):
+        after_table.pop(0)
+    dated = {}
+    remarks = []
+    for line in after_table:
+        if line.startswith("- `") and "`: rerun" in line:
+            dated[line[3 : line.index("`:", 3)]] = line
+        elif line.strip() and line != RERUN_HEADING:
+            remarks.append(line)
+    for system in systems:
+        dated[system] = f"- `{system}`: rerun alone on {day}"
+    return "\n".join([RERUN_HEADING, *dated.values(), *(["", *remarks] if remarks else [])])
 
 
 def write(rows: list[dict], members: int, seed: int, name: str = "zoo", note: str = "") -> None:

@@ -59,3 +59,33 @@ def test_every_member_gains_over_the_naive_baseline(system: str) -> None:
     worst = min(gains, key=gains.get)
     assert gains[worst] >= every, (worst, gains)
     assert np.median(list(gains.values())) >= median, gains
+
+
+def test_a_partial_rerun_keeps_when_the_other_rows_ran() -> None:
+    """bench.zoo --into-whole dates the rerun systems and keeps the earlier lines and remarks."""
+    import datetime
+
+    from bench.zoo import RERUN_HEADING, _rerun_note
+
+    old = "\n".join(
+        [
+            "# title",
+            "",
+            "| system | gain |",
+            "|---|---|",
+            "| p2c2 | +1 |",
+            "",
+            RERUN_HEADING,
+            "- `p2c2`: rerun alone on 2026-12-20",
+            "- `cs_lds`: rerun alone on 2026-12-19 (its states padded)",
+            "",
+            "A remark on the times.",
+        ]
+    )
+    note = _rerun_note(old, ["p2c2", "single_pixel"], datetime.date(2026, 12, 22)).splitlines()
+    assert note[0] == RERUN_HEADING
+    assert "- `p2c2`: rerun alone on 2026-12-22" in note
+    assert "- `cs_lds`: rerun alone on 2026-12-19 (its states padded)" in note
+    assert "- `single_pixel`: rerun alone on 2026-12-22" in note
+    assert "- `p2c2`: rerun alone on 2026-12-20" not in note
+    assert note[-1] == "A remark on the times."
