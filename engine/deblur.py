@@ -142,6 +142,112 @@ def tv_deconvolve(
     return final.x, trace
 
 
+class BoundaryState(NamedTuple):
+    x: jax.Array
+    v: jax.Array  # the split v_k = h_k * x, every frame
+    a: jax.Array  # its scaled dual
+    d0: jax.Array  # the split d = grad x, both directions
+    d1: jax.Array
+    u0: jax.Array
+    u1: jax.Array
+
+
+def inside_mask(shape, inside: int, dtype) -> jax.Array:
+    """1 on the frame as recorded, 0 on the `inside` px of padding around it (none: all 1)."""
+    if inside <= 0:
+        return jnp.ones(shape, dtype)
+    return jnp.zeros(shape, dtype).at[inside:-inside, inside:-inside].set(1.0)
+
+
+@functools.cache
+def _boundary_step(prior: str):
+    """ADMM for 0.5 sum_k ||M (h_k * x) - y_k||^2 + R(grad x), M the recorded part of the
+    padded frame: splits v_k = h_k * x (its step elementwise, M diagonal) and d = grad x (its
+    step R's prox), so the x-step stays one Fourier-diagonal solve. R: weight TV ("tv") or
+    (weight / 2) ||grad x||^2 ("l2", Tikhonov's)."""
+
+    @stable_kernel
+    def step(state: BoundaryState, data):
+        x, v, a, d0, d1, u0, u1 = state
+        measured, inside, otf, denominator, weight, rho_v, rho_d = data
+        rhs = rho_v * jnp.sum(jnp.conj(otf) * jnp.fft.fft2(v - a), axis=0)
+        rhs = rhs + rho_d * jnp.fft.fft2(_divergence_adjoint(d0 - u0, d1 - u1))
+        x_hat = rhs / denominator
+        x = jnp.real(jnp.fft.ifft2(x_hat)).astype(d0.dtype)
+        hx = jnp.real(jnp.fft.ifft2(x_hat[None] * otf)).astype(d0.dtype)
+        v = (measured + rho_v * (hx + a)) / (inside + rho_v)
+        a = a + hx - v
+        g0, g1 = _gradient(x)
+        b0, b1 = g0 + u0, g1 + u1
+        if prior == "tv":
+            magnitude = jnp.sqrt(b0 * b0 + b1 * b1)
+            shrink = jnp.maximum(1 - (weight / rho_d) / jnp.maximum(magnitude, 1e-30), 0)
+        else:
+            shrink = rho_d / (rho_d + weight)
+        d0, d1 = shrink * b0, shrink * b1
+        u0, u1 = b0 - d0, b1 - d1
+        primal = jnp.sqrt(jnp.sum((g0 - d0) ** 2 + (g1 - d1) ** 2) + jnp.sum((hx - v) ** 2))
+        scale = jnp.maximum(jnp.sqrt(jnp.sum(g0**2 + g1**2) + jnp.sum(hx**2)), 1e-30)
+        return BoundaryState(x, v, a, d0, d1, u0, u1), primal / scale, jnp.nan
+
+    return step
+
+
+def deconvolve_unknown_boundary(
+    frames: jax.Array,
+    otf: jax.Array,
+    weight: float,
+    inside: int,
+    prior: str,
+    max_iter: int,
+    x0: jax.Array | None = None,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+) -> tuple[jax.Array, Trace]:
+    """The joint deconvolution of padded frames whose outer `inside` px are not data: the scene
+    goes on past the recorded border and what lies there is unknown, so only the recorded
+    pixels are fitted (the reflected padding the Fourier-exact solves fit is the blur of no
+    scene, and its misfit spread inward: on the zoo it held most of the error within 8 px of
+    the border). prior "tv": weight TV(x); "l2": Tikhonov's (weight) ||grad x||^2. ADMM
+    (_boundary_step); the two penalties balance the quadratics' norms as tv_deconvolve's does
+    (rho_v = 1 for the masked data, rho_d = max sum_k |H_k|^2 / 8), no step hand-set."""
+    if prior not in ("tv", "l2"):
+        raise ValueError(f"unknown prior {prior!r} for the deconvolution; known: tv, l2")
+    dtype = frames.dtype
+    shape = frames.shape[1:]
+    inside_m = inside_mask(shape, inside, dtype)
+    data_gram = gram(otf).astype(dtype)
+    rho_v = jnp.asarray(1.0, dtype)
+    rho_d = jnp.asarray(float(jnp.max(data_gram)) / 8.0, dtype)
+    denominator = jnp.maximum(
+        rho_v * data_gram + rho_d * gradient_symbol(shape, dtype), jnp.finfo(dtype).tiny
+    )
+    if x0 is None:
+        x0 = tikhonov(frames, otf, jnp.asarray(1e-2, dtype))
+    x0 = jnp.asarray(x0, dtype)
+    hx = blur(x0, otf)
+    g0, g1 = _gradient(x0)
+    zeros = jnp.zeros(shape, dtype)
+    state = BoundaryState(x0, hx, jnp.zeros_like(hx), g0, g1, zeros, zeros)
+    # l2: (weight / 2) ||d||^2 is Tikhonov's weight ||grad x||^2 on the 0.5-scaled data term
+    data = (frames * inside_m, inside_m, otf, denominator, jnp.asarray(weight, dtype), rho_v, rho_d)
+    final, trace = run_iterations(
+        f"admm_{prior}_unknown_boundary",
+        _boundary_step(prior),
+        x_of,
+        state,
+        data,
+        max_iter=max_iter,
+        tol=tol,
+        time_budget_s=time_budget_s,
+        progress=progress,
+        reuse=True,
+    )
+    trace.step_size = float(rho_d)
+    return final.x, trace
+
+
 def shared_null(
     otf: np.ndarray, lengths, direction_deg: float
 ) -> tuple[float, tuple[float, float]]:

@@ -246,7 +246,7 @@ def _weighted_noise(frames, frame_noise, weights) -> float:
     return float(np.min(np.asarray(frame_noise) * np.sqrt(weights)))
 
 
-def _refine(x, frames, otf, border, iterations, weight, sigma, seconds_left) -> dict:
+def _refine(x, frames, otf, border, iterations, weight, sigma, seconds_left, inside) -> dict:
     """The TV result x refined with the non-local prior where leaving each frame out says it
     predicts better (engine.systems.multi_exposure_refine); the report's entry, with "x"."""
     entry = {"used": False, "x": x}
@@ -260,7 +260,7 @@ def _refine(x, frames, otf, border, iterations, weight, sigma, seconds_left) -> 
     helps, z, why = refine_step.refinement_helps(frames, otf, border, fit, weight, sigma)
     entry |= {"reason": why, "z": z}
     if helps:
-        refined = refine_step.refine(frames, otf, x, sigma)
+        refined = refine_step.refine(frames, otf, x, sigma, inside)
         if bool(jnp.all(jnp.isfinite(refined))):
             return entry | {"used": True, "x": refined}
         entry["reason"] += "; the refinement was not finite: TV as it is"
@@ -320,26 +320,23 @@ def solve(
     )  # fmt: skip
     weight = choice.weight
     cv_seconds = time.perf_counter() - t0
-    if regularizer == "tv":
-        x, solved = deblur.tv_deconvolve(
-            weighted_frames,
-            weighted_otf,
-            weight,
-            iterations,
-            tol=recon.tol,
-            time_budget_s=None if budget is None else max(budget - trace.solve_s - cv_seconds, 0),
-            progress=progress,
-        )
-        solved.solve_s += trace.solve_s + cv_seconds
-        trace = solved
-    else:
-        trace.solve_s += cv_seconds
-        t0 = time.perf_counter()
-        x = deblur.tikhonov(weighted_frames, weighted_otf, jnp.asarray(weight, dtype))
-        x.block_until_ready()
-        trace.solver, trace.iterations = "tikhonov_fourier", 1
-        trace.stop_reason = "closed form (diagonal in Fourier)"
-        trace.solve_s += time.perf_counter() - t0
+    # the final solve fits only the recorded pixels: the padding is unknown scene, not data
+    x, solved = deblur.deconvolve_unknown_boundary(
+        weighted_frames,
+        weighted_otf,
+        weight,
+        pad,
+        regularizer,
+        iterations,
+        x0=deblur.tikhonov(weighted_frames, weighted_otf, jnp.asarray(weight, dtype))
+        if regularizer == "l2"
+        else None,
+        tol=recon.tol,
+        time_budget_s=None if budget is None else max(budget - trace.solve_s - cv_seconds, 0),
+        progress=progress,
+    )
+    solved.solve_s += trace.solve_s + cv_seconds
+    trace = solved
 
     refinement = {"used": False, "reason": "l2 chosen: the refinement is TV's"}
     if recon.quality == "fast":
@@ -350,7 +347,7 @@ def solve(
             x, weighted_frames, weighted_otf, border,
             max(iterations // FOLD_ITERATION_SHARE, 1), weight,
             _weighted_noise(frames, frame_noise, weights),
-            None if budget is None else budget - trace.solve_s,
+            None if budget is None else budget - trace.solve_s, pad,
         )  # fmt: skip
         x = refinement.pop("x")
         trace.solve_s += time.perf_counter() - t0
@@ -385,7 +382,9 @@ def solve(
         "frame_noise": frame_noise,
         "frame_offsets_px": [float(v) for v in offsets],
         "frame_offsets_reason": offsets_reason,
-        "boundary": f"frames padded by {pad} px (reflected); the scene is not taken to wrap",
+        "boundary": f"frames padded by {pad} px of unknown scene: the final solve fits only "
+        "the recorded pixels, the scene is not taken to wrap (the weight's left-out fits use the "
+        "frames reflected into the padding)",
         "weight": float(weight),
         "weight_reason": choice.reason,
         "refinement": refinement,

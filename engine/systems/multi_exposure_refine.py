@@ -22,6 +22,7 @@ import numpy as np
 
 from engine import deblur
 from engine.auto.holdout import SIGNIFICANCE_SE, paired_z
+from engine.operators.multi_exposure import blur
 from engine.priors.nonlocal_lowrank import NonlocalConfig, block_match, coverage, lowrank_denoise
 from engine.systems.multi_exposure_folds import left_out_fits, left_out_misses
 
@@ -34,16 +35,22 @@ START, END, ROUNDS, ITERATIONS = 3.0, 0.7, 4, 3
 _denoise = jax.jit(lowrank_denoise, static_argnames="config")
 
 
-def refine(frames, otf, x, sigma: float) -> jax.Array:
-    """Half-quadratic splitting with the non-local prior from x (all padded, weighted)."""
-    back = deblur.back_projection(frames, otf)
+def refine(frames, otf, x, sigma: float, inside: int = 0) -> jax.Array:
+    """Half-quadratic splitting with the non-local prior from x (all padded, weighted). With
+    `inside`, the outer `inside` px of the padded frames are not data: each data step takes
+    them from the current x blurred (the recorded pixels alone are fitted)."""
     gram = deblur.gram(otf)
+    recorded = None if not inside else deblur.inside_mask(frames.shape[1:], inside, frames.dtype)
+    back = deblur.back_projection(frames, otf)
     for level in np.geomspace(START * sigma, END * sigma, ROUNDS):
         groups = block_match(x[None], CONFIG)
         count = coverage(x[None], groups, CONFIG.patch)
         mu = sigma**2 / level**2
         for _ in range(ITERATIONS):
             z = _denoise(x[None], groups, count, jnp.asarray(level, x.dtype), CONFIG)[0]
+            if recorded is not None:
+                filled = recorded * frames + (1 - recorded) * blur(x.astype(frames.dtype), otf)
+                back = deblur.back_projection(filled, otf)
             x = jnp.real(jnp.fft.ifft2((back + mu * jnp.fft.fft2(z)) / (gram + mu)))
     return x.astype(frames.dtype)
 

@@ -42,10 +42,12 @@ def test_joint_deconvolution_beats_the_best_single_frame(capture, precision) -> 
         for k, length in enumerate(LENGTHS)
         for weight in (5e-4, 1e-3, 2e-3)  # each single frame at its best weight
     )
-    # measured 24.06 dB against 21.51 for the best single frame at its best weight, on frames
-    # of a scene that goes on past their border (on the old wrapped-around scene: 30.30 vs
-    # 26.92). The issue's +3 dB is not reached here.
-    assert joint.report.metrics.psnr > best_single + 2.0
+    # measured 29.98 dB against 28.29 for the best single frame at its best weight, on frames
+    # of a scene that goes on past their border, both fitting only the recorded pixels (24.06
+    # against 21.51 while the padding was fitted as reflected data; on the old wrapped-around
+    # scene 30.30 vs 26.92). The issue's +3 dB is not reached here (a better weight gives 30.6).
+    assert joint.report.metrics.psnr > best_single + 1.2
+    assert joint.report.metrics.psnr > 29.0
     assert joint.report.warnings == []
     assert joint.report.model["frame_weights"][-1] == 1.0
 
@@ -54,9 +56,10 @@ def test_l2_prior_also_beats_the_blurred_frames(capture) -> None:
     result = engine.reconstruct(_spec(LENGTHS, direction_deg=30.0, regularizer="l2"), capture)
     truth = capture["ground_truth"]
     blurred = 10 * np.log10(255.0**2 / np.mean((capture["measurements"][0] - truth) ** 2))
-    assert result.report.solver.name == "tikhonov_fourier"
-    # measured 23.44 against 23.19 dB (the sharpest frame; TV, the default, gets 24.06)
-    assert result.report.metrics.psnr > blurred
+    assert result.report.solver.name == "admm_l2_unknown_boundary"
+    # measured 27.06 against 23.19 dB (the sharpest frame; TV, the default, gets 29.98); 23.44
+    # while the reflected padding was fitted as data
+    assert result.report.metrics.psnr > blurred + 3.0
 
 
 def test_motion_is_estimated_from_the_joint_residual(capture) -> None:
