@@ -6,7 +6,8 @@ Baselines (computed here in numpy, independent of the engine's solvers):
 - p2c2: that, bilinearly upsampled from the coarse sensor;
 - flexible_voxels: the better of the static (full-resolution) and the fastest interpretation;
 - coded_strobing: a conventional camera, each frame's sum divided by its open slots, held;
-- multi_exposure: the best single-frame Tikhonov deconvolution, with its best weight (oracle);
+- multi_exposure: the best single-frame Tikhonov deconvolution, with its best weight (oracle),
+  the scene past the frame's border unknown (not wrapped);
 - cs_lds: frame-by-frame minimum-norm least squares (C wavelet-sparse, piecewise constant or
   DCT-sparse by the member's family; 20 s a capture at the bench's size, 2-7 s at the test's);
 - single_pixel: minimum-norm least squares;
@@ -191,21 +192,60 @@ def motion_blurred(
 
 def _single_frame_baseline(frames, lengths, direction_deg, offsets, truth):
     """The best single-frame Tikhonov deconvolution (its true box and offset, the best weight
-    chosen with the ground truth): what one frame gives at best."""
-    fy = np.fft.fftfreq(truth.shape[0])[:, None]
-    fx = np.fft.fftfreq(truth.shape[1])[None, :]
+    chosen with the ground truth): what one frame gives at best. The scene goes on past the
+    frame, so the frame is deconvolved on a canvas padded by the blur's reach whose padding
+    is unknown, not data (conjugate gradients on the normal equations, numpy): a periodic
+    deconvolution wraps one border onto the other and loses several dB there."""
+    size = frames.shape[1:]
+    pad = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets)))) + 8
+    canvas = (size[0] + 2 * pad, size[1] + 2 * pad)
+    inside = (slice(pad, pad + size[0]), slice(pad, pad + size[1]))
+    fy = np.fft.fftfreq(canvas[0])[:, None]
+    fx = np.fft.fftfreq(canvas[1])[None, :]
     grad = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
     best, best_score = None, -np.inf
-    for k, otf in enumerate(_box_otf(truth.shape, lengths, direction_deg, offsets)):
-        spectrum = np.fft.fft2(frames[k])
-        for weight in np.geomspace(1e-4, 1.0, 13):
-            estimate = np.real(
-                np.fft.ifft2(spectrum * np.conj(otf) / (np.abs(otf) ** 2 + weight * grad))
-            )
-            score = psnr(estimate, truth)
+    for k, otf in enumerate(_box_otf(canvas, lengths, direction_deg, offsets)):
+
+        def blur_in(x, otf=otf):
+            return np.real(np.fft.ifft2(np.fft.fft2(x) * otf))[inside]
+
+        def blur_adjoint(y, otf=otf):
+            full = np.zeros(canvas)
+            full[inside] = y
+            return np.real(np.fft.ifft2(np.fft.fft2(full) * np.conj(otf)))
+
+        rhs = blur_adjoint(frames[k])
+        x = np.pad(frames[k], pad, mode="reflect")
+        for weight in np.geomspace(1.0, 1e-4, 13):  # warm-started from the smoother fit
+
+            def normal(v, weight=weight):
+                smooth = np.real(np.fft.ifft2(np.fft.fft2(v) * grad))
+                return blur_adjoint(blur_in(v)) + weight * smooth
+
+            x = _conjugate_gradients(normal, rhs, x, SINGLE_FRAME_CG_STEPS)
+            score = psnr(x[inside], truth)
             if score > best_score:
-                best, best_score = estimate, score
+                best, best_score = x[inside].copy(), score
     return best
+
+
+SINGLE_FRAME_CG_STEPS = 30  # a warm start per weight; 60 or 150 moved the best PSNR by < 0.1 dB
+
+
+def _conjugate_gradients(apply, rhs: np.ndarray, x: np.ndarray, steps: int) -> np.ndarray:
+    r = rhs - apply(x)
+    p = r.copy()
+    rr = float(np.vdot(r, r))
+    for _ in range(steps):
+        if rr == 0.0:
+            break
+        q = apply(p)
+        alpha = rr / float(np.vdot(p, q))
+        x = x + alpha * p
+        r = r - alpha * q
+        rr, previous = float(np.vdot(r, r)), rr
+        p = r + (rr / previous) * p
+    return x
 
 
 ALIGNMENTS = {"static": "centred", "translate": "start", "object": "start+offsets"}

@@ -38,13 +38,15 @@ def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> Non
         ours = psnr(chosen.array, c.truth)
         over_rule.append(ours - psnr(ruled.array, c.truth))
         over_single.append(ours - psnr(c.baseline, c.truth))
-    # measured on this sample: over TV at the rule's weight +0.42 .. +9.95 dB (mean +4.18; l2
-    # chosen on the smooth members and one photograph), over the oracle single frame
-    # +2.82 .. +9.55
+    # measured on this sample: over TV at the rule's weight +0.69 .. +11.07 dB (mean +4.66; l2
+    # chosen on the smooth members and one photograph), over the oracle single frame (its
+    # padding unknown too) +0.19 .. +7.58, mean +3.39 (+2.82 .. +9.55 over the periodic single
+    # frame while the final solve fitted the reflected padding as data)
     assert picks == {"tv", "l2"}
     assert min(over_rule) >= 0.0, over_rule
     assert np.mean(over_rule) >= 2.0, over_rule
-    assert min(over_single) >= 2.3, over_single
+    assert min(over_single) >= -0.3, over_single
+    assert np.mean(over_single) >= 2.5, over_single
 
 
 def test_the_search_brackets_a_minimum_on_either_side_of_its_start() -> None:

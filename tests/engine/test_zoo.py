@@ -28,9 +28,11 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # signature took the smaller left-out bias; -1.42 / 0.00 with the merge alone, before GAP with
 # the non-local prior refined it),
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
-# +3.71 / +9.51 (+3.66 / +4.78 while the final solve fitted the reflected padding as data;
-# frames registered, starting at their exposures, and moved between them, of a
-# scene that goes on past the border; -1.91 / +2.83 with TV at the noise rule's weight, before
+# -0.13 / +2.79 against a single frame whose padding is unknown too (+3.71 / +9.51 against
+# the periodic single frame the baseline was before; +3.66 / +4.78 against that while the
+# final solve fitted the reflected padding as data; frames registered, starting at their
+# exposures, and moved between them, of a scene that goes on past the border; -1.91 / +2.83
+# with TV at the noise rule's weight, before
 # the regulariser and weight were chosen by leaving each frame out; +2.83 / +3.85 while the
 # left-out misses were scored up to the border; +3.47 / +4.78 before the non-local refinement),
 # structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48, cs_lds +10.70 / +12.29 (at
@@ -40,7 +42,7 @@ FLOORS = {
     "p2c2": (-1.2, 0.7),
     "flexible_voxels": (-1.3, 0.8),
     "single_pixel": (2.0, 5.5),
-    "multi_exposure": (3.2, 9.0),
+    "multi_exposure": (-0.7, 2.2),
     "structured_light": (3.8, 7.0),
     "coded_strobing": (6.3, 10.5),
     "cs_lds": (10.2, 11.8),
