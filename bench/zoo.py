@@ -189,10 +189,17 @@ def write(rows: list[dict], members: int, seed: int, name: str = "zoo", note: st
     if note:
         lines += ["", note]
     (RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")
-    _plot(rows, systems, name)
+    _plot(
+        rows,
+        systems,
+        name,
+        "The video systems over the recorded SCI videos"
+        if name.startswith("zoo_recorded")
+        else "Every system over the scene zoo",
+    )
 
 
-def _plot(rows: list[dict], systems: list[str], name: str) -> None:
+def _plot(rows: list[dict], systems: list[str], name: str, what: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -206,7 +213,7 @@ def _plot(rows: list[dict], systems: list[str], name: str) -> None:
     ax.set_xticks(range(1, len(systems) + 1), systems, rotation=20)
     ax.axhline(0.0, color="grey", lw=0.8)
     ax.set_ylabel("gain over the naive baseline (dB)")
-    ax.set_title("Every system over the scene zoo: min / median / max and each member")
+    ax.set_title(f"{what}: min / median / max and each member")
     fig.tight_layout()
     fig.savefig(RESULTS / f"{name}.png", dpi=120)
     plt.close(fig)
