@@ -41,7 +41,7 @@ def refine(frames, otf, x, sigma: float, inside: int = 0) -> jax.Array:
     them from the current x blurred (the recorded pixels alone are fitted)."""
     gram = deblur.gram(otf)
     recorded = None if not inside else deblur.inside_mask(frames.shape[1:], inside, frames.dtype)
-    back = deblur.back_projection(frames, otf)
+    back = deblur.back_projection(frames, otf) if recorded is None else None  # else every step
     for level in np.geomspace(START * sigma, END * sigma, ROUNDS):
         groups = block_match(x[None], CONFIG)
         count = coverage(x[None], groups, CONFIG.patch)
