@@ -51,6 +51,14 @@ REGULARIZERS = ("tv", "l2")  # what regularizer "auto" chooses between
 # 41 and 53 (51 members) half and all of them ended at the same PSNR on every member (not
 # tuned further); a capture's median time 1.8 -> 1.2 s
 FOLD_ITERATION_SHARE = 2
+# Leaving a frame out scores how well a fit predicts a *blurred* frame: errors at the high
+# frequencies the box attenuates barely count, so the left-out minimum under-regularises
+# (the predictive against the estimation risk). For l2 it sat one x2 step below the weight
+# best against the truth on 7 of 9 smooth members of zoo seeds 100 and 11 (at it on the other
+# two); twice the left-out weight is used (fitted there on the smooth family; checked on seed
+# 23 and on the members of other families where l2 is chosen). TV's left-out weight showed no
+# such bias (seed 100: the best weight below, at and above it), so it is used as found.
+L2_LEFT_OUT_FACTOR = 2.0
 
 
 def _estimate(frames, model, dtype) -> dict:
@@ -170,8 +178,9 @@ def choose_weight(
     given, regularizer: str, noise: float, frames, otf, border: int, iterations, deadline=None
 ):
     """recon.weight as given; with one frame the rule; else the weight whose fits best predict
-    each left-out frame, searched from the rule (log_bracket_minimum, steps of x2). Past the
-    `deadline` (a perf_counter time) no further weight is tried."""
+    each left-out frame, searched from the rule (log_bracket_minimum, steps of x2), l2's then
+    doubled (L2_LEFT_OUT_FACTOR). Past the `deadline` (a perf_counter time) no further weight
+    is tried."""
     if given is not None:
         return WeightChoice(float(given), "given by recon.weight", None, None)
     rule, rule_reason = _rule(regularizer, noise)
@@ -199,8 +208,15 @@ def choose_weight(
         f"left-out frame (squared miss summed over the {frames.shape[0]} folds), searched from "
         f"{rule:.3g} ({rule_reason}); {ended}"
     )
+    weight = best
+    if regularizer == "l2":
+        weight = best * L2_LEFT_OUT_FACTOR
+        reason += (
+            f"; l2 takes {L2_LEFT_OUT_FACTOR:g} x that minimum ({best:.3g}): scoring blurred "
+            "frames under-regularises"
+        )
     return WeightChoice(
-        best, reason, [[float(w), v] for w, v in sorted(trials.items())], trials[best]
+        weight, reason, [[float(w), v] for w, v in sorted(trials.items())], trials[best]
     )
 
 

@@ -11,7 +11,12 @@ import numpy as np
 import engine
 from api_schemas import parse_spec
 from engine.auto.bracket import log_bracket_minimum
-from engine.systems.multi_exposure import NOISE_POWER, NOISE_REFERENCE, TV_WEIGHT
+from engine.systems.multi_exposure import (
+    L2_LEFT_OUT_FACTOR,
+    NOISE_POWER,
+    NOISE_REFERENCE,
+    TV_WEIGHT,
+)
 from scenes import zoo
 from scenes.zoo_captures import case, psnr
 
@@ -29,7 +34,8 @@ def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> Non
         chosen = _run(c, quality="fast")  # the weight's choice alone, before any refinement
         model = chosen.report.model
         trials = dict((w, s) for w, s in model["weight_trials"])
-        assert model["weight"] == min(trials, key=trials.get)
+        factor = L2_LEFT_OUT_FACTOR if model["regularizer"] == "l2" else 1.0
+        assert model["weight"] == factor * min(trials, key=trials.get)
         assert model["weight_reason"].startswith("left-one-frame-out")
         assert model["regularizer_reason"].startswith("auto: the regulariser whose fit")
         picks.add(model["regularizer"])
@@ -40,8 +46,9 @@ def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> Non
         over_single.append(ours - psnr(c.baseline, c.truth))
     # measured on this sample: over TV at the rule's weight +0.69 .. +11.07 dB (mean +4.66; l2
     # chosen on the smooth members and one photograph), over the oracle single frame (its
-    # padding unknown too) +0.19 .. +7.58, mean +3.39 (+2.82 .. +9.55 over the periodic single
-    # frame while the final solve fitted the reflected padding as data)
+    # padding unknown too) +0.12 .. +7.58, mean +3.51 with l2's left-out weight doubled (+0.19
+    # .. +7.58, mean +3.39 as found; +2.82 .. +9.55 over the periodic single frame while the
+    # final solve fitted the reflected padding as data)
     assert picks == {"tv", "l2"}
     assert min(over_rule) >= 0.0, over_rule
     assert np.mean(over_rule) >= 2.0, over_rule

@@ -28,7 +28,8 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # signature took the smaller left-out bias; -1.42 / 0.00 with the merge alone, before GAP with
 # the non-local prior refined it),
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
-# -0.13 / +2.79 against a single frame whose padding is unknown too (+3.71 / +9.51 against
+# +1.31 / +3.05 against a single frame whose padding is unknown too (-0.13 / +2.79 before l2's
+# left-out weight was doubled, the smooth members under-regularised; +3.71 / +9.51 against
 # the periodic single frame the baseline was before; +3.66 / +4.78 against that while the
 # final solve fitted the reflected padding as data; frames registered, starting at their
 # exposures, and moved between them, of a scene that goes on past the border; -1.91 / +2.83
@@ -42,7 +43,7 @@ FLOORS = {
     "p2c2": (-1.2, 0.7),
     "flexible_voxels": (-1.3, 0.8),
     "single_pixel": (2.0, 5.5),
-    "multi_exposure": (-0.7, 2.2),
+    "multi_exposure": (0.8, 2.6),
     "structured_light": (3.8, 7.0),
     "coded_strobing": (6.3, 10.5),
     "cs_lds": (10.2, 11.8),
