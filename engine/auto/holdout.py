@@ -55,6 +55,12 @@ def paired_z(candidate, default) -> float:
     return float(np.sign(mean) * np.inf) if mean else 0.0
 
 
+def held_out_squared(prediction, y, split: HeldOut) -> np.ndarray:
+    """The squared misses of a prediction on the held-out measurements, one per measurement."""
+    held = split.held
+    return (np.asarray(prediction, np.float64)[held] - np.asarray(y, np.float64)[held]) ** 2
+
+
 def choose_over_default(
     predictions: dict[str, jax.Array], y: jax.Array, split: HeldOut, default: str
 ) -> HeldOutChoice:
@@ -65,10 +71,7 @@ def choose_over_default(
     than it: then the default stands."""
     held = split.held
     reference = float(np.sqrt(np.sum(np.asarray(y)[held] ** 2)))
-    squared = {
-        name: (np.asarray(p, np.float64)[held] - np.asarray(y, np.float64)[held]) ** 2
-        for name, p in predictions.items()
-    }
+    squared = {name: held_out_squared(p, y, split) for name, p in predictions.items()}
     failed = [name for name, sq in squared.items() if not np.isfinite(sq).all()]
     squared = {name: sq for name, sq in squared.items() if name not in failed}
     note = f"; {', '.join(failed)}: not finite, left out" if failed else ""

@@ -1,5 +1,6 @@
-"""P2C2: coded exposure at full resolution, then s x s binning by the sensor, and the
-brightness-constancy operator that ties neighbouring frames along a flow field."""
+"""P2C2: coded exposure at full resolution, then s x s binning by the sensor; the
+brightness-constancy operator that ties neighbouring frames along a flow field; and one image
+moving at a constant velocity seen through P2C2 (engine.systems.p2c2_translation)."""
 
 from __future__ import annotations
 
@@ -72,6 +73,52 @@ class BrightnessConstancy(LinearOperator):
         return jax.linear_transpose(self.forward, zeros)(y)[0]
 
 
+@array_pytree("mask", "keep", "velocity")
+class GlobalTranslation(LinearOperator):
+    """x0 (H + 2 pad, W + 2 pad) -> y (K, H/s, W/s): sub-frame n is x0 shifted by
+    velocity * (n - (N - 1) / 2) (bilinear) and cropped to the sensor, then P2C2; `keep`
+    zeroes the measurements that are not fitted (held out, clipped, bad)."""
+
+    def __init__(self, mask, keep, velocity, snapshots: int, factor: int, pad: int) -> None:
+        self.mask = jnp.asarray(mask)
+        self.keep = jnp.asarray(keep, self.mask.dtype)
+        self.velocity = jnp.asarray(velocity, self.mask.dtype)  # (vy, vx), px per sub-frame
+        _, h, w = self.mask.shape
+        self.snapshots, self.factor, self.pad = snapshots, factor, pad
+        self.dtype = np.dtype(self.mask.dtype)
+        self.in_shape = (h + 2 * pad, w + 2 * pad)
+        self.out_shape = (snapshots, h // factor, w // factor)
+
+    def video(self, x0: jax.Array) -> jax.Array:
+        """(K, T, H, W): the sub-frames that x0 moving at the velocity gives. Bilinear, from
+        a window of x0 cut at the shift's whole-pixel part (dynamic_slice, whose transpose is
+        a padded add: a gather's would be a scatter, several times slower here)."""
+        t, h, w = self.mask.shape
+        n = self.snapshots * t
+        frames = []
+        for index in range(n):
+            time = index - (n - 1) / 2
+            shift = -self.velocity * time  # where sub-frame n samples x0, from the middle one
+            whole = jnp.floor(shift)
+            fy, fx = shift[0] - whole[0], shift[1] - whole[1]
+            corner = (whole + self.pad).astype(jnp.int32)
+            block = jax.lax.dynamic_slice(x0, (corner[0], corner[1]), (h + 1, w + 1))
+            top = (1 - fx) * block[:-1, :-1] + fx * block[:-1, 1:]
+            bottom = (1 - fx) * block[1:, :-1] + fx * block[1:, 1:]
+            frames.append((1 - fy) * top + fy * bottom)
+        return jnp.stack(frames).reshape(self.snapshots, t, h, w)
+
+    def forward(self, x0):
+        coded = P2C2(self.mask, snapshots=self.snapshots, factor=self.factor).forward(
+            self.video(x0)
+        )
+        return self.keep * coded
+
+    def adjoint(self, y):
+        zeros = jnp.zeros(self.in_shape, self.dtype)
+        return jax.linear_transpose(self.forward, zeros)(y)[0]
+
+
 @register_operator("p2c2")
 def _sample_p2c2(rng, dtype):
     return P2C2(rng.random((3, 4, 6)).astype(dtype), snapshots=2, factor=2)
@@ -84,3 +131,10 @@ def _sample_bc(rng, dtype):
     v = rng.uniform(-1, 1, (2, 5, 6)).astype(dtype)
     valid = (rng.random((2, 5, 6)) > 0.2).astype(dtype)
     return BrightnessConstancy(shape, u, v, valid)
+
+
+@register_operator("p2c2_global_translation")
+def _sample_translation(rng, dtype):
+    mask = rng.random((3, 4, 6)).astype(dtype)
+    keep = (rng.random((2, 2, 3)) < 0.8).astype(dtype)
+    return GlobalTranslation(mask, keep, np.array([0.7, -1.3]), snapshots=2, factor=2, pad=5)

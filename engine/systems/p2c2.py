@@ -17,10 +17,16 @@ projection applies. Recovery:
    +0.5 dB over upsampling at 5, -4.2 at 40); panning scenes need them (+4.9 at 40, +1.6 at 5).
    A fifth candidate: the 40-iteration pipeline followed by GAP rounds with the non-local
    low-rank prior (NONLOCAL), kept where it predicts the held-out tenth better.
+5. One image panning at one velocity (engine.systems.p2c2_translation), its velocity searched
+   on the hold-out's kept measurements: it replaces the pipeline where it predicts the
+   held-out tenth better (translation_verdict).
 Measured at T = 8, s = 2 on 64x64 scenes (scenes.zoo, 18 members of the sample of seed 100):
-+0.28 to +4.85 dB over the upsampled naive reading, median +1.51 (+0.15 / +0.79 without the
-non-local candidate; -4.25 / +0.71 with 40 iterations always). The issue's goal (+2 dB over
-upsampling) is reached on the fast-panning and on some still textured members, not on all.
++0.28 to +9.26 dB over the upsampled naive reading, median +1.56 (+0.28 to +4.85, median +1.51
+before the panning candidate, which it replaced on three fast-panning members: +2.06 / +1.62 /
++1.63 -> +9.26 / +7.59 / +7.42; +0.15 / +0.79 without the non-local candidate; -4.25 / +0.71
+with 40 iterations always). The issue's goal (+2 dB over upsampling) is reached on five of the
+six panning members and on some still textured ones, not on all; the search costs about 8 s
+a 64x64 capture on 2 cores.
 """
 
 from __future__ import annotations
@@ -35,15 +41,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from engine.auto.holdout import HELD_OUT_FRACTION, choose_over_default, held_out_split
+from engine.auto.holdout import (
+    HELD_OUT_FRACTION,
+    choose_over_default,
+    held_out_split,
+    held_out_squared,
+    paired_z,
+)
 from engine.flow import CONSISTENCY_PX, consistent_flow
 from engine.mask_drift import resolve_mask_offset
 from engine.measurement_validity import data_terms_of, excluded_warnings
-from engine.operators.p2c2 import P2C2
+from engine.operators.p2c2 import P2C2, GlobalTranslation
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap import gap_denoise
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
+from engine.systems import p2c2_translation as translation
 from engine.systems.coded_exposure_quality import BALANCED
 from engine.systems.common import SystemOutcome, data_scale
 
@@ -290,6 +303,7 @@ def choose_iterations(
     flow_iterations: int,
     total: Trace,
     progress: ProgressCallback | None = None,
+    translation_weight: float | None = None,
 ) -> tuple[int, dict]:
     """How long each GAP run is, by hold-out: for each of ITERATION_CHOICES the pipeline runs
     on all but a random tenth of the linear measurements (from an upsampled level that does not
@@ -315,20 +329,128 @@ def choose_iterations(
         if iterations == GAP_ITERATIONS and nonlocal_fits(op):
             refined = nonlocal_rounds(op, capture.y, x, split.fit_terms, Trace("holdout"))
             predictions[NONLOCAL] = op.forward(refined)
+        if iterations == GAP_ITERATIONS and translation_weight is not None:
+            pan = translation_candidate(capture, op, split.held, translation_weight, x, total)
     choice = choose_over_default(predictions, capture.y, split, str(GAP_ITERATIONS))
-    chosen = GAP_ITERATIONS if choice.chosen == NONLOCAL else int(choice.chosen)
+    chosen = int(choice.chosen) if choice.chosen.isdigit() else GAP_ITERATIONS
     report = {
         "iterations": chosen,
         "nonlocal_rounds": choice.chosen == NONLOCAL,
         "iterations_scores": choice.scores,
         "iterations_reason": (
             f"auto: of {', '.join(predictions)} GAP iterations a run (the last: then "
-            f"{BALANCED.rounds} rounds of GAP with the non-local low-rank prior), each "
+            f"{BALANCED.rounds} rounds of GAP with the non-local low-rank prior)" + ", each "
             f"pipeline fitted to all but {split.count} randomly held-out measurements "
             f"({HELD_OUT_FRACTION:.0%}) and scored by how well it predicts them; " + choice.reason
         ),
     }
+    if translation_weight is not None:
+        report["global_translation"] = translation_verdict(
+            pan, predictions[choice.chosen], choice.chosen, capture.y, split
+        )
+        if report["global_translation"]["used"]:
+            report["iterations_reason"] += "; then " + report["global_translation"]["reason"]
     return chosen, report
+
+
+def translation_verdict(pan: dict, pipeline, pipeline_name: str, y, split) -> dict:
+    """Whether one panning image replaces the flow pipeline's choice: where it predicts the
+    held-out measurements better (no margin asked: it is the simpler model, one image for
+    all the sub-frames, so where both predict alike it is the one to keep; zoo seed 100: on
+    its three members where it scored lower it gained 5.8-7.2 dB over the pipeline, on the
+    still members it scored higher by 1.8-5.1 standard errors and would have lost up to
+    4.7 dB)."""
+    prediction = pan.pop("prediction")
+    z = paired_z(held_out_squared(prediction, y, split), held_out_squared(pipeline, y, split))
+    used = bool(z < 0)
+    verdict = "predicts" if used else "does not predict"
+    reason = (
+        f"one image panning at {pan['velocity_px']} px a sub-frame {verdict} the held-out "
+        f"measurements better than {pipeline_name} ({z:+.2f} standard errors)"
+    )
+    return {"used": used, "z": float(z), "reason": reason, **pan}
+
+
+def translation_operator(capture: Capture, op: P2C2, velocity, keep=None) -> GlobalTranslation:
+    """One image moving at `velocity` through this capture's P2C2; `keep` (None: the linear
+    measurements) says which measurements it fits."""
+    k = capture.y.shape[0]
+    linear = jnp.asarray(capture.terms == 1, capture.y.dtype)
+    return GlobalTranslation(
+        op.mask,
+        linear if keep is None else keep,
+        velocity,
+        snapshots=k,
+        factor=op.factor,
+        pad=translation.canvas_pad(k * op.mask.shape[0]),
+    )
+
+
+def translation_candidate(
+    capture: Capture, op: P2C2, held: np.ndarray, weight: float, first: jax.Array, total: Trace
+) -> dict:
+    """engine.systems.p2c2_translation's candidate on this hold-out split: the velocity
+    searched from the flow of `first` (the flow pipeline's hold-out fit), its prediction, and
+    what the report says of it."""
+    _, h, w = op.mask.shape
+    guess = translation.flow_velocity(first.reshape(-1, h, w), FLOW_ALPHA)
+    start = float(np.mean(capture.level)) / capture.scale
+    velocity, prediction, curve = translation.search_velocity(
+        lambda v, keep: translation_operator(capture, op, v, keep),
+        capture.y,
+        held,
+        weight,
+        start,
+        guess,
+        total,
+    )
+    return {
+        "prediction": prediction,
+        "velocity_px": [float(v) for v in velocity],
+        "flow_guess_px": [float(v) for v in guess],
+        "search": curve,
+        "weight": float(weight),
+    }
+
+
+def reconstruct_translation(spec: JobSpec, capture: Capture, choice: dict) -> SystemOutcome:
+    """The global-translation candidate fitted to every linear measurement: its video."""
+    k = capture.y.shape[0]
+    t, h, w = capture.mask.shape
+    dtype = capture.mask.dtype
+    op = P2C2(jnp.asarray(capture.mask), snapshots=k, factor=spec.model.spatial_factor)
+    pan = choice["global_translation"]
+    panning = translation_operator(capture, op, np.asarray(pan["velocity_px"]))
+    start = float(np.mean(capture.level)) / capture.scale
+    x0, trace = translation.fit(
+        panning, capture.y, pan["weight"], start, translation.FISTA_ITERATIONS
+    )
+    x = panning.video(x0)
+    trace.stop_reason = (
+        f"one image panning at {pan['velocity_px']} px a sub-frame (chosen by hold-out), "
+        f"TV-regularised FISTA, {trace.iterations} iterations"
+    )
+    model = {
+        "system": "p2c2",
+        "spatial_factor": op.factor,
+        "snapshots": k,
+        "frames_per_snapshot": t,
+        "prior": "one image moving at a constant velocity, TV on it",
+        "prior_reason": "one image panning at one velocity predicted the held-out "
+        "measurements better than the flow pipeline (global_translation)",
+        "weight": pan["weight"],
+        **choice,
+        "flow_rounds": [],
+        **capture.fields,
+    }
+    x_out = np.asarray(x).reshape(k * t, h, w) * np.asarray(capture.scale, dtype)
+    return SystemOutcome(
+        x=x_out,
+        trace=trace,
+        residual=linear_residual(op, x, capture.y, capture.terms == 1),
+        model=model,
+        warnings=excluded_warnings(capture.fields),
+    )
 
 
 def reconstruct_mono(
@@ -336,6 +458,7 @@ def reconstruct_mono(
     capture: Capture,
     progress: ProgressCallback | None,
     iterations_chosen: dict | None = None,
+    with_translation: bool = True,
 ) -> SystemOutcome:
     """The mono pipeline; `iterations_chosen` (a report from choose_iterations on another part
     of the same capture, as colour's first Bayer plane) skips the choice here."""
@@ -358,10 +481,23 @@ def reconstruct_mono(
     elif iterations_chosen is not None:
         iterations, choice = iterations_chosen["iterations"], iterations_chosen
     else:
+        pan_weight = translation.TRANSLATION_WEIGHT if recon.weight is None else recon.weight
         iterations, choice = choose_iterations(
-            op, capture, weights, flow_iterations, total, progress
+            op,
+            capture,
+            weights,
+            flow_iterations,
+            total,
+            progress,
+            pan_weight if with_translation else None,
         )
         progress = _rest_of_the_bar(progress, holdout_share())
+        if choice.get("global_translation", {}).get("used"):
+            outcome = reconstruct_translation(spec, capture, choice)
+            outcome.trace.solve_s += total.solve_s  # the hold-out's fits are the solve's too
+            if progress is not None:
+                progress(1.0)
+            return outcome
     start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
     with_nonlocal = bool(choice.get("nonlocal_rounds")) and nonlocal_fits(op)
     x, rounds = run_pipeline(

@@ -54,7 +54,7 @@ def solve_colour(
         plane = capture.plane(dy, dx, s)
         # the GAP run length is chosen on the first plane and kept for the other three: they
         # see the same scene and noise, and the hold-out costs three times the plane's solve
-        outcome = reconstruct_mono(spec, plane, None, chosen)
+        outcome = reconstruct_mono(spec, plane, None, chosen, with_translation=False)
         if chosen is None:
             chosen = {
                 **{key: outcome.model[key] for key in ITERATION_REPORT if key in outcome.model},

@@ -1,0 +1,181 @@
+"""p2c2's global-translation candidate: the whole scene moving at one constant velocity (a
+camera panning over a still scene, or a still one: velocity zero).
+
+Then every sub-frame is one image x0 shifted by v (n - (N - 1) / 2) px, n the sub-frame's
+index over all N = K T of them, and the unknowns are x0 alone (on a canvas padded by the
+largest travel) instead of N frames: a capture of h w coarse pixels then determines H W + a
+margin unknowns, not N H W. With the true velocity, TV-regularised least squares on x0 gained
++5.4 to +10.9 dB over the upsampled coarse level on the six panning members of zoo seed 100,
+where the flow pipeline gained +0.7 to +4.9.
+
+The velocity is searched on the measurements the hold-out keeps: the first pass's flow (its
+median over the trusted pixels) gives the direction but only a third to a half of the speed
+(the coded first pass is smoother in time than the scene), so zero and candidates along it
+at several speeds are each fitted to the kept measurements and the one that best predicts
+the held-out ones is kept; it is then refined on each axis in turn by the vertex of a
+parabola through the objectives (data misfit plus TV) that the fits at it and +-REFINE_PX
+reach. Between far-apart velocities the objective misleads (a still image always reached a
+lower one, moving or not); near the truth it is smooth and lowest at it, where the held-out
+misses are noisy (their minima up to 0.3 px off). The prediction of the held-out
+measurements at the velocity found then competes with the flow pipeline's in
+p2c2.choose_iterations.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from engine.flow import consistent_flow
+from engine.operators.p2c2 import GlobalTranslation
+from engine.priors.total_variation import TotalVariation
+from engine.solvers.common import lipschitz, reference_norm
+from engine.solvers.driver import Trace, run_iterations, stable_kernel
+
+MAX_SPEED_PX = 3.0  # px per sub-frame the canvas has room for (the zoo pans at up to 2)
+# TV weight on the internal scale: from {0.003, 0.01, 0.03} with the true velocity on the six
+# panning members of zoo seed 100 (the best per member 0.003 to 0.03; 0.01 within 1.5 dB of
+# each member's best)
+TRANSLATION_WEIGHT = 0.01
+FISTA_ITERATIONS, SEARCH_ITERATIONS, TV_INNER = 150, 150, 10
+# the first pass's flow reads a third to a half of the true speed (zoo seed 100: 0.7 px for
+# 2, 0.52 for 1.41, 0.3 for 1), so the search scales it by these
+SPEED_FACTORS = (1.0, 2.0, 3.0)
+REFINE_PX = 0.25
+
+
+def canvas_pad(frames: int) -> int:
+    """The canvas margin for N sub-frames at up to MAX_SPEED_PX: the largest travel from the
+    middle sub-frame, and a pixel for the interpolation."""
+    return int(np.ceil(MAX_SPEED_PX * (frames - 1) / 2)) + 1
+
+
+class FistaState(NamedTuple):
+    x: jax.Array
+    z: jax.Array  # the extrapolated point
+    t: jax.Array
+
+
+@functools.cache
+def _fista_step(inner: int):
+    @stable_kernel
+    def step(state: FistaState, data):
+        op, y, step_size, weight, y_norm = data
+        miss = op.forward(state.z) - y
+        gradient = op.adjoint(miss)
+        prior = TotalVariation(weight, ndim=2, iterations=inner)
+        x = prior.prox(state.z - step_size * gradient, step_size)
+        t = (1.0 + jnp.sqrt(1.0 + 4.0 * state.t * state.t)) / 2.0
+        z = x + ((state.t - 1.0) / t) * (x - state.x)
+        return FistaState(x, z, t), jnp.linalg.norm(miss) / y_norm, jnp.nan
+
+    return step
+
+
+def _x(state: FistaState) -> jax.Array:
+    return state.x
+
+
+def fit(op: GlobalTranslation, y: jax.Array, weight: float, start: float, iterations: int) -> tuple:
+    """TV-regularised least squares on x0 by FISTA (step 1/L, L by power iteration), from a
+    flat canvas at `start`: (x0, trace)."""
+    x0 = jnp.full(op.in_shape, start, op.dtype)
+    data = (
+        op,
+        y * op.keep,
+        jnp.asarray(1.0 / lipschitz(op), op.dtype),
+        jnp.asarray(weight, op.dtype),
+        reference_norm(y * op.keep),
+    )
+    state = FistaState(x0, x0, jnp.asarray(1.0, op.dtype))
+    final, trace = run_iterations(
+        "fista_tv_global_translation",
+        _fista_step(TV_INNER),
+        _x,
+        state,
+        data,
+        max_iter=iterations,
+        reuse=True,
+    )
+    return final.x, trace
+
+
+def objective(op: GlobalTranslation, x0: jax.Array, y: jax.Array, weight: float) -> float:
+    """0.5 ||A x0 - y||^2 + weight TV(x0) over the fitted measurements (inf if not finite):
+    what the fit minimised. Within a few tenths of a pixel of the true velocity it was lowest
+    at the truth on zoo seed 100's panning members."""
+    miss = op.forward(x0) - y * op.keep
+    value = 0.5 * float(jnp.sum(miss * miss)) + float(TotalVariation(weight, ndim=2).value(x0))
+    return value if np.isfinite(value) else np.inf
+
+
+def flow_velocity(video: jax.Array, alpha: float) -> np.ndarray:
+    """(vy, vx): the median of the trusted flow between consecutive frames of (N, H, W)."""
+    u, v, ok, *_ = consistent_flow(video, alpha)
+    trusted = np.asarray(ok) > 0
+    if not trusted.any():
+        return np.zeros(2)
+    return np.array([np.median(np.asarray(v)[trusted]), np.median(np.asarray(u)[trusted])])
+
+
+def search_velocity(
+    make_op,
+    y: jax.Array,
+    held: np.ndarray,
+    weight: float,
+    start: float,
+    guess: np.ndarray,
+    total: Trace,
+) -> tuple[np.ndarray, jax.Array, list[list[float]]]:
+    """The velocity of one image panning, fitted to the kept measurements only: of zero and
+    the guess scaled by SPEED_FACTORS, the one whose fit best predicts the held-out
+    measurements; then each axis refined by the vertex of a parabola through the objectives
+    (objective()) at it and +-REFINE_PX. make_op(velocity, keep) builds the operator.
+    Returns the velocity, its fit's prediction of every measurement, and [vy, vx, held-out
+    miss, objective] of each velocity tried."""
+    keep = jnp.asarray(~held, y.dtype) * make_op(np.zeros(2), None).keep
+    held_y = np.asarray(y, np.float64)[held]
+    tried: dict[tuple[float, float], tuple[float, float, jax.Array]] = {}
+
+    def key(velocity) -> tuple[float, float]:
+        clipped = np.clip(np.asarray(velocity, np.float64), -MAX_SPEED_PX, MAX_SPEED_PX)
+        return (round(float(clipped[0]), 3), round(float(clipped[1]), 3))
+
+    def tried_at(velocity: tuple[float, float]) -> tuple[float, float, jax.Array]:
+        if velocity not in tried:
+            op = make_op(np.asarray(velocity), keep)
+            x0, trace = fit(op, y, weight, start, SEARCH_ITERATIONS)
+            total.absorb(trace)
+            prediction = make_op(np.asarray(velocity), None).forward(x0)
+            miss = np.asarray(prediction, np.float64)[held] - held_y
+            held_miss = float(np.sum(miss**2)) if np.isfinite(miss).all() else np.inf
+            tried[velocity] = (held_miss, objective(op, x0, y, weight), prediction)
+        return tried[velocity]
+
+    def held_miss(velocity) -> float:
+        return tried_at(velocity)[0]
+
+    def objective_at(velocity) -> float:
+        return tried_at(velocity)[1]
+
+    candidates = [key((0.0, 0.0))]
+    candidates += [key(np.asarray(guess) * f) for f in SPEED_FACTORS if np.any(guess)]
+    best = min(candidates, key=held_miss)
+    for axis in (0, 1):
+        around = []
+        for offset in (-REFINE_PX, 0.0, REFINE_PX):
+            trial = list(best)
+            trial[axis] += offset
+            around.append(key(trial))
+        low, mid, high = (objective_at(v) for v in around)
+        curvature = low - 2 * mid + high
+        vertex = REFINE_PX * (low - high) / (2 * curvature) if curvature > 0 else 0.0
+        trial = list(best)
+        trial[axis] += float(np.clip(vertex, -REFINE_PX, REFINE_PX))
+        best = min([*around, key(trial)], key=objective_at)
+    curve = [[vy, vx, miss, value] for (vy, vx), (miss, value, _) in tried.items()]
+    return np.asarray(best), tried[best][2], curve
