@@ -339,7 +339,7 @@ def choose_iterations(
         "iterations_scores": choice.scores,
         "iterations_reason": (
             f"auto: of {', '.join(predictions)} GAP iterations a run (the last: then "
-            f"{BALANCED.rounds} rounds of GAP with the non-local low-rank prior)" + ", each "
+            f"{BALANCED.rounds} rounds of GAP with the non-local low-rank prior), each "
             f"pipeline fitted to all but {split.count} randomly held-out measurements "
             f"({HELD_OUT_FRACTION:.0%}) and scored by how well it predicts them; " + choice.reason
         ),
@@ -360,6 +360,8 @@ def translation_verdict(pan: dict, pipeline, pipeline_name: str, y, split) -> di
     its three members where it scored lower it gained 5.8-7.2 dB over the pipeline, on the
     still members it scored higher by 1.8-5.1 standard errors and would have lost up to
     4.7 dB)."""
+    if not pan["tried"]:
+        return {"used": False, **pan}
     prediction = pan.pop("prediction")
     z = paired_z(held_out_squared(prediction, y, split), held_out_squared(pipeline, y, split))
     used = bool(z < 0)
@@ -394,6 +396,14 @@ def translation_candidate(
     what the report says of it."""
     _, h, w = op.mask.shape
     guess = translation.flow_velocity(first.reshape(-1, h, w), FLOW_ALPHA)
+    read = float(np.hypot(*guess))
+    if read < translation.MIN_FLOW_PX:
+        return {
+            "tried": False,
+            "flow_guess_px": [float(v) for v in guess],
+            "reason": f"not tried: the first pass's median flow is {read:.3f} px a sub-frame, "
+            f"below {translation.MIN_FLOW_PX:g} (no panning to read)",
+        }
     start = float(np.mean(capture.level)) / capture.scale
     velocity, prediction, curve = translation.search_velocity(
         lambda v, keep: translation_operator(capture, op, v, keep),
@@ -405,6 +415,7 @@ def translation_candidate(
         total,
     )
     return {
+        "tried": True,
         "prediction": prediction,
         "velocity_px": [float(v) for v in velocity],
         "flow_guess_px": [float(v) for v in guess],
@@ -453,6 +464,12 @@ def reconstruct_translation(spec: JobSpec, capture: Capture, choice: dict) -> Sy
     )
 
 
+NO_PANNING_WITH_WEIGHT = (
+    "not tried: recon.weight is the flow pipeline's GAP-TV weight, and one panning image "
+    "takes a TV weight of its own"
+)
+
+
 def reconstruct_mono(
     spec: JobSpec,
     capture: Capture,
@@ -481,7 +498,9 @@ def reconstruct_mono(
     elif iterations_chosen is not None:
         iterations, choice = iterations_chosen["iterations"], iterations_chosen
     else:
-        pan_weight = translation.TRANSLATION_WEIGHT if recon.weight is None else recon.weight
+        # a given weight is the pipeline's GAP-TV weight, in its units: the panning image's
+        # TV weight is another, so with one given the candidate is not tried (and says so)
+        panning = with_translation and recon.weight is None
         iterations, choice = choose_iterations(
             op,
             capture,
@@ -489,8 +508,14 @@ def reconstruct_mono(
             flow_iterations,
             total,
             progress,
-            pan_weight if with_translation else None,
+            translation.TRANSLATION_WEIGHT if panning else None,
         )
+        if with_translation and not panning:
+            choice["global_translation"] = {
+                "used": False,
+                "tried": False,
+                "reason": NO_PANNING_WITH_WEIGHT,
+            }
         progress = _rest_of_the_bar(progress, holdout_share())
         if choice.get("global_translation", {}).get("used"):
             outcome = reconstruct_translation(spec, capture, choice)

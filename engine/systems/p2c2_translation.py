@@ -46,6 +46,11 @@ FISTA_ITERATIONS, SEARCH_ITERATIONS, TV_INNER = 150, 150, 10
 # 2, 0.52 for 1.41, 0.3 for 1), so the search scales it by these
 SPEED_FACTORS = (1.0, 2.0, 3.0)
 REFINE_PX = 0.25
+# Below this median flow (px a sub-frame) on the first pass the search is not run: still and
+# crossing-object members of zoo seed 100 read at most 0.05 px, its panning members 0.1-0.74
+# (the slowest, a 0.4 px pan read as 0.1, gained nothing from the candidate); the search is
+# ~9 fits, most of a p2c2 capture's time
+MIN_FLOW_PX = 0.1
 
 
 def canvas_pad(frames: int) -> int:

@@ -22,7 +22,7 @@ def test_a_panning_scene_is_read_as_one_moving_image() -> None:
     member = zoo.Member("smooth", "translate", 2.0, 300.0, 0.01, seed=9)
     c, result = _run(member)
     pan = result.report.model["global_translation"]
-    assert pan["used"] and pan["z"] < 0, pan["reason"]
+    assert pan["tried"] and pan["used"] and pan["z"] < 0, pan["reason"]
     angle = np.deg2rad(member.direction_deg)
     truth = member.speed * np.array([np.sin(angle), np.cos(angle)])
     # measured: (-1.59, 0.88) px a sub-frame against (-1.73, 1.00)
@@ -37,11 +37,18 @@ def test_a_panning_scene_is_read_as_one_moving_image() -> None:
 def test_a_still_scene_keeps_the_flow_pipeline() -> None:
     _, result = _run(zoo.Member("shapes", "static", 0.0, 0.0, 0.01, seed=12))
     pan = result.report.model["global_translation"]
-    assert not pan["used"] and pan["z"] >= 0, pan["reason"]
-    assert "does not predict" in pan["reason"]
+    assert not pan["used"] and not pan["tried"], pan["reason"]
+    assert pan["reason"].startswith("not tried: the first pass's median flow")
     assert len(result.report.model["flow_rounds"]) >= 1  # the pipeline ran its flow rounds
 
 
 def test_a_given_iteration_count_skips_the_hold_out_and_the_candidate() -> None:
     _, result = _run(zoo.Member("smooth", "translate", 2.0, 300.0, 0.01, seed=9), max_iter=5)
     assert "global_translation" not in result.report.model
+
+
+def test_a_given_weight_is_the_pipelines_and_the_candidate_says_it_was_not_tried() -> None:
+    _, result = _run(zoo.Member("smooth", "translate", 2.0, 300.0, 0.01, seed=9), weight=0.3)
+    pan = result.report.model["global_translation"]
+    assert not pan["used"] and pan["reason"].startswith("not tried: recon.weight")
+    assert result.report.model["weight"] == 0.3 and result.report.model["flow_rounds"]
