@@ -33,7 +33,7 @@ import numpy as np
 from engine.flow import consistent_flow
 from engine.operators.p2c2 import GlobalTranslation
 from engine.priors.total_variation import TotalVariation
-from engine.solvers.common import lipschitz, reference_norm
+from engine.solvers.common import lipschitz, reference_norm, x_of
 from engine.solvers.driver import Trace, run_iterations, stable_kernel
 
 MAX_SPEED_PX = 3.0  # px per sub-frame the canvas has room for (the zoo pans at up to 2)
@@ -81,10 +81,6 @@ def _fista_step(inner: int):
     return step
 
 
-def _x(state: FistaState) -> jax.Array:
-    return state.x
-
-
 def fit(op: GlobalTranslation, y: jax.Array, weight: float, start: float, iterations: int) -> tuple:
     """TV-regularised least squares on x0 by FISTA (step 1/L, L by power iteration), from a
     flat canvas at `start`: (x0, trace)."""
@@ -100,7 +96,7 @@ def fit(op: GlobalTranslation, y: jax.Array, weight: float, start: float, iterat
     final, trace = run_iterations(
         "fista_tv_global_translation",
         _fista_step(TV_INNER),
-        _x,
+        x_of,
         state,
         data,
         max_iter=iterations,
