@@ -73,6 +73,13 @@ class BrightnessConstancy(LinearOperator):
         return jax.linear_transpose(self.forward, zeros)(y)[0]
 
 
+def _tent(positions: jax.Array, size: int) -> jax.Array:
+    """(..., m) sample positions -> (..., m, size): the linear-interpolation weight of each
+    of `size` pixels for each position (1 - distance, for the two pixels either side)."""
+    pixels = jnp.arange(size, dtype=positions.dtype)
+    return jnp.maximum(0.0, 1.0 - jnp.abs(pixels - positions[..., None]))
+
+
 @array_pytree("mask", "keep", "velocity")
 class GlobalTranslation(LinearOperator):
     """x0 (H + 2 pad, W + 2 pad) -> y (K, H/s, W/s): sub-frame n is x0 shifted by
@@ -90,23 +97,19 @@ class GlobalTranslation(LinearOperator):
         self.out_shape = (snapshots, h // factor, w // factor)
 
     def video(self, x0: jax.Array) -> jax.Array:
-        """(K, T, H, W): the sub-frames that x0 moving at the velocity gives. Bilinear, from
-        a window of x0 cut at the shift's whole-pixel part (dynamic_slice, whose transpose is
-        a padded add: a gather's would be a scatter, several times slower here)."""
+        """(K, T, H, W): the sub-frames that x0 moving at the velocity gives. Sub-frame n is
+        Sy_n x0 Sx_n^T, Sy_n and Sx_n the bilinear (tent) weights of the rows and columns it
+        samples: two small matrix products a sub-frame, whose transposes are matrix products
+        too (1.7x faster than cutting shifted windows out of x0, whose transpose is a padded
+        add), and piecewise linear in the velocity."""
         t, h, w = self.mask.shape
         n = self.snapshots * t
-        frames = []
-        for index in range(n):
-            time = index - (n - 1) / 2
-            shift = -self.velocity * time  # where sub-frame n samples x0, from the middle one
-            whole = jnp.floor(shift)
-            fy, fx = shift[0] - whole[0], shift[1] - whole[1]
-            corner = (whole + self.pad).astype(jnp.int32)
-            block = jax.lax.dynamic_slice(x0, (corner[0], corner[1]), (h + 1, w + 1))
-            top = (1 - fx) * block[:-1, :-1] + fx * block[:-1, 1:]
-            bottom = (1 - fx) * block[1:, :-1] + fx * block[1:, 1:]
-            frames.append((1 - fy) * top + fy * bottom)
-        return jnp.stack(frames).reshape(self.snapshots, t, h, w)
+        times = jnp.arange(n, dtype=self.dtype) - (n - 1) / 2
+        shift = -self.velocity[None, :] * times[:, None]  # where sub-frame n samples x0
+        rows = _tent(jnp.arange(h, dtype=self.dtype) + self.pad + shift[:, :1], self.in_shape[0])
+        cols = _tent(jnp.arange(w, dtype=self.dtype) + self.pad + shift[:, 1:], self.in_shape[1])
+        frames = jnp.einsum("nhj,nwj->nhw", jnp.einsum("nhi,ij->nhj", rows, x0), cols)
+        return frames.reshape(self.snapshots, t, h, w)
 
     def forward(self, x0):
         coded = P2C2(self.mask, snapshots=self.snapshots, factor=self.factor).forward(

@@ -475,7 +475,6 @@ def reconstruct_mono(
     capture: Capture,
     progress: ProgressCallback | None,
     iterations_chosen: dict | None = None,
-    with_translation: bool = True,
 ) -> SystemOutcome:
     """The mono pipeline; `iterations_chosen` (a report from choose_iterations on another part
     of the same capture, as colour's first Bayer plane) skips the choice here."""
@@ -500,7 +499,7 @@ def reconstruct_mono(
     else:
         # a given weight is the pipeline's GAP-TV weight, in its units: the panning image's
         # TV weight is another, so with one given the candidate is not tried (and says so)
-        panning = with_translation and recon.weight is None
+        panning = recon.weight is None
         iterations, choice = choose_iterations(
             op,
             capture,
@@ -510,19 +509,20 @@ def reconstruct_mono(
             progress,
             translation.TRANSLATION_WEIGHT if panning else None,
         )
-        if with_translation and not panning:
+        if not panning:
             choice["global_translation"] = {
                 "used": False,
                 "tried": False,
                 "reason": NO_PANNING_WITH_WEIGHT,
             }
         progress = _rest_of_the_bar(progress, holdout_share())
-        if choice.get("global_translation", {}).get("used"):
-            outcome = reconstruct_translation(spec, capture, choice)
-            outcome.trace.solve_s += total.solve_s  # the hold-out's fits are the solve's too
-            if progress is not None:
-                progress(1.0)
-            return outcome
+    if choice.get("global_translation", {}).get("used"):
+        # chosen here, or on another part of the capture (a colour sensor's first plane)
+        outcome = reconstruct_translation(spec, capture, choice)
+        outcome.trace.solve_s += total.solve_s  # the hold-out's fits are the solve's too
+        if progress is not None:
+            progress(1.0)
+        return outcome
     start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
     with_nonlocal = bool(choice.get("nonlocal_rounds")) and nonlocal_fits(op)
     x, rounds = run_pipeline(

@@ -28,7 +28,8 @@ from engine.solvers.gap import gap_denoise
 from engine.systems.common import SystemOutcome
 from engine.systems.p2c2 import TV_INNER, Capture, linear_residual, reconstruct_mono
 
-ITERATION_REPORT = ("iterations", "iterations_scores", "iterations_reason")  # p2c2's choice
+# p2c2's choice on the first plane, the panning candidate's verdict and velocity included
+ITERATION_REPORT = ("iterations", "iterations_scores", "iterations_reason", "global_translation")
 
 # Fitted on colour scenes seeds 0, 2, 3 (scenes.colour, 48 x 48, T = 8, s = 2) from
 # {0.01, 0.03, 0.1} and {20, 40, 80} iterations (20 as good as 80); checked on seeds 10-15.
@@ -52,9 +53,10 @@ def solve_colour(
         if progress is not None:
             progress(index / 5)
         plane = capture.plane(dy, dx, s)
-        # the GAP run length is chosen on the first plane and kept for the other three: they
-        # see the same scene and noise, and the hold-out costs three times the plane's solve
-        outcome = reconstruct_mono(spec, plane, None, chosen, with_translation=False)
+        # the GAP run length, and whether the scene pans and how fast, are chosen on the first
+        # plane and kept for the other three: they see the same scene, motion and noise, and
+        # the hold-out costs three times the plane's solve
+        outcome = reconstruct_mono(spec, plane, None, chosen)
         if chosen is None:
             chosen = {
                 **{key: outcome.model[key] for key in ITERATION_REPORT if key in outcome.model},

@@ -8,17 +8,17 @@ margin unknowns, not N H W. With the true velocity, TV-regularised least squares
 +5.4 to +10.9 dB over the upsampled coarse level on the six panning members of zoo seed 100,
 where the flow pipeline gained +0.7 to +4.9.
 
-The velocity is searched on the measurements the hold-out keeps: the first pass's flow (its
-median over the trusted pixels) gives the direction but only a third to a half of the speed
-(the coded first pass is smoother in time than the scene), so zero and candidates along it
-at several speeds are each fitted to the kept measurements and the one that best predicts
-the held-out ones is kept; it is then refined on each axis in turn by the vertex of a
-parabola through the objectives (data misfit plus TV) that the fits at it and +-REFINE_PX
-reach. Between far-apart velocities the objective misleads (a still image always reached a
-lower one, moving or not); near the truth it is smooth and lowest at it, where the held-out
-misses are noisy (their minima up to 0.3 px off). The prediction of the held-out
-measurements at the velocity found then competes with the flow pipeline's in
-p2c2.choose_iterations.
+The velocity is searched on the measurements the hold-out keeps: each velocity tried is
+fitted to them and scored by how well it predicts the held-out ones. The first pass's flow
+(its median over the trusted pixels) gives the direction roughly but a small and varying part
+of the speed (the coded first pass is smoother in time than the scene), so zero and speeds
+out along that direction are tried (ray_search), then single steps on either axis of 0.5 and
+0.25 px while one predicts better (compass_search), then the vertex of a parabola through the
+objectives (data misfit plus TV) on each axis, kept if it predicts better. Between far-apart
+velocities the objective misleads (a still image always reached a lower one, moving or not);
+near the truth it is smooth, where the held-out misses are noisy (their minima up to 0.3 px
+off). The prediction of the held-out measurements at the velocity found then competes with
+the flow pipeline's in p2c2.choose_iterations.
 """
 
 from __future__ import annotations
@@ -42,15 +42,22 @@ MAX_SPEED_PX = 3.0  # px per sub-frame the canvas has room for (the zoo pans at 
 # each member's best)
 TRANSLATION_WEIGHT = 0.01
 FISTA_ITERATIONS, SEARCH_ITERATIONS, TV_INNER = 150, 150, 10
-# the first pass's flow reads a third to a half of the true speed (zoo seed 100: 0.7 px for
-# 2, 0.52 for 1.41, 0.3 for 1), so the search scales it by these
-SPEED_FACTORS = (1.0, 2.0, 3.0)
+# The first pass's flow reads the direction of a pan to within 16 degrees, but from 1/2 to
+# 1/28 of its speed (pans of translate-only zoo samples 5 and 7 reading 0.1 px or more: it is
+# smoother
+# in time than the scene), so the search goes out along that direction at these speeds (up to
+# the canvas's MAX_SPEED_PX) and then steps on each axis; the held-out misses were lowest in a
+# basin ~0.5 px wide around the truth, hence the steps
+RAY_SPEEDS_PX = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
 REFINE_PX = 0.25
+COMPASS_STEPS_PX, COMPASS_MOVES = (0.5, REFINE_PX), 4
 # Below this median flow (px a sub-frame) on the first pass the search is not run: still and
-# crossing-object members of zoo seed 100 read at most 0.05 px, its panning members 0.1-0.74
-# (the slowest, a 0.4 px pan read as 0.1, gained nothing from the candidate); the search is
-# ~9 fits, most of a p2c2 capture's time
-MIN_FLOW_PX = 0.1
+# crossing-object members of zoo seed 100 read at most 0.05 px; a noisy slow pan of zoo seed
+# 11 read 0.055 and the search, led by the noise, went the wrong way and won the verdict
+# (-2.3 dB); zoo seed 100's slow pan read 0.099 (+0.7 dB skipped, +3.5 dB searched), a colour
+# plane panning at 1 px read 0.095. Between them, 0.07; the search is 12-25 fits, most of a
+# p2c2 capture's time
+MIN_FLOW_PX = 0.07
 
 
 def canvas_pad(frames: int) -> int:
@@ -123,6 +130,37 @@ def flow_velocity(video: jax.Array, alpha: float) -> np.ndarray:
     return np.array([np.median(np.asarray(v)[trusted]), np.median(np.asarray(u)[trusted])])
 
 
+def ray_search(guess: np.ndarray, key, held_miss) -> tuple[float, float]:
+    """Of zero and RAY_SPEEDS_PX along the guess's direction, the velocity whose fit best
+    predicts the held-out measurements (every speed: on a textured pan the misses short of
+    the true speed were no lower than zero's)."""
+    speed = float(np.hypot(*guess))
+    candidates = [key((0.0, 0.0))]
+    if speed > 0:
+        candidates += [key(np.asarray(guess) / speed * s) for s in RAY_SPEEDS_PX]
+    return min(candidates, key=held_miss)
+
+
+def compass_search(best: tuple[float, float], key, held_miss) -> tuple[float, float]:
+    """From `best`, a step on either axis wherever it predicts the held-out measurements
+    better, COMPASS_STEPS_PX in turn, at most COMPASS_MOVES a step size: the first pass reads
+    the direction only to within ~16 degrees (0.5 px off at 2 px a sub-frame), and a
+    textured scene's held-out valley is narrow across the motion."""
+    for step in COMPASS_STEPS_PX:
+        for _ in range(COMPASS_MOVES):
+            around = []
+            for axis in (0, 1):
+                for sign in (-1.0, 1.0):
+                    point = list(best)
+                    point[axis] += sign * step
+                    around.append(key(point))
+            nearest = min(around, key=held_miss)
+            if held_miss(nearest) >= held_miss(best):
+                break
+            best = nearest
+    return best
+
+
 def search_velocity(
     make_op,
     y: jax.Array,
@@ -132,10 +170,11 @@ def search_velocity(
     guess: np.ndarray,
     total: Trace,
 ) -> tuple[np.ndarray, jax.Array, list[list[float]]]:
-    """The velocity of one image panning, fitted to the kept measurements only: of zero and
-    the guess scaled by SPEED_FACTORS, the one whose fit best predicts the held-out
-    measurements; then each axis refined by the vertex of a parabola through the objectives
-    (objective()) at it and +-REFINE_PX. make_op(velocity, keep) builds the operator.
+    """The velocity of one image panning, each tried fitted to the kept measurements only and
+    scored by its fit's prediction of the held-out ones: ray_search from the guess's direction,
+    compass_search from there, then the vertex of the objectives' (objective()) parabola on
+    each axis through the last stencil (+-REFINE_PX), kept if it predicts the held-out
+    measurements better. make_op(velocity, keep) builds the operator.
     Returns the velocity, its fit's prediction of every measurement, and [vy, vx, held-out
     miss, objective] of each velocity tried."""
     keep = jnp.asarray(~held, y.dtype) * make_op(np.zeros(2), None).keep
@@ -144,7 +183,7 @@ def search_velocity(
 
     def key(velocity) -> tuple[float, float]:
         clipped = np.clip(np.asarray(velocity, np.float64), -MAX_SPEED_PX, MAX_SPEED_PX)
-        return (round(float(clipped[0]), 3), round(float(clipped[1]), 3))
+        return (round(float(clipped[0]), 2), round(float(clipped[1]), 2))
 
     def tried_at(velocity: tuple[float, float]) -> tuple[float, float, jax.Array]:
         if velocity not in tried:
@@ -163,20 +202,22 @@ def search_velocity(
     def objective_at(velocity) -> float:
         return tried_at(velocity)[1]
 
-    candidates = [key((0.0, 0.0))]
-    candidates += [key(np.asarray(guess) * f) for f in SPEED_FACTORS if np.any(guess)]
-    best = min(candidates, key=held_miss)
+    best = compass_search(ray_search(guess, key, held_miss), key, held_miss)
+    # the objective is smooth near the truth where the held-out misses are noisy: the vertex
+    # of its parabola on each axis through the last stencil, kept if it predicts the held-out
+    # measurements better
+    vertex = list(best)
     for axis in (0, 1):
         around = []
         for offset in (-REFINE_PX, 0.0, REFINE_PX):
-            trial = list(best)
-            trial[axis] += offset
-            around.append(key(trial))
+            point = list(best)
+            point[axis] += offset
+            around.append(key(point))
         low, mid, high = (objective_at(v) for v in around)
         curvature = low - 2 * mid + high
-        vertex = REFINE_PX * (low - high) / (2 * curvature) if curvature > 0 else 0.0
-        trial = list(best)
-        trial[axis] += float(np.clip(vertex, -REFINE_PX, REFINE_PX))
-        best = min([*around, key(trial)], key=objective_at)
-    curve = [[vy, vx, miss, value] for (vy, vx), (miss, value, _) in tried.items()]
+        shift = REFINE_PX * (low - high) / (2 * curvature) if curvature > 0 else 0.0
+        vertex[axis] += float(np.clip(shift, -REFINE_PX, REFINE_PX))
+    if held_miss(key(vertex)) < held_miss(best):
+        best = key(vertex)
+    curve = [[vy, vx, miss, value] for (vy, vx), (miss, value, *_) in tried.items()]
     return np.asarray(best), tried[best][2], curve

@@ -4,7 +4,9 @@ pipeline. Members of no sample the candidate's constants were picked on (zoo see
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import engine
 from api_schemas import parse_spec
@@ -52,3 +54,48 @@ def test_a_given_weight_is_the_pipelines_and_the_candidate_says_it_was_not_tried
     pan = result.report.model["global_translation"]
     assert not pan["used"] and pan["reason"].startswith("not tried: recon.weight")
     assert result.report.model["weight"] == 0.3 and result.report.model["flow_rounds"]
+
+
+def _truth_velocity(member: zoo.Member) -> np.ndarray:
+    angle = np.deg2rad(member.direction_deg)
+    return member.speed * np.array([np.sin(angle), np.cos(angle)])
+
+
+@pytest.mark.parametrize(
+    "member",
+    [
+        zoo.Member("natural", "translate", 2.0, 0.0, 0.01, seed=881787299),
+        zoo.Member("shapes", "translate", 1.0, 135.0, 0.01, seed=306876895),
+        zoo.Member("smooth", "translate", 1.5, 250.0, 0.0, seed=4),
+    ],
+    ids=lambda m: m.label(),
+)
+def test_the_search_finds_a_pan_from_a_first_pass_that_misreads_it(member) -> None:
+    """The first pass reads a pan's direction to within ~16 degrees but its speed at 1/2 to
+    1/28 (zoo samples 5 and 7): from a guess 15 degrees off at a tenth of the speed, the
+    search still lands within 0.4 px a sub-frame of the truth."""
+    from engine.auto.holdout import held_out_split
+    from engine.operators.p2c2 import P2C2
+    from engine.solvers.driver import Trace
+    from engine.systems import p2c2 as system
+    from engine.systems import p2c2_translation as translation
+
+    c = case("p2c2", member)
+    spec = parse_spec({"model": c.model, "recon": {}})
+    capture = system.read_capture(spec, c.arrays, np.dtype(np.float32))
+    op = P2C2(jnp.asarray(capture.mask), snapshots=1, factor=c.model["spatial_factor"])
+    truth = _truth_velocity(member)
+    angle = np.deg2rad(15.0)
+    turn = np.array([[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]])
+    guess = turn @ truth / 10
+    velocity, prediction, curve = translation.search_velocity(
+        lambda v, keep: system.translation_operator(capture, op, v, keep),
+        capture.y,
+        held_out_split(capture.y, capture.data_terms).held,
+        translation.TRANSLATION_WEIGHT,
+        float(np.mean(capture.level)) / capture.scale,
+        guess,
+        Trace("test"),
+    )
+    assert np.linalg.norm(velocity - truth) < 0.4, (velocity, truth, curve)
+    assert np.all(np.isfinite(np.asarray(prediction)))
