@@ -405,7 +405,7 @@ def translation_candidate(
             f"below {translation.MIN_FLOW_PX:g} (no panning to read)",
         }
     start = float(np.mean(capture.level)) / capture.scale
-    velocity, prediction, curve = translation.search_velocity(
+    velocity, chosen_weight, prediction, curve = translation.search_velocity(
         lambda v, keep: translation_operator(capture, op, v, keep),
         capture.y,
         held,
@@ -420,7 +420,7 @@ def translation_candidate(
         "velocity_px": [float(v) for v in velocity],
         "flow_guess_px": [float(v) for v in guess],
         "search": curve,
-        "weight": float(weight),
+        "weight": float(chosen_weight),
     }
 
 

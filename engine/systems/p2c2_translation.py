@@ -41,6 +41,8 @@ MAX_SPEED_PX = 3.0  # px per sub-frame the canvas has room for (the zoo pans at 
 # panning members of zoo seed 100 (the best per member 0.003 to 0.03; 0.01 within 1.5 dB of
 # each member's best)
 TRANSLATION_WEIGHT = 0.01
+# and at the velocity found the hold-out picks the weight among these multiples of it
+WEIGHT_FACTORS = (0.3, 1.0, 3.0)
 FISTA_ITERATIONS, SEARCH_ITERATIONS, TV_INNER = 150, 150, 10
 # The first pass's flow reads the direction of a pan to within 16 degrees, but from 1/2 to
 # 1/28 of its speed (pans of translate-only zoo samples 5 and 7 reading 0.1 px or more: it is
@@ -169,32 +171,33 @@ def search_velocity(
     start: float,
     guess: np.ndarray,
     total: Trace,
-) -> tuple[np.ndarray, jax.Array, list[list[float]]]:
+) -> tuple[np.ndarray, float, jax.Array, list[list[float]]]:
     """The velocity of one image panning, each tried fitted to the kept measurements only and
     scored by its fit's prediction of the held-out ones: ray_search from the guess's direction,
     compass_search from there, then the vertex of the objectives' (objective()) parabola on
     each axis through the last stencil (+-REFINE_PX), kept if it predicts the held-out
-    measurements better. make_op(velocity, keep) builds the operator.
-    Returns the velocity, its fit's prediction of every measurement, and [vy, vx, held-out
-    miss, objective] of each velocity tried."""
+    measurements better; there, the TV weight (`weight` times WEIGHT_FACTORS) that predicts
+    them best. make_op(velocity, keep) builds the operator. Returns the velocity, the weight,
+    their fit's prediction of every measurement, and [vy, vx, weight, held-out miss,
+    objective] of each fit."""
     keep = jnp.asarray(~held, y.dtype) * make_op(np.zeros(2), None).keep
     held_y = np.asarray(y, np.float64)[held]
-    tried: dict[tuple[float, float], tuple[float, float, jax.Array]] = {}
+    tried: dict[tuple[tuple[float, float], float], tuple[float, float, jax.Array]] = {}
 
     def key(velocity) -> tuple[float, float]:
         clipped = np.clip(np.asarray(velocity, np.float64), -MAX_SPEED_PX, MAX_SPEED_PX)
         return (round(float(clipped[0]), 2), round(float(clipped[1]), 2))
 
-    def tried_at(velocity: tuple[float, float]) -> tuple[float, float, jax.Array]:
-        if velocity not in tried:
+    def tried_at(velocity: tuple[float, float], tv: float = weight) -> tuple:
+        if (velocity, tv) not in tried:
             op = make_op(np.asarray(velocity), keep)
-            x0, trace = fit(op, y, weight, start, SEARCH_ITERATIONS)
+            x0, trace = fit(op, y, tv, start, SEARCH_ITERATIONS)
             total.absorb(trace)
             prediction = make_op(np.asarray(velocity), None).forward(x0)
             miss = np.asarray(prediction, np.float64)[held] - held_y
             held_miss = float(np.sum(miss**2)) if np.isfinite(miss).all() else np.inf
-            tried[velocity] = (held_miss, objective(op, x0, y, weight), prediction)
-        return tried[velocity]
+            tried[velocity, tv] = (held_miss, objective(op, x0, y, tv), prediction)
+        return tried[velocity, tv]
 
     def held_miss(velocity) -> float:
         return tried_at(velocity)[0]
@@ -219,5 +222,8 @@ def search_velocity(
         vertex[axis] += float(np.clip(shift, -REFINE_PX, REFINE_PX))
     if held_miss(key(vertex)) < held_miss(best):
         best = key(vertex)
-    curve = [[vy, vx, miss, value] for (vy, vx), (miss, value, *_) in tried.items()]
-    return np.asarray(best), tried[best][2], curve
+    # the TV weight at the velocity found: the one whose fit predicts best of WEIGHT_FACTORS
+    # times `weight`
+    chosen = min((weight * f for f in WEIGHT_FACTORS), key=lambda tv: tried_at(best, tv)[0])
+    curve = [[vy, vx, tv, miss, value] for ((vy, vx), tv), (miss, value, _) in tried.items()]
+    return np.asarray(best), chosen, tried_at(best, chosen)[2], curve

@@ -88,7 +88,7 @@ def test_the_search_finds_a_pan_from_a_first_pass_that_misreads_it(member) -> No
     angle = np.deg2rad(15.0)
     turn = np.array([[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]])
     guess = turn @ truth / 10
-    velocity, prediction, curve = translation.search_velocity(
+    velocity, _, prediction, curve = translation.search_velocity(
         lambda v, keep: system.translation_operator(capture, op, v, keep),
         capture.y,
         held_out_split(capture.y, capture.data_terms).held,
