@@ -364,13 +364,18 @@ def translation_verdict(pan: dict, pipeline, pipeline_name: str, y, split) -> di
         return {"used": False, **pan}
     prediction = pan.pop("prediction")
     z = paired_z(held_out_squared(prediction, y, split), held_out_squared(pipeline, y, split))
-    used = bool(z < 0)
-    verdict = "predicts" if used else "does not predict"
+    verdict = "predicts" if z < 0 else "does not predict"
     reason = (
         f"one image panning at {pan['velocity_px']} px a sub-frame {verdict} the held-out "
         f"measurements better than {pipeline_name} ({z:+.2f} standard errors)"
     )
-    return {"used": used, "z": float(z), "reason": reason, **pan}
+    # The search picks the best of its fits on the same held-out tenth, so a noisy capture
+    # can lead it anywhere and still score well: a velocity against the first pass's flow
+    # is that (zoo seed 11's slow noisy pan: found (-0.15, -0.27) for (0, 0.4), -2.3 dB)
+    against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
+    if against and z < 0:
+        reason += ", but it points against the first pass's flow, so the pipeline is kept"
+    return {"used": bool(z < 0 and not against), "z": float(z), "reason": reason, **pan}
 
 
 def translation_operator(capture: Capture, op: P2C2, velocity, keep=None) -> GlobalTranslation:

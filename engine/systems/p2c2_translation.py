@@ -56,7 +56,9 @@ COMPASS_STEPS_PX, COMPASS_MOVES = (0.5, REFINE_PX), 4
 # Below this median flow (px a sub-frame) on the first pass the search is not run: still and
 # crossing-object members of zoo seed 100 read at most 0.05 px; a noisy slow pan of zoo seed
 # 11 read 0.055 and the search, led by the noise, went the wrong way and won the verdict
-# (-2.3 dB); zoo seed 100's slow pan read 0.099 (+0.7 dB skipped, +3.5 dB searched), a colour
+# (-2.3 dB; p2c2.translation_verdict now refuses a velocity against the flow), and another
+# (1.5 px, 2 % noise, read 0.054) ended 0.5 px off, won the verdict at z -0.4 and lost 8 dB;
+# zoo seed 100's slow pan read 0.099 (+0.7 dB skipped, +3.5 dB searched), a colour
 # plane panning at 1 px read 0.095. Between them, 0.07; the search is 12-25 fits, most of a
 # p2c2 capture's time
 MIN_FLOW_PX = 0.07

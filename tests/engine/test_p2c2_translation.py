@@ -99,3 +99,27 @@ def test_the_search_finds_a_pan_from_a_first_pass_that_misreads_it(member) -> No
     )
     assert np.linalg.norm(velocity - truth) < 0.4, (velocity, truth, curve)
     assert np.all(np.isfinite(np.asarray(prediction)))
+
+
+def test_a_velocity_against_the_first_pass_flow_is_refused_even_where_it_predicts_better() -> None:
+    """The search picks the best of its fits on the held-out tenth the verdict scores, so on a
+    noisy capture it can follow the noise: one that points against the first pass's flow is
+    refused (zoo seed 11's slow noisy pan, searched at a lower gate: -2.3 dB)."""
+    from engine.auto.holdout import held_out_split
+    from engine.systems.p2c2 import translation_verdict
+
+    rng = np.random.default_rng(0)
+    y = jnp.asarray(rng.random((1, 16, 16)), jnp.float32)
+    split = held_out_split(y)
+    nearer = y + 0.01  # predicts the held-out measurements better than the pipeline's 0.1 off
+    for velocity, used in (([-0.15, -0.27], False), ([0.1, 0.4], True)):
+        pan = {
+            "tried": True,
+            "prediction": nearer,
+            "velocity_px": velocity,
+            "flow_guess_px": [-0.017, 0.052],
+            "weight": 0.01,
+        }
+        verdict = translation_verdict(pan, y + 0.1, "40", y, split)
+        assert verdict["z"] < 0 and verdict["used"] is used, verdict["reason"]
+        assert ("points against the first pass's flow" in verdict["reason"]) is not used
