@@ -100,8 +100,8 @@ class GlobalTranslation(LinearOperator):
         """(K, T, H, W): the sub-frames that x0 moving at the velocity gives. Sub-frame n is
         Sy_n x0 Sx_n^T, Sy_n and Sx_n the bilinear (tent) weights of the rows and columns it
         samples: two small matrix products a sub-frame, whose transposes are matrix products
-        too (1.7x faster than cutting shifted windows out of x0, whose transpose is a padded
-        add), and piecewise linear in the velocity."""
+        too, piecewise linear in the velocity (the same values as cutting shifted windows out
+        of x0, compiled 2.6x faster)."""
         t, h, w = self.mask.shape
         n = self.snapshots * t
         times = jnp.arange(n, dtype=self.dtype) - (n - 1) / 2

@@ -46,10 +46,9 @@ WEIGHT_FACTORS = (0.3, 1.0, 3.0)
 FISTA_ITERATIONS, SEARCH_ITERATIONS, TV_INNER = 150, 150, 10
 # The first pass's flow reads the direction of a pan to within 16 degrees, but from 1/2 to
 # 1/28 of its speed (pans of translate-only zoo samples 5 and 7 reading 0.1 px or more: it is
-# smoother
-# in time than the scene), so the search goes out along that direction at these speeds (up to
-# the canvas's MAX_SPEED_PX) and then steps on each axis; the held-out misses were lowest in a
-# basin ~0.5 px wide around the truth, hence the steps
+# smoother in time than the scene), so the search goes out along that direction at these
+# speeds (up to the canvas's MAX_SPEED_PX) and then steps on each axis; the held-out misses
+# were lowest in a basin ~0.5 px wide around the truth, hence the steps
 RAY_SPEEDS_PX = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
 REFINE_PX = 0.25
 COMPASS_STEPS_PX, COMPASS_MOVES = (0.5, REFINE_PX), 4
