@@ -21,12 +21,12 @@ projection applies. Recovery:
    on the hold-out's kept measurements: it replaces the pipeline where it predicts the
    held-out tenth better (translation_verdict).
 Measured at T = 8, s = 2 on 64x64 scenes (scenes.zoo, 18 members of the sample of seed 100):
-+0.28 to +9.26 dB over the upsampled naive reading, median +1.56 (+0.28 to +4.85, median +1.51
-before the panning candidate, which it replaced on three fast-panning members: +2.06 / +1.62 /
-+1.63 -> +9.26 / +7.59 / +7.42; +0.15 / +0.79 without the non-local candidate; -4.25 / +0.71
-with 40 iterations always). The issue's goal (+2 dB over upsampling) is reached on five of the
-six panning members and on some still textured ones, not on all; the search costs about 8 s
-a 64x64 capture on 2 cores.
++0.28 to +10.03 dB over the upsampled naive reading, median +1.91 (+0.28 to +4.85, median +1.51
+before the panning candidate, which now replaces the pipeline on all six panning members:
++3.08 to +10.03; +0.15 / +0.79 without the non-local candidate; -4.25 / +0.71 with 40
+iterations always). The issue's goal (+2 dB over upsampling) is reached on every panning
+member and on some still textured ones, not on all; a searched capture takes 7-10 s at 64x64
+on 2 cores, an unsearched one about 3 s.
 """
 
 from __future__ import annotations
