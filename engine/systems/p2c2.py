@@ -19,7 +19,7 @@ projection applies. Recovery:
    low-rank prior (NONLOCAL), kept where it predicts the held-out tenth better.
 5. One image panning at one velocity (engine.systems.p2c2_translation), its velocity searched
    on the hold-out's kept measurements: it replaces the pipeline where it predicts the
-   held-out tenth better (translation_verdict).
+   held-out tenth better (p2c2_translation.translation_verdict).
 Measured at T = 8, s = 2 on 64x64 scenes (scenes.zoo, 18 members of the sample of seed 100):
 +0.28 to +10.03 dB over the upsampled naive reading, median +1.91 (+0.28 to +4.85, median +1.51
 before the panning candidate, which now replaces the pipeline on all six panning members:
@@ -45,8 +45,6 @@ from engine.auto.holdout import (
     HELD_OUT_FRACTION,
     choose_over_default,
     held_out_split,
-    held_out_squared,
-    paired_z,
 )
 from engine.flow import CONSISTENCY_PX, consistent_flow
 from engine.mask_drift import resolve_mask_offset
@@ -345,37 +343,12 @@ def choose_iterations(
         ),
     }
     if translation_weight is not None:
-        report["global_translation"] = translation_verdict(
+        report["global_translation"] = translation.translation_verdict(
             pan, predictions[choice.chosen], choice.chosen, capture.y, split
         )
         if report["global_translation"]["used"]:
             report["iterations_reason"] += "; then " + report["global_translation"]["reason"]
     return chosen, report
-
-
-def translation_verdict(pan: dict, pipeline, pipeline_name: str, y, split) -> dict:
-    """Whether one panning image replaces the flow pipeline's choice: where it predicts the
-    held-out measurements better (no margin asked: it is the simpler model, one image for
-    all the sub-frames, so where both predict alike it is the one to keep; zoo seed 100: on
-    its three members where it scored lower it gained 5.8-7.2 dB over the pipeline, on the
-    still members it scored higher by 1.8-5.1 standard errors and would have lost up to
-    4.7 dB)."""
-    if not pan["tried"]:
-        return {"used": False, **pan}
-    prediction = pan.pop("prediction")
-    z = paired_z(held_out_squared(prediction, y, split), held_out_squared(pipeline, y, split))
-    verdict = "predicts" if z < 0 else "does not predict"
-    reason = (
-        f"one image panning at {pan['velocity_px']} px a sub-frame {verdict} the held-out "
-        f"measurements better than {pipeline_name} ({z:+.2f} standard errors)"
-    )
-    # The search picks the best of its fits on the same held-out tenth, so a noisy capture
-    # can lead it anywhere and still score well: a velocity against the first pass's flow
-    # is that (zoo seed 11's slow noisy pan: found (-0.15, -0.27) for (0, 0.4), -2.3 dB)
-    against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
-    if against and z < 0:
-        reason += ", but it points against the first pass's flow, so the pipeline is kept"
-    return {"used": bool(z < 0 and not against), "z": float(z), "reason": reason, **pan}
 
 
 def translation_operator(capture: Capture, op: P2C2, velocity, keep=None) -> GlobalTranslation:

@@ -30,10 +30,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.auto.holdout import held_out_squared, paired_z
 from engine.flow import consistent_flow
 from engine.operators.p2c2 import GlobalTranslation
 from engine.priors.total_variation import TotalVariation
-from engine.solvers.common import lipschitz, reference_norm, x_of
+from engine.solvers.common import NORM_SAFETY, reference_norm, x_of
 from engine.solvers.driver import Trace, run_iterations, stable_kernel
 
 MAX_SPEED_PX = 3.0  # px per sub-frame the canvas has room for (the zoo pans at up to 2)
@@ -44,6 +45,11 @@ TRANSLATION_WEIGHT = 0.01
 # and at the velocity found the hold-out picks the weight among these multiples of it
 WEIGHT_FACTORS = (0.3, 1.0, 3.0)
 FISTA_ITERATIONS, SEARCH_ITERATIONS, TV_INNER = 150, 150, 10
+# Power iterations for each fit's step: a panning operator's top eigenvalues lie close, so the
+# default run (to rtol 1e-6, up to 1000) took 0.7-1.2 s a fit, three times the fit; 100 came
+# within 0.5 % of 1000's estimate at four velocities (flexible_voxels' 64x64 sampling), well
+# inside NORM_SAFETY's 5 %
+POWER_ITERATIONS = 100
 # The first pass's flow reads the direction of a pan to within 16 degrees, but from 1/2 to
 # 1/28 of its speed (pans of translate-only zoo samples 5 and 7 reading 0.1 px or more: it is
 # smoother in time than the scene), so the search goes out along that direction at these
@@ -55,7 +61,7 @@ COMPASS_STEPS_PX, COMPASS_MOVES = (0.5, REFINE_PX), 4
 # Below this median flow (px a sub-frame) on the first pass the search is not run: still and
 # crossing-object members of zoo seed 100 read at most 0.05 px; a noisy slow pan of zoo seed
 # 11 read 0.055 and the search, led by the noise, went the wrong way and won the verdict
-# (-2.3 dB; p2c2.translation_verdict now refuses a velocity against the flow), and another
+# (-2.3 dB; translation_verdict now refuses a velocity against the flow), and another
 # (1.5 px, 2 % noise, read 0.054) ended 0.5 px off, won the verdict at z -0.4 and lost 8 dB;
 # zoo seed 100's slow pan read 0.099 (+0.7 dB skipped, +3.5 dB searched), a colour
 # plane panning at 1 px read 0.095. Between them, 0.07; the search is 12-25 fits, most of a
@@ -95,10 +101,11 @@ def fit(op: GlobalTranslation, y: jax.Array, weight: float, start: float, iterat
     """TV-regularised least squares on x0 by FISTA (step 1/L, L by power iteration), from a
     flat canvas at `start`: (x0, trace)."""
     x0 = jnp.full(op.in_shape, start, op.dtype)
+    lipschitz = max(op.norm_squared(POWER_ITERATIONS) * NORM_SAFETY, float(np.finfo(op.dtype).tiny))
     data = (
         op,
         y * op.keep,
-        jnp.asarray(1.0 / lipschitz(op), op.dtype),
+        jnp.asarray(1.0 / lipschitz, op.dtype),
         jnp.asarray(weight, op.dtype),
         reference_norm(y * op.keep),
     )
@@ -228,3 +235,33 @@ def search_velocity(
     chosen = min((weight * f for f in WEIGHT_FACTORS), key=lambda tv: tried_at(best, tv)[0])
     curve = [[vy, vx, tv, miss, value] for ((vy, vx), tv), (miss, value, _) in tried.items()]
     return np.asarray(best), chosen, tried_at(best, chosen)[2], curve
+
+
+def translation_verdict(
+    pan: dict, pipeline, pipeline_name: str, y, split, margin_se: float = 0.0
+) -> dict:
+    """Whether one panning image replaces the pipeline's result (p2c2's flow pipeline,
+    flexible_voxels' refined merge), each fitted without the held-out measurements: where it
+    predicts them better (no margin asked: it is the simpler model, one image for all the
+    sub-frames, so where both predict alike it is the one to keep; p2c2 on zoo seed 100: on
+    its three members where it scored lower it gained 5.8-7.2 dB over the pipeline, on the
+    still members it scored higher by 1.8-5.1 standard errors and would have lost up to
+    4.7 dB); margin_se asks it to predict them better by that many standard errors."""
+    if not pan["tried"]:
+        return {"used": False, **pan}
+    prediction = pan.pop("prediction")
+    z = paired_z(held_out_squared(prediction, y, split), held_out_squared(pipeline, y, split))
+    better = z < -margin_se
+    verdict = "predicts" if better else "does not predict"
+    asked = f", {-margin_se:+g} asked" if margin_se else ""
+    reason = (
+        f"one image panning at {pan['velocity_px']} px a sub-frame {verdict} the held-out "
+        f"measurements better than {pipeline_name} ({z:+.2f} standard errors{asked})"
+    )
+    # The search picks the best of its fits on the same held-out tenth, so a noisy capture
+    # can lead it anywhere and still score well: a velocity against the first pass's flow
+    # is that (zoo seed 11's slow noisy pan: found (-0.15, -0.27) for (0, 0.4), -2.3 dB)
+    against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
+    if against and better:
+        reason += ", but it points against the first pass's flow, so the pipeline is kept"
+    return {"used": bool(better and not against), "z": float(z), "reason": reason, **pan}

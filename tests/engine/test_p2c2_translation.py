@@ -106,7 +106,7 @@ def test_a_velocity_against_the_first_pass_flow_is_refused_even_where_it_predict
     noisy capture it can follow the noise: one that points against the first pass's flow is
     refused (zoo seed 11's slow noisy pan, searched at a lower gate: -2.3 dB)."""
     from engine.auto.holdout import held_out_split
-    from engine.systems.p2c2 import translation_verdict
+    from engine.systems.p2c2_translation import translation_verdict
 
     rng = np.random.default_rng(0)
     y = jnp.asarray(rng.random((1, 16, 16)), jnp.float32)
