@@ -16,7 +16,14 @@ full resolution. (Before, motion came only from flow between frames: at F = 1 ev
 taken as static, up to 19 dB below the fastest interpretation on a translating scene.)
 The merge is then refined by GAP with the non-local low-rank prior (flexible_voxels_refine),
 unless recon.quality is fast: the merge alone lost to the better single interpretation on half
-of the zoo's moving members.
+of the zoo's moving members. Unless the merge read a still scene, one panning image
+(flexible_voxels_panning: the whole scene one image at one velocity, every pixel a sample of
+it) replaces the refined merge where it predicts a held-out tenth of the pixels better by
+MARGIN_SE standard errors. Zoo seed 100 (18 members, F = 1), gain over the better of the
+full-resolution and fastest readings: -0.54 / +2.38 / +11.72 min / median / max (-0.54 /
++1.35 / +7.17 before the panning candidate; it replaced the merge on three of six pans,
++2.16, +11.72, +2.82 where they had +1.47, +1.22, +1.87), a moving capture 10-21 s instead
+of ~2 s on 2 cores (the search is 18-20 fits); seed 11 (9): -0.80 / +1.32 (-0.80 / +1.32).
 """
 
 from __future__ import annotations
@@ -30,11 +37,14 @@ import numpy as np
 from jax.scipy.signal import convolve2d
 
 from api_schemas import JobSpec
+from engine.auto.holdout import held_out_split
 from engine.operators.flexible_voxels import FlexibleVoxelSampling, multiresolution_order
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
+from engine.systems import flexible_voxels_panning as panning
 from engine.systems.common import SystemOutcome
 from engine.systems.flexible_voxels_refine import merge_alone, refine
+from engine.systems.p2c2_translation import translation_verdict
 
 # Fitted on a zoo sample at F = 1 (scenes.zoo, seed 100: 9 members, natural / shapes / smooth,
 # translating, object, static; 0-2 % noise) from {0, 0.5, 0.75} and windows {b, 2b, 3b};
@@ -50,6 +60,11 @@ MOTION_Z = 4.0
 MOVING_BIAS = 0.25
 CHANGE_THRESHOLD = 0.02  # of the capture's range: a same-pixel change below this is no motion
 MERGE_SHARE = 0.2  # of the job's progress; the refinement (flexible_voxels_refine) the rest
+HOLDOUT_END = 0.6  # the hold-out's merge, refinement and panning search end here when they run
+NO_PANNING_WHEN_FAST = (
+    "not tried: recon.quality fast is the merge alone (the panning candidate's search is "
+    "a dozen fits or more)"
+)
 
 
 def _divisors(k: int) -> list[int]:
@@ -61,44 +76,52 @@ def _tent(radius: int, dtype) -> jnp.ndarray:
     return jnp.asarray(np.outer(t, t), dtype)
 
 
-def interpretation(op: FlexibleVoxelSampling, y: jnp.ndarray, r: int) -> jnp.ndarray:
-    """The capture read as r frames per frame, expanded back to K sub-frames: (F*K, H, W)."""
+def interpretation(
+    op: FlexibleVoxelSampling, y: jnp.ndarray, r: int, keep: jnp.ndarray | None = None
+) -> jnp.ndarray:
+    """The capture read as r frames per frame, expanded back to K sub-frames: (F*K, H, W).
+    keep (F, H, W; None: all) marks the pixels it may read: the others are filled too."""
     k = op.k
     length = k // r
     bins = op.subinterval // length  # (H, W): the bin each pixel fired in
     kernel = _tent(max(1, math.ceil(math.sqrt(r))), y.dtype)
+    kept = jnp.ones_like(y) if keep is None else jnp.asarray(keep, y.dtype)
     frames = []
     for q in range(r):
-        fired = (bins == q).astype(y.dtype)
+        fired = (bins == q).astype(y.dtype) * kept
 
-        def fill(frame, fired=fired):
+        def fill(frame, fired):
             num = convolve2d(frame * fired, kernel, mode="same")
             den = convolve2d(fired, kernel, mode="same")
             filled = num / jnp.maximum(den, jnp.finfo(y.dtype).tiny)
             return jnp.where(fired > 0, frame, filled)  # measured pixels stay exact
 
-        frames.append(jax.vmap(fill)(y))  # (F, H, W) for bin q
+        frames.append(jax.vmap(fill)(y, fired))  # (F, H, W) for bin q
     stacked = jnp.stack(frames, axis=1)  # (F, r, H, W)
     return jnp.repeat(stacked, length, axis=1).reshape(op.in_shape)
 
 
-def left_out_error(op: FlexibleVoxelSampling, y: jnp.ndarray, r: int) -> jnp.ndarray:
+def left_out_error(
+    op: FlexibleVoxelSampling, y: jnp.ndarray, r: int, keep: jnp.ndarray | None = None
+) -> jnp.ndarray:
     """(F, H, W): each pixel's squared error when it is predicted, as interpretation r fills
-    a pixel it did not measure, from the other pixels that fired in its bin."""
+    a pixel it did not measure, from the other pixels that fired in its bin (those of keep;
+    the others' error is zero)."""
     length = op.k // r
     bins = op.subinterval // length
     kernel = _tent(max(1, math.ceil(math.sqrt(r))), y.dtype)
     centre = kernel[kernel.shape[0] // 2, kernel.shape[1] // 2]
+    kept = jnp.ones_like(y) if keep is None else jnp.asarray(keep, y.dtype)
     error = jnp.zeros_like(y)
     for q in range(r):
-        fired = (bins == q).astype(y.dtype)
+        fired = (bins == q).astype(y.dtype) * kept
 
-        def predict(frame, fired=fired):
+        def predict(frame, fired):
             num = convolve2d(frame * fired, kernel, mode="same") - frame * fired * centre
             den = convolve2d(fired, kernel, mode="same") - fired * centre
             return num / jnp.maximum(den, jnp.finfo(y.dtype).tiny)
 
-        error = error + fired * (jax.vmap(predict)(y) - y) ** 2
+        error = error + fired * (jax.vmap(predict)(y, fired) - y) ** 2
     return error
 
 
@@ -145,6 +168,78 @@ def _unchanged(fastest: jnp.ndarray, block: int) -> np.ndarray:
     return ~maximum_filter(changed, size=(1, block, block))
 
 
+def merge(
+    op: FlexibleVoxelSampling, y: jnp.ndarray, moving: np.ndarray, keep: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, dict[int, jnp.ndarray]]:
+    """The motion-aware merge of the capture's pixels in keep (F, H, W; None: all), frames
+    `moving` (F,) taking MOVING_BIAS: (the interpretation chosen per pixel (F, H, W), the
+    merged video (F*K, H, W), every interpretation's video by r)."""
+    from scipy.ndimage import uniform_filter
+
+    k, b = op.k, op.block
+    frames, height, width = op.out_shape
+    factors = _divisors(k)
+    videos = {r: interpretation(op, y, r, keep) for r in factors}
+    window = 2 * b
+    bias = np.where(moving, MOVING_BIAS, LEFT_OUT_BIAS)[:, None, None]
+    scores = np.stack(
+        [
+            uniform_filter(np.asarray(left_out_error(op, y, r, keep)), size=(1, window, window))
+            * (1 - bias / r)
+            for r in factors
+        ]
+    )
+    choice = np.asarray(factors)[np.argmin(scores, axis=0)]
+    choice = np.where(_unchanged(videos[k].reshape(frames, k, height, width), b), 1, choice)
+    stack = np.stack([np.asarray(videos[r]).reshape(frames, k, height, width) for r in factors])
+    index = np.searchsorted(factors, choice)  # (F, H, W) into factors
+    merged = np.take_along_axis(stack, index[None, :, None], axis=0)[0].reshape(op.in_shape)
+    return choice, merged, videos
+
+
+def _stage(progress: ProgressCallback | None, start: float, end: float):
+    """A progress callback for a stage that runs from `start` to `end` of the job."""
+    if progress is None:
+        return None
+    return lambda fraction: progress(start + (end - start) * fraction)
+
+
+def panning_verdict(
+    op: FlexibleVoxelSampling,
+    meas: np.ndarray,
+    moving: np.ndarray,
+    total: Trace,
+    progress: ProgressCallback | None,
+) -> dict:
+    """Whether one panning image (flexible_voxels_panning) replaces the refined merge: both
+    fitted to all but a held-out tenth of the pixels, the candidate kept where it predicts
+    them better (p2c2_translation.translation_verdict); the report of it."""
+    peak = float(np.max(np.abs(meas)))
+    if peak == 0:
+        return {"used": False, "tried": False, "reason": "not tried: an all-zero capture"}
+    y = jnp.asarray(meas / peak, op.dtype)
+    split = held_out_split(y)
+    keep = ~split.held
+    choice, merged, videos = merge(op, y, moving, keep)
+    still = float(np.mean(choice == 1))
+    pan = panning.candidate(op, y, split, still, videos[op.k], total)
+    if not pan["tried"]:
+        return {"used": False, **pan}
+    if progress is not None:
+        progress(0.5)
+    refined, _, _ = refine(op, np.asarray(y), merged, choice, None, keep)
+    return panning.still_refusal(
+        translation_verdict(
+            pan,
+            op.forward(jnp.asarray(refined, op.dtype)),
+            "the refined merge",
+            y,
+            split,
+            panning.MARGIN_SE,
+        )
+    )
+
+
 def solve(
     spec: JobSpec,
     arrays: dict[str, np.ndarray],
@@ -168,28 +263,9 @@ def solve(
     y = jnp.asarray(meas)
 
     factors = _divisors(k)
-    videos = {r: interpretation(op, y, r) for r in factors}
-    if progress is not None:
-        progress(MERGE_SHARE / 2)
-
-    from scipy.ndimage import uniform_filter
-
-    window = 2 * b
     evidence = motion_evidence(op, meas)
     moving = evidence > MOTION_Z
-    bias = np.where(moving, MOVING_BIAS, LEFT_OUT_BIAS)[:, None, None]
-    scores = np.stack(
-        [
-            uniform_filter(np.asarray(left_out_error(op, y, r)), size=(1, window, window))
-            * (1 - bias / r)
-            for r in factors
-        ]
-    )
-    choice = np.asarray(factors)[np.argmin(scores, axis=0)]
-    choice = np.where(_unchanged(videos[k].reshape(frames, k, height, width), b), 1, choice)
-    stack = np.stack([np.asarray(videos[r]).reshape(frames, k, height, width) for r in factors])
-    index = np.searchsorted(factors, choice)  # (F, H, W) into factors
-    merged = np.take_along_axis(stack, index[None, :, None], axis=0)[0].reshape(op.in_shape)
+    choice, merged, videos = merge(op, y, moving)
     if progress is not None:
         progress(MERGE_SHARE)
     trace = Trace(
@@ -201,11 +277,22 @@ def solve(
 
     if spec.recon.quality == "fast":
         x, refined = merged, merge_alone("recon.quality fast: the motion-aware merge alone")
+        refined["panning"] = {"used": False, "tried": False, "reason": NO_PANNING_WHEN_FAST}
     else:
-        stage = None if progress is None else (
-            lambda f: progress(MERGE_SHARE + (1 - MERGE_SHARE) * f)
-        )  # fmt: skip
-        x, part, refined = refine(op, meas, merged, choice, stage)
+        pan = panning_verdict(op, meas, moving, trace, _stage(progress, MERGE_SHARE, HOLDOUT_END))
+        if pan["used"]:
+            peak = float(np.max(np.abs(meas)))
+            video, part = panning.reconstruct(op, jnp.asarray(meas / peak, dtype), pan)
+            x = video * np.asarray(peak, dtype)
+            refined = {
+                "refinement": "panning_image",
+                "refinement_reason": pan["reason"],
+                "panning": pan,
+            }
+        else:
+            stage = _stage(progress, HOLDOUT_END if pan["tried"] else MERGE_SHARE, 1.0)
+            x, part, refined = refine(op, meas, merged, choice, stage)
+            refined["panning"] = pan
         if part is not None:
             part.absorb(trace, earlier=True)
             part.stop_reason = f"the merge, then {part.stop_reason}"
@@ -227,7 +314,7 @@ def solve(
         "share_of_pixels_per_interpretation": shares,
         "motion_evidence": [round(float(z), 2) for z in evidence],
         "merge_reason": "per pixel, the interpretation r that best predicts left-out pixels "
-        f"of its own bins over a {window}x{window} window (error times (1 - bias/r): a "
+        f"of its own bins over a {2 * b}x{2 * b} window (error times (1 - bias/r): a "
         f"measured pixel is exact in 1/r of its sub-frames; bias {MOVING_BIAS:g} in frames "
         f"whose motion evidence is above {MOTION_Z:g}, "
         + ", ".join(

@@ -60,9 +60,15 @@ def merge_alone(reason: str) -> dict:
 
 
 def refine(
-    op, meas: np.ndarray, merged: np.ndarray, choice: np.ndarray, progress: ProgressCallback | None
+    op,
+    meas: np.ndarray,
+    merged: np.ndarray,
+    choice: np.ndarray,
+    progress: ProgressCallback | None,
+    keep: np.ndarray | None = None,
 ) -> tuple[np.ndarray, Trace | None, dict]:
-    """The refined video (F*K, H, W), its trace (None when it did not run) and its report."""
+    """The refined video (F*K, H, W), its trace (None when it did not run) and its report;
+    keep (F, H, W; None: all) marks the measurements it fits."""
     height, width = meas.shape[-2:]
     peak = float(np.max(np.abs(meas)))
     if min(height, width) < CONFIG.patch:
@@ -78,6 +84,7 @@ def refine(
         return merged, None, merge_alone("an all-zero capture: the merge (zeros) is exact")
     mask, value = pinned_pixels(choice, merged, op.k)
     y = jnp.asarray(meas / peak, op.dtype)
+    terms = jnp.ones_like(y) if keep is None else jnp.asarray(keep, y.dtype)
     x, trace = gap_nonlocal_lowrank(
         op,
         y,
@@ -89,6 +96,7 @@ def refine(
         CONFIG,
         progress=progress,
         static=(jnp.asarray(mask), jnp.asarray(value / peak, op.dtype)),
+        terms=terms,
     )
     report = {
         "refinement": "gap_nonlocal_lowrank",
@@ -101,5 +109,5 @@ def refine(
     }
     # GAP's last step is the denoiser; a last projection (A A^T = I) puts every measurement
     # back exactly, as the merge keeps it (equal or up to 0.1 dB better on the zoo sample)
-    x = x + op.adjoint(y - op.forward(x))
+    x = x + op.adjoint(terms * (y - op.forward(x)))
     return np.asarray(x) * peak, trace, report

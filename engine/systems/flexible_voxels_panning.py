@@ -1,0 +1,138 @@
+"""flexible_voxels' panning candidate: the whole scene one image moving at one velocity (a
+camera panning over a still scene).
+
+Every pixel samples one sub-interval of its frame, so when the scene is one image x0 moving
+at v px a sub-frame, pixel p firing in sub-frame n samples x0 at p - v (n - (N - 1) / 2): the
+sampling is P2C2's at spatial factor 1 with the one-hot firing masks
+(engine.operators.p2c2.GlobalTranslation), and every measurement of the frame is a sample of
+the same x0 instead of a sparse sample of its own sub-frame. With the true velocity, TV-fitted
+x0 gained +2.4 to +24 dB over the better single interpretation on the six panning members of
+zoo seed 100 at F = 1, where the refined merge gained +0.1 to +5.3.
+
+The velocity is p2c2_translation's search from the flow of the fastest interpretation, its
+fits scored on one held-out tenth of the pixels; the merge, its refinement and the candidate
+at the velocity found are fitted without another tenth, and the candidate replaces the
+refined merge where it predicts that tenth better (p2c2_translation.translation_verdict).
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from engine.auto.holdout import HELD_OUT_FRACTION, HELD_OUT_SEED, HeldOut
+from engine.operators.flexible_voxels import FlexibleVoxelSampling
+from engine.operators.p2c2 import GlobalTranslation
+from engine.solvers.driver import Trace
+from engine.systems import p2c2_translation as translation
+
+FLOW_ALPHA = 0.2  # the flow's smoothness on the [0, 1] scale: p2c2's, not fitted here
+# A merge that read this share of its pixels or more at full resolution (r = 1) read a still
+# scene, and the search is not run: every still member of zoo seeds 100, 11 and 23 read 0.99
+# or more but one (0.72, noise-free shapes); the panning members of seeds 100, 11, 23 and the
+# translate-only sample of seed 5 read 0.00 to 0.87, but one (0.98, a 0.4 px pan at 2 % noise)
+STILL_SHARE = 0.95
+# A velocity that moves the image less than a pixel over the frame's sub-intervals is a still
+# scene, which the merge reads exactly at r = 1, where the hold-out overstates its error (it
+# scores the interpolation of a pixel that the output keeps): on zoo seed 100 a still shapes
+# member's search ended at 0.05 px, predicted the held-out pixels better (z -1.6) and lost 15 dB
+MIN_TRAVEL_PX = 1.0
+SEARCH_SPLIT_SEED = HELD_OUT_SEED + 1
+# The candidate must predict the verdict's held-out pixels better by this many standard errors
+# of the paired difference: a crossing object of zoo seed 11 read as a pan predicted them
+# better at z -0.69 and lost 2.4 dB; the panning members of zoo seeds 100, 11 and the
+# translate-only sample of seed 5 that gained were at z -1.5 or lower but one (-0.06, +0.3 dB)
+MARGIN_SE = 1.0
+
+
+def panning_operator(op: FlexibleVoxelSampling, velocity, keep=None) -> GlobalTranslation:
+    """One image moving at `velocity` through this firing order; `keep` (F, H, W; None: all)
+    says which measurements it fits."""
+    return GlobalTranslation(
+        op.selector,
+        jnp.ones(op.out_shape, op.dtype) if keep is None else keep,
+        velocity,
+        snapshots=op.frames,
+        factor=1,
+        pad=translation.canvas_pad(op.frames * op.k),
+    )
+
+
+def candidate(
+    op: FlexibleVoxelSampling,
+    y: jnp.ndarray,
+    split: HeldOut,
+    still_share: float,
+    fastest: np.ndarray,
+    total: Trace,
+) -> dict:
+    """The panning candidate on this hold-out split (y on the [0, 1] scale; still_share: the
+    share of pixels its merge read at r = 1; fastest: its fastest interpretation, whose flow
+    is the search's first guess): its velocity, TV weight and prediction of every
+    measurement, and what the report says of it. The merge's flow reads a pan at 0 to 1/10
+    of its speed on half of the panning members of the zoo samples; the fastest
+    interpretation's, within 0.4 px on all but two of 22."""
+    if still_share >= STILL_SHARE:
+        return {
+            "tried": False,
+            "reason": f"not tried: the merge read {still_share:.0%} of the pixels at full "
+            f"resolution (r = 1), a still scene (at least {STILL_SHARE:.0%})",
+        }
+    guess = translation.flow_velocity(jnp.asarray(fastest, y.dtype), FLOW_ALPHA)
+    # The search scores its fits on a second held-out tenth, the verdict's pixels left out
+    # of them too, so that the velocity is not picked on the pixels that judge it
+    verdict_keep = jnp.asarray(~split.held, y.dtype)
+    rng = np.random.default_rng(SEARCH_SPLIT_SEED)
+    search_held = (rng.random(y.shape) < HELD_OUT_FRACTION) & ~split.held
+    start = float(jnp.mean(y))
+    velocity, weight, _, curve = translation.search_velocity(
+        lambda v, keep: panning_operator(op, v, verdict_keep if keep is None else keep),
+        y,
+        search_held,
+        translation.TRANSLATION_WEIGHT,
+        start,
+        guess,
+        total,
+    )
+    verdict_op = panning_operator(op, velocity, verdict_keep)
+    x0, trace = translation.fit(verdict_op, y, weight, start, translation.SEARCH_ITERATIONS)
+    total.absorb(trace)
+    prediction = panning_operator(op, velocity).forward(x0)
+    return {
+        "tried": True,
+        "prediction": prediction,
+        "travel_px": float(np.hypot(*velocity)) * (op.frames * op.k - 1),
+        "velocity_px": [float(v) for v in velocity],
+        "flow_guess_px": [float(v) for v in guess],
+        "search": curve,
+        "weight": float(weight),
+    }
+
+
+def still_refusal(pan: dict) -> dict:
+    """The verdict with a panning image that travels under MIN_TRAVEL_PX refused."""
+    if pan["used"] and pan["travel_px"] < MIN_TRAVEL_PX:
+        reason = (
+            f"{pan['reason']}, but it travels {pan['travel_px']:.2f} px over the capture, "
+            f"under {MIN_TRAVEL_PX:g}: a still scene, which the merge reads exactly"
+        )
+        return {**pan, "used": False, "reason": reason}
+    return pan
+
+
+def reconstruct(op: FlexibleVoxelSampling, y: jnp.ndarray, pan: dict) -> tuple[np.ndarray, Trace]:
+    """The panning image at the velocity and weight chosen, fitted to every measurement (y on
+    the [0, 1] scale): its video (F*K, H, W) on that scale, and the fit's trace."""
+    t0 = time.perf_counter()
+    panning = panning_operator(op, np.asarray(pan["velocity_px"]))
+    x0, trace = translation.fit(
+        panning, y, pan["weight"], float(jnp.mean(y)), translation.FISTA_ITERATIONS
+    )
+    trace.stop_reason = (
+        f"one image panning at {pan['velocity_px']} px a sub-frame (chosen by hold-out), "
+        f"TV-regularised FISTA, {trace.iterations} iterations"
+    )
+    trace.notes["panning_fit_s"] = time.perf_counter() - t0
+    return np.asarray(panning.video(x0)).reshape(op.in_shape), trace
