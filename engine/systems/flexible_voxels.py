@@ -16,14 +16,16 @@ full resolution. (Before, motion came only from flow between frames: at F = 1 ev
 taken as static, up to 19 dB below the fastest interpretation on a translating scene.)
 The merge is then refined by GAP with the non-local low-rank prior (flexible_voxels_refine),
 unless recon.quality is fast: the merge alone lost to the better single interpretation on half
-of the zoo's moving members. Unless the merge read a still scene, one panning image
+of the zoo's moving members. A region read faster than r = 1 but smaller than a block is
+read at r = 1 (_without_specks). Unless the merge read a still scene, one panning image
 (flexible_voxels_panning: the whole scene one image at one velocity, every pixel a sample of
 it) replaces the refined merge where it predicts a held-out tenth of the pixels better by
 MARGIN_SE standard errors. Zoo seed 100 (18 members, F = 1), gain over the better of the
-full-resolution and fastest readings: -0.54 / +2.38 / +11.72 min / median / max (-0.54 /
-+1.35 / +7.17 before the panning candidate; it replaced the merge on three of six pans,
-+2.16, +11.72, +2.82 where they had +1.47, +1.22, +1.87), a moving capture 10-21 s instead
-of ~2 s on 2 cores (the search is 18-20 fits); seed 11 (9): -0.80 / +1.32 (-0.80 / +1.32).
+full-resolution and fastest readings: 0.00 / +2.37 / +11.72 min / median / max (-0.54 /
++1.35 / +7.17 before the panning candidate and the specks; it replaced the merge on three of
+six pans, +2.16, +11.72, +2.82 where they had +1.47, +1.22, +1.87), a moving capture 10-22 s
+instead of ~2 s on 2 cores (the search is 18-20 fits); seed 11 (9): -0.91 / +1.30 (-0.80 /
++1.32); seed 23 (18): 0.00 / +4.64 / +11.88 (-1.50 / +4.64 / +11.88 before the specks).
 """
 
 from __future__ import annotations
@@ -168,6 +170,20 @@ def _unchanged(fastest: jnp.ndarray, block: int) -> np.ndarray:
     return ~maximum_filter(changed, size=(1, block, block))
 
 
+def _without_specks(choice: np.ndarray, smallest: int) -> np.ndarray:
+    """choice (F, H, W) with every 8-connected region read faster than r = 1 of fewer than
+    `smallest` pixels read at r = 1."""
+    from scipy.ndimage import label
+
+    out = choice.copy()
+    for frame in range(choice.shape[0]):
+        regions, _ = label(choice[frame] > 1, structure=np.ones((3, 3), bool))
+        sizes = np.bincount(regions.ravel())
+        speck = (sizes < smallest)[regions] & (regions > 0)
+        out[frame][speck] = 1
+    return out
+
+
 def merge(
     op: FlexibleVoxelSampling, y: jnp.ndarray, moving: np.ndarray, keep: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, dict[int, jnp.ndarray]]:
@@ -191,6 +207,13 @@ def merge(
     )
     choice = np.asarray(factors)[np.argmin(scores, axis=0)]
     choice = np.where(_unchanged(videos[k].reshape(frames, k, height, width), b), 1, choice)
+    # A region read faster than r = 1 that is smaller than a block holds under one sample of
+    # each of the fastest interpretation's bins: on a still scene the left-out scores pick a
+    # few such specks on texture, and the refinement around them lost up to 1.5 dB to the
+    # full-resolution reading (zoo seeds 100, 23, 40, 42); read at r = 1 they lose nothing
+    # there, cost moving members of seeds 100, 11 and 23 at most 0.03 dB but for seed 11's
+    # slow noisy pan (-0.80 -> -0.91), and forgo the 0.01-0.16 dB some stills had gained
+    choice = _without_specks(choice, b * b)
     stack = np.stack([np.asarray(videos[r]).reshape(frames, k, height, width) for r in factors])
     index = np.searchsorted(factors, choice)  # (F, H, W) into factors
     merged = np.take_along_axis(stack, index[None, :, None], axis=0)[0].reshape(op.in_shape)

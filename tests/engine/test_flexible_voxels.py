@@ -170,3 +170,41 @@ def test_the_report_says_which_frames_showed_motion(fast_object) -> None:
     assert len(model["motion_evidence"]) == 2  # the fixture's two frames
     assert "frame 0: moving" in model["merge_reason"]
     assert "frame 1: moving" in model["merge_reason"]
+
+
+def test_a_region_read_faster_smaller_than_a_block_is_read_at_full_resolution() -> None:
+    from engine.systems.flexible_voxels import _without_specks
+
+    choice = np.ones((2, 16, 16), np.int64)
+    choice[0, 1:4, 1:4] = 4  # 9 pixels, under a 4x4 block's 16: a speck
+    choice[0, 8:12, 8:12] = 2  # 16 pixels, 8-connected to nothing else: kept
+    choice[1, 0, 0:15] = 16  # 15 pixels
+    choice[1, 1, 15] = 8  # and its diagonal neighbour: one region of 16, kept
+    out = _without_specks(choice, 16)
+    assert np.all(out[0, 1:4, 1:4] == 1)
+    np.testing.assert_array_equal(out[0, 8:12, 8:12], 2)
+    np.testing.assert_array_equal(out[1], choice[1])
+
+
+def test_still_photographs_at_noise_lose_nothing_to_the_full_resolution_reading() -> None:
+    """A still scene's left-out scores pick r > 1 on a few scattered pixels of texture, and
+    the refinement around them lost up to 1.5 dB to the capture read at r = 1 (zoo seeds 100
+    and 23); on the still, noisy, textured members of samples that nothing was fitted on
+    (before specks were read at r = 1: natural n0.01 members of seeds 40 and 42 -0.11 and
+    -0.06 dB)."""
+    from scenes import zoo
+    from scenes.zoo_captures import flexible_voxels as capture_of
+    from scenes.zoo_captures import psnr
+
+    members = [
+        m
+        for seed in (39, 40, 41, 42)
+        for m in zoo.sample(18, seed)
+        if m.motion == "static" and m.noise > 0 and m.family != "smooth"
+    ]
+    assert len(members) >= 6
+    for member in members:
+        c = capture_of(member)
+        result = engine.reconstruct(parse_spec({"model": c.model, "recon": c.recon}), c.arrays)
+        still = np.repeat(c.arrays["measurements"], 16, axis=0)
+        assert psnr(result.array, c.truth) >= psnr(still, c.truth) - 0.05, member.label()

@@ -24,8 +24,9 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # its hold-out also tried spatial TV with sparse changes in time; -6.70 / +2.37 before it
 # chose between a per-frame and a 3-D TV start by hold-out), p2c2
 # -0.70 / +1.23 (-2.16 / +0.53 before the non-local candidate of its hold-out),
-# flexible_voxels -0.80 / +1.32 (its shapes pan +7.14, +1.94 before the panning image
-# candidate; -0.80 / +0.03 before a frame with the firing order's motion
+# flexible_voxels -0.91 / +1.30 (-0.80 / +1.32 before a region read faster but smaller than
+# a block was read at r = 1, its slow noisy pan -0.80 -> -0.91; its shapes pan +7.14, +1.94
+# before the panning image candidate; -0.80 / +0.03 before a frame with the firing order's motion
 # signature took the smaller left-out bias; -1.42 / 0.00 with the merge alone, before GAP with
 # the non-local prior refined it),
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
