@@ -349,7 +349,8 @@ def solve(
             "range between frames are static (r = 1)"
             if frames > 1
             else ""
-        ),
+        )
+        + f"; a region read faster than r = 1 of under {k} pixels (one block) is read at r = 1",
         **refined,
     }
     extras = {"interpretation_map": choice.astype(np.int32), "merge": merged}

@@ -170,6 +170,7 @@ def test_the_report_says_which_frames_showed_motion(fast_object) -> None:
     assert len(model["motion_evidence"]) == 2  # the fixture's two frames
     assert "frame 0: moving" in model["merge_reason"]
     assert "frame 1: moving" in model["merge_reason"]
+    assert "under 16 pixels (one block) is read at r = 1" in model["merge_reason"]
 
 
 def test_a_region_read_faster_smaller_than_a_block_is_read_at_full_resolution() -> None:
