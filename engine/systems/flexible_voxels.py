@@ -248,19 +248,15 @@ def panning_verdict(
     pan = panning.candidate(op, y, split, still, videos[op.k], total)
     if not pan["tried"]:
         return {"used": False, **pan}
+    if panning.hardly_moves(pan):
+        return panning.still_refusal(pan)  # refused whatever the verdict: not worth a refinement
     if progress is not None:
         progress(0.5)
     refined, _, _ = refine(op, np.asarray(y), merged, choice, None, keep)
-    return panning.still_refusal(
-        translation_verdict(
-            pan,
-            op.forward(jnp.asarray(refined, op.dtype)),
-            "the refined merge",
-            y,
-            split,
-            panning.MARGIN_SE,
-        )
-    )
+    return translation_verdict(
+        pan, op.forward(jnp.asarray(refined, op.dtype)), "the refined merge", y, split,
+        panning.MARGIN_SE,
+    )  # fmt: skip
 
 
 def solve(

@@ -111,14 +111,22 @@ def candidate(
     }
 
 
+def hardly_moves(pan: dict) -> bool:
+    """Whether the panning image found travels under MIN_TRAVEL_PX over the capture."""
+    return pan["travel_px"] < MIN_TRAVEL_PX
+
+
 def still_refusal(pan: dict) -> dict:
-    """The verdict with a panning image that travels under MIN_TRAVEL_PX refused."""
-    if pan["used"] and pan["travel_px"] < MIN_TRAVEL_PX:
+    """The candidate refused where its image hardly moves (a verdict, or the candidate before
+    one: then the verdict, and the refinement it needs, are not run)."""
+    if pan.get("used", True) and hardly_moves(pan):
+        said = pan.get("reason") or f"the search ended at {pan['velocity_px']} px a sub-frame"
         reason = (
-            f"{pan['reason']}, but it travels {pan['travel_px']:.2f} px over the capture, "
+            f"{said}, but it travels {pan['travel_px']:.2f} px over the capture, "
             f"under {MIN_TRAVEL_PX:g}: a still scene, which the merge reads exactly"
         )
-        return {**pan, "used": False, "reason": reason}
+        refused = {key: value for key, value in pan.items() if key != "prediction"}
+        return {**refused, "used": False, "reason": reason}
     return pan
 
 
