@@ -73,13 +73,6 @@ class BrightnessConstancy(LinearOperator):
         return jax.linear_transpose(self.forward, zeros)(y)[0]
 
 
-def _tent(positions: jax.Array, size: int) -> jax.Array:
-    """(..., m) sample positions -> (..., m, size): the linear-interpolation weight of each
-    of `size` pixels for each position (1 - distance, for the two pixels either side)."""
-    pixels = jnp.arange(size, dtype=positions.dtype)
-    return jnp.maximum(0.0, 1.0 - jnp.abs(pixels - positions[..., None]))
-
-
 @array_pytree("mask", "keep", "velocity")
 class GlobalTranslation(LinearOperator):
     """x0 (H + 2 pad, W + 2 pad) -> y (K, H/s, W/s): sub-frame n is x0 shifted by
@@ -95,31 +88,67 @@ class GlobalTranslation(LinearOperator):
         self.dtype = np.dtype(self.mask.dtype)
         self.in_shape = (h + 2 * pad, w + 2 * pad)
         self.out_shape = (snapshots, h // factor, w // factor)
+        travel = np.abs(np.asarray(velocity, np.float64)) * (snapshots * mask.shape[0] - 1) / 2
+        if np.any(travel > pad - 1):
+            raise ValueError(
+                f"a velocity of {np.asarray(velocity).tolist()} px a sub-frame travels "
+                f"{float(travel.max()):.3g} px from the middle sub-frame, past the canvas's "
+                f"margin of {pad} px less one for the interpolation"
+            )
+
+    def _windows(self) -> tuple[jax.Array, jax.Array]:
+        """Where each sub-frame n samples the canvas: the top-left canvas pixel of its
+        (H + 1, W + 1) window (N, 2) and the bilinear fraction past it (N, 2)."""
+        n = self.snapshots * self.mask.shape[0]
+        times = jnp.arange(n, dtype=self.dtype) - (n - 1) / 2
+        corner = self.pad - self.velocity[None, :] * times[:, None]
+        base = jnp.floor(corner)
+        return base.astype(jnp.int32), corner - base
 
     def video(self, x0: jax.Array) -> jax.Array:
-        """(K, T, H, W): the sub-frames that x0 moving at the velocity gives. Sub-frame n is
-        Sy_n x0 Sx_n^T, Sy_n and Sx_n the bilinear (tent) weights of the rows and columns it
-        samples: two small matrix products a sub-frame, whose transposes are matrix products
-        too, piecewise linear in the velocity (the same values as cutting shifted windows out
-        of x0, compiled 2.6x faster)."""
+        """(K, T, H, W): the sub-frames that x0 moving at the velocity gives, each a window
+        cut out of the canvas and interpolated bilinearly (10x faster than the two tent-matrix
+        products a sub-frame that this replaced, at the same values to float round-off)."""
         t, h, w = self.mask.shape
-        n = self.snapshots * t
-        times = jnp.arange(n, dtype=self.dtype) - (n - 1) / 2
-        shift = -self.velocity[None, :] * times[:, None]  # where sub-frame n samples x0
-        rows = _tent(jnp.arange(h, dtype=self.dtype) + self.pad + shift[:, :1], self.in_shape[0])
-        cols = _tent(jnp.arange(w, dtype=self.dtype) + self.pad + shift[:, 1:], self.in_shape[1])
-        frames = jnp.einsum("nhj,nwj->nhw", jnp.einsum("nhi,ij->nhj", rows, x0), cols)
-        return frames.reshape(self.snapshots, t, h, w)
+        base, frac = self._windows()
+
+        def sample(at: jax.Array, f: jax.Array) -> jax.Array:
+            window = jax.lax.dynamic_slice(x0, (at[0], at[1]), (h + 1, w + 1))
+            rows = (1 - f[0]) * window[:-1] + f[0] * window[1:]
+            return (1 - f[1]) * rows[:, :-1] + f[1] * rows[:, 1:]
+
+        return jax.vmap(sample)(base, frac).reshape(self.snapshots, t, h, w)
 
     def forward(self, x0):
-        coded = P2C2(self.mask, snapshots=self.snapshots, factor=self.factor).forward(
-            self.video(x0)
-        )
-        return self.keep * coded
+        # the sub-frames summed by one reduction, not P2C2's chain of adds: XLA fused that
+        # chain into the adjoint's taps and recomputed it for each (A^T A 6x slower at s = 1)
+        _, h, w = self.mask.shape
+        s = self.factor
+        coded = jnp.sum(self.video(x0) * self.mask, axis=1)
+        return self.keep * coded.reshape(self.snapshots, h // s, s, w // s, s).sum(axis=(2, 4))
 
     def adjoint(self, y):
+        _, h, w = self.mask.shape
+        s = self.factor
+        up = jnp.repeat(jnp.repeat(self.keep * y, s, axis=1), s, axis=2)
+        frames = (up[:, None] * self.mask).reshape(-1, h, w)
+        base, frac = self._windows()
+        fy, fx = frac[:, 0, None, None], frac[:, 1, None, None]
+        # the transpose of video's two interpolations, then each window added back in place
+        rows = jnp.pad((1 - fx) * frames, ((0, 0), (0, 0), (0, 1))) + jnp.pad(
+            fx * frames, ((0, 0), (0, 0), (1, 0))
+        )
+        windows = jnp.pad((1 - fy) * rows, ((0, 0), (0, 1), (0, 0))) + jnp.pad(
+            fy * rows, ((0, 0), (1, 0), (0, 0))
+        )
+
+        def add_window(i, canvas):
+            at = (base[i, 0], base[i, 1])
+            here = jax.lax.dynamic_slice(canvas, at, (h + 1, w + 1))
+            return jax.lax.dynamic_update_slice(canvas, here + windows[i], at)
+
         zeros = jnp.zeros(self.in_shape, self.dtype)
-        return jax.linear_transpose(self.forward, zeros)(y)[0]
+        return jax.lax.fori_loop(0, frames.shape[0], add_window, zeros)
 
 
 @register_operator("p2c2")
