@@ -40,6 +40,11 @@ STILL_SHARE = 0.95
 # member's search ended at 0.05 px, predicted the held-out pixels better (z -1.6) and lost 15 dB
 MIN_TRAVEL_PX = 1.0
 SEARCH_SPLIT_SEED = HELD_OUT_SEED + 1
+# FISTA iterations of each search fit and of the verdict's: every sample pixel sees one
+# sub-frame of one image (P2C2's sampling at factor 1), so the fit settles far sooner than
+# P2C2's at factor 2 (whose pans lost 1.5-8 dB of their verdicts at 50): 50 instead of 150
+# gave every member of zoo seed 100 the same gain to 0.01 dB but one (+11.72 -> +12.03)
+SEARCH_ITERATIONS = 50
 # The candidate must predict the verdict's held-out pixels better by this many standard errors
 # of the paired difference: a crossing object of zoo seed 11 read as a pan predicted them
 # better at z -0.69 and lost 2.4 dB; the panning members of zoo seeds 100, 11 and the
@@ -95,9 +100,10 @@ def candidate(
         start,
         guess,
         total,
+        SEARCH_ITERATIONS,
     )
     verdict_op = panning_operator(op, velocity, verdict_keep)
-    x0, trace = translation.fit(verdict_op, y, weight, start, translation.SEARCH_ITERATIONS)
+    x0, trace = translation.fit(verdict_op, y, weight, start, SEARCH_ITERATIONS)
     total.absorb(trace)
     prediction = panning_operator(op, velocity).forward(x0)
     return {

@@ -179,13 +179,15 @@ def search_velocity(
     start: float,
     guess: np.ndarray,
     total: Trace,
+    iterations: int = SEARCH_ITERATIONS,
 ) -> tuple[np.ndarray, float, jax.Array, list[list[float]]]:
     """The velocity of one image panning, each tried fitted to the kept measurements only and
     scored by its fit's prediction of the held-out ones: ray_search from the guess's direction,
     compass_search from there, then the vertex of the objectives' (objective()) parabola on
     each axis through the last stencil (+-REFINE_PX), kept if it predicts the held-out
     measurements better; there, the TV weight (`weight` times WEIGHT_FACTORS) that predicts
-    them best. make_op(velocity, keep) builds the operator. Returns the velocity, the weight,
+    them best. make_op(velocity, keep) builds the operator; each fit runs `iterations`
+    FISTA iterations. Returns the velocity, the weight,
     their fit's prediction of every measurement, and [vy, vx, weight, held-out miss,
     objective] of each fit."""
     keep = jnp.asarray(~held, y.dtype) * make_op(np.zeros(2), None).keep
@@ -199,7 +201,7 @@ def search_velocity(
     def tried_at(velocity: tuple[float, float], tv: float = weight) -> tuple:
         if (velocity, tv) not in tried:
             op = make_op(np.asarray(velocity), keep)
-            x0, trace = fit(op, y, tv, start, SEARCH_ITERATIONS)
+            x0, trace = fit(op, y, tv, start, iterations)
             total.absorb(trace)
             prediction = make_op(np.asarray(velocity), None).forward(x0)
             miss = np.asarray(prediction, np.float64)[held] - held_y
