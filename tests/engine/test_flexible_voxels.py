@@ -48,7 +48,7 @@ def test_a_static_scene_is_read_at_full_resolution_exactly() -> None:
 @functools.cache
 def _disc(seed: int):
     """A disc crossing a still background at 1 px a sub-frame, and its reconstruction (each
-    one's search and refinements take half a minute: reconstructed once for every test)."""
+    one's search and refinements take 10-20 s: reconstructed once for every test)."""
     capture = simulate_flexible_voxels(speed_px=1.0, seed=seed)
     return capture, engine.reconstruct(SPEC, capture)
 
@@ -74,7 +74,7 @@ def test_motion_aware_video_beats_every_single_interpretation(fast_object) -> No
     assert result.report.residual < 1e-6  # every measured pixel is kept exactly
 
 
-# seed 2 (+1.52 dB measured) left out since the panning search made each capture half a minute
+# seed 2 (+1.52 dB measured) left out to keep the suite short (each capture 10-20 s)
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_non_local_refinement_beats_the_merge_it_starts_from(seed: int) -> None:
     capture, result = _disc(seed)
