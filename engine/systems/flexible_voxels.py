@@ -244,10 +244,7 @@ def panning_verdict(
     split = held_out_split(y)
     keep = ~split.held
     choice, merged, videos = merge(op, y, moving, keep)
-    still = float(np.mean(choice == 1))
-    pan = panning.candidate(op, y, split, still, videos[op.k], total)
-    if not pan["tried"]:
-        return {"used": False, **pan}
+    pan = panning.candidate(op, y, split, videos[op.k], total)
     if panning.hardly_moves(pan):
         return panning.still_refusal(pan)  # refused whatever the verdict: not worth a refinement
     if progress is not None:

@@ -29,16 +29,16 @@ from engine.solvers.driver import Trace
 from engine.systems import p2c2_translation as translation
 
 FLOW_ALPHA = 0.2  # the flow's smoothness on the [0, 1] scale: p2c2's, not fitted here
-# A merge that read this share of its pixels or more at full resolution (r = 1) read a still
-# scene, and the search is not run: every still member of zoo seeds 100, 11 and 23 read 0.99
-# or more but one (0.72, noise-free shapes); the panning members of seeds 100, 11, 23 and the
-# translate-only sample of seed 5 read 0.00 to 0.87, but one (0.98, a 0.4 px pan at 2 % noise)
-STILL_SHARE = 0.95
-# A velocity that moves the image less than a pixel over the frame's sub-intervals is a still
+# A velocity that moves the image less than this over the capture's sub-intervals is a still
 # scene, which the merge reads exactly at r = 1, where the hold-out overstates its error (it
 # scores the interpolation of a pixel that the output keeps): on zoo seed 100 a still shapes
-# member's search ended at 0.05 px, predicted the held-out pixels better (z -1.6) and lost 15 dB
-MIN_TRAVEL_PX = 1.0
+# member's search ended at 0.05 px, predicted the held-out pixels better (z -1.6) and lost
+# 15 dB. Every still member of zoo seeds 100, 11, 23, 31-33 and 40-42 (54) ended at 0 to
+# 0.9 px of travel, the slow (0.4 px a sub-frame) pans of seeds 100, 11, 23, 40-42, 5 and 7 at
+# 3.75 to 7.5: between them, 2. Every capture is searched: a gate on the share of pixels
+# the merge read at r = 1 (0.95: stills read 0.99 or more) kept zoo seed 11's slow noisy pan
+# (0.98) from the search, -0.91 dB, +4.47 searched
+MIN_TRAVEL_PX = 2.0
 SEARCH_SPLIT_SEED = HELD_OUT_SEED + 1
 # FISTA iterations of each search fit and of the verdict's: every sample pixel sees one
 # sub-frame of one image (P2C2's sampling at factor 1), so the fit settles far sooner than
@@ -69,22 +69,14 @@ def candidate(
     op: FlexibleVoxelSampling,
     y: jnp.ndarray,
     split: HeldOut,
-    still_share: float,
     fastest: np.ndarray,
     total: Trace,
 ) -> dict:
-    """The panning candidate on this hold-out split (y on the [0, 1] scale; still_share: the
-    share of pixels its merge read at r = 1; fastest: its fastest interpretation, whose flow
-    is the search's first guess): its velocity, TV weight and prediction of every
-    measurement, and what the report says of it. The merge's flow reads a pan at 0 to 1/10
-    of its speed on half of the panning members of the zoo samples; the fastest
-    interpretation's, within 0.4 px on all but two of 22."""
-    if still_share >= STILL_SHARE:
-        return {
-            "tried": False,
-            "reason": f"not tried: the merge read {still_share:.0%} of the pixels at full "
-            f"resolution (r = 1), a still scene (at least {STILL_SHARE:.0%})",
-        }
+    """The panning candidate on this hold-out split (y on the [0, 1] scale; fastest: the
+    fastest interpretation, whose flow is the search's first guess): its velocity, TV weight
+    and prediction of every measurement, and what the report says of it. The merge's flow
+    reads a pan at 0 to 1/10 of its speed on half of the panning members of the zoo samples;
+    the fastest interpretation's, within 0.4 px on all but two of 22."""
     guess = translation.flow_velocity(jnp.asarray(fastest, y.dtype), FLOW_ALPHA)
     # The search scores its fits on a second held-out tenth, the verdict's pixels left out
     # of them too, so that the velocity is not picked on the pixels that judge it

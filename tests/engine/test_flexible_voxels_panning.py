@@ -47,11 +47,13 @@ def test_a_crossing_object_keeps_the_refined_merge() -> None:
     assert result.report.model["refinement"] == "gap_nonlocal_lowrank"
 
 
-def test_a_still_capture_is_not_searched() -> None:
-    _, result = _run(zoo.Member("natural", "static", 0.0, 0.0, 0.01, seed=33))
+def test_a_still_capture_is_searched_and_read_at_full_resolution() -> None:
+    c, result = _run(zoo.Member("natural", "static", 0.0, 0.0, 0.01, seed=33))
     pan = result.report.model["panning"]
-    assert not pan["tried"] and not pan["used"]
-    assert "a still scene" in pan["reason"], pan["reason"]
+    assert pan["tried"] and not pan["used"]
+    assert pan["travel_px"] < MIN_TRAVEL_PX and "a still scene" in pan["reason"], pan["reason"]
+    still = np.repeat(c.arrays["measurements"], 16, axis=0)
+    assert psnr(result.array, c.truth) >= psnr(still, c.truth) - 0.05
 
 
 def test_quality_fast_is_the_merge_without_the_panning_image() -> None:

@@ -24,7 +24,9 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # its hold-out also tried spatial TV with sparse changes in time; -6.70 / +2.37 before it
 # chose between a per-frame and a 3-D TV start by hold-out), p2c2
 # -0.70 / +1.23 (-2.16 / +0.53 before the non-local candidate of its hold-out),
-# flexible_voxels -0.91 / +1.30 (-0.80 / +1.32 before a region read faster but smaller than
+# flexible_voxels 0.00 / +3.79 (-0.91 / +1.30 before every capture was searched for a pan:
+# its slow noisy pan, read 98 % still by the merge, -0.91 -> +4.47;
+# -0.80 / +1.32 before a region read faster but smaller than
 # a block was read at r = 1, its slow noisy pan -0.80 -> -0.91; its shapes pan +7.14, +1.94
 # before the panning image candidate; -0.80 / +0.03 before a frame with the firing order's motion
 # signature took the smaller left-out bias; -1.42 / 0.00 with the merge alone, before GAP with
@@ -43,7 +45,7 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 FLOORS = {
     "coded_exposure": (0.7, 3.1),
     "p2c2": (-1.2, 0.7),
-    "flexible_voxels": (-1.3, 0.8),
+    "flexible_voxels": (-0.5, 3.2),
     "single_pixel": (2.0, 5.5),
     "multi_exposure": (0.8, 2.6),
     "structured_light": (3.8, 7.0),
