@@ -17,9 +17,12 @@ demo: $(STAMP)
 # pytest starts its own redis-server on a free port (tests/conftest.py) and stops it after.
 # Two pytest workers (one per core; each its own redis, service and JAX cache), a test file
 # kept on one worker so its module fixtures are built once: 16 -> 9.5 min on 2 cores.
+# NPROC=1 gives each worker's XLA one intra-op thread (XLA reads NPROC for its pool's size), so
+# the two workers do not split every mid-sized loop across both cores against each other:
+# four of the heaviest test files 320 -> 245 s on this 2-core machine.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/python -m pytest -n 2 --dist loadfile
+	NPROC=1 $(VENV)/bin/python -m pytest -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
