@@ -17,15 +17,16 @@ taken as static, up to 19 dB below the fastest interpretation on a translating s
 The merge is then refined by GAP with the non-local low-rank prior (flexible_voxels_refine),
 unless recon.quality is fast: the merge alone lost to the better single interpretation on half
 of the zoo's moving members. A region read faster than r = 1 but smaller than a block is
-read at r = 1 (_without_specks). Unless the merge read a still scene, one panning image
-(flexible_voxels_panning: the whole scene one image at one velocity, every pixel a sample of
-it) replaces the refined merge where it predicts a held-out tenth of the pixels better by
-MARGIN_SE standard errors. Zoo seed 100 (18 members, F = 1), gain over the better of the
-full-resolution and fastest readings: 0.00 / +2.37 / +11.72 min / median / max (-0.54 /
+read at r = 1 (_without_specks). Then one panning image (flexible_voxels_panning: the whole
+scene one image at one velocity, every pixel a sample of it) replaces the refined merge where
+it travels 2 px or more and predicts a held-out tenth of the pixels better by MARGIN_SE
+standard errors. Zoo seed 100 (18 members, F = 1), gain over the better of the
+full-resolution and fastest readings: 0.00 / +2.37 / +12.03 min / median / max (-0.54 /
 +1.35 / +7.17 before the panning candidate and the specks; it replaced the merge on three of
-six pans, +2.16, +11.72, +2.82 where they had +1.47, +1.22, +1.87), a moving capture 10-22 s
-instead of ~2 s on 2 cores (the search is 18-20 fits); seed 11 (9): -0.91 / +1.30 (-0.80 /
-+1.32); seed 23 (18): 0.00 / +4.64 / +11.88 (-1.50 / +4.64 / +11.88 before the specks).
+six pans, +2.16, +12.03, +2.82 where they had +1.47, +1.22, +1.87), a moving capture 3-7 s
+and a still one 3.3 s on 2 cores (the search is 18-20 fits); seed 11 (9): 0.00 / +3.79
+(-0.91 / +1.30 while a merge that read 95 % still was not searched); seed 23 (18): 0.00 /
++4.64 / +11.88 (-1.50 / +4.64 / +11.88 before the specks).
 """
 
 from __future__ import annotations
