@@ -86,7 +86,8 @@ class ReconOptions(_Strict):
         "or 'estimate' (coded_exposure: from the capture, by local fits of the code; the "
         "report says how). coded_exposure's quality mode then weighs the data against its "
         "denoiser's level instead of fitting the noise; PDHG picks its weight by the "
-        "discrepancy principle.",
+        "discrepancy principle. flexible_voxels (a number): the pixels read still at full "
+        "resolution are TV-denoised at the weight with the lowest SURE.",
     )
     saturation_level: Annotated[float, Field(gt=0)] | Literal["auto"] | None = Field(
         default="auto",

@@ -17,7 +17,7 @@ class FlexibleVoxelsModel(_Strict):
     """Flexible voxels (Gupta et al.): in each b x b block, pixel (i, j) integrates only during
     sub-interval firing_order[i, j] of the K = b*b sub-intervals of every frame."""
 
-    model_config = honouring("quality")
+    model_config = honouring("quality", "noise_sigma")
 
     system: Literal["flexible_voxels"] = "flexible_voxels"
     block: Annotated[int, Field(ge=1, le=16)] = 4

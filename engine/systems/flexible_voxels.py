@@ -20,11 +20,13 @@ of the zoo's moving members. A region read faster than r = 1 but smaller than a 
 read at r = 1 (_without_specks). Then one panning image (flexible_voxels_panning: the whole
 scene one image at one velocity, every pixel a sample of it) replaces the refined merge where
 it travels 2 px or more and predicts a held-out tenth of the pixels better by MARGIN_SE
-standard errors. Zoo seed 100 (18 members, F = 1), gain over the better of the
-full-resolution and fastest readings: 0.00 / +2.37 / +12.03 min / median / max (-0.54 /
-+1.35 / +7.17 before the panning candidate and the specks; it replaced the merge on three of
-six pans, +2.16, +12.03, +2.82 where they had +1.47, +1.22, +1.87), a moving capture 3-7 s
-and a still one 3.3 s on 2 cores (the search is 18-20 fits); seed 11 (9): 0.00 / +3.79
+standard errors. Given recon.noise_sigma, the pixels read still at full resolution are
+TV-denoised where SURE says it pays (flexible_voxels_still); without it a still capture comes
+back equal to its full-resolution reading. Zoo seed 100 (18 members, F = 1), gain over the
+better of the full-resolution and fastest readings: 0.00 / +2.37 / +12.03 min / median / max
+(-0.54 / +1.35 / +7.17 before the panning candidate and the specks; it replaced the merge on
+three of six pans, +2.16, +12.03, +2.82 where they had +1.47, +1.22, +1.87), a moving capture
+3-7 s and a still one 3.3 s on 2 cores (the search is 18-20 fits); seed 11 (9): 0.00 / +3.79
 (-0.91 / +1.30 while a merge that read 95 % still was not searched); seed 23 (18): 0.00 /
 +4.64 / +11.88 (-1.50 / +4.64 / +11.88 before the specks).
 """
@@ -46,7 +48,8 @@ from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems import flexible_voxels_panning as panning
 from engine.systems.common import SystemOutcome
-from engine.systems.flexible_voxels_refine import merge_alone, refine
+from engine.systems.flexible_voxels_refine import merge_alone, pinned_pixels, refine
+from engine.systems.flexible_voxels_still import denoise_still
 from engine.systems.p2c2_translation import translation_verdict
 
 # Fitted on a zoo sample at F = 1 (scenes.zoo, seed 100: 9 members, natural / shapes / smooth,
@@ -257,6 +260,13 @@ def panning_verdict(
     )  # fmt: skip
 
 
+NO_STILL_PIXELS_WHEN_PANNING = "one panning image replaced the merge: no pixel is read still"
+NO_STILL_DENOISE = (
+    "recon.noise_sigma not given: the still pixels keep their reading (one sample a pixel "
+    "cannot tell the noise from the scene; give the sensor's noise level to denoise them)"
+)
+
+
 def solve(
     spec: JobSpec,
     arrays: dict[str, np.ndarray],
@@ -314,6 +324,14 @@ def solve(
             part.absorb(trace, earlier=True)
             part.stop_reason = f"the merge, then {part.stop_reason}"
             trace = part
+    sigma = spec.recon.noise_sigma
+    if sigma is None:
+        refined["still_denoise"] = {"used": False, "reason": NO_STILL_DENOISE}
+    elif refined.get("refinement") == "panning_image":
+        refined["still_denoise"] = {"used": False, "reason": NO_STILL_PIXELS_WHEN_PANNING}
+    else:
+        pinned, value = pinned_pixels(choice, np.asarray(merged), k)
+        x, refined["still_denoise"] = denoise_still(np.asarray(x), pinned, value, float(sigma))
     if progress is not None:
         progress(1.0)
 
