@@ -260,7 +260,7 @@ def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
 
 def write_sigma_table(seeds: tuple[int, ...]) -> None:
     """Part 6 alone:
-    python -c 'from bench.structured_light import write_sigma_table as w; w((0, 1))'."""
+    python -c 'from bench.structured_light import write_sigma_table as w; w((0, 1, 2, 3))'."""
     write_table(
         "structured_light_sigma",
         sigma_rows(seeds),
@@ -270,7 +270,13 @@ def write_sigma_table(seeds: tuple[int, ...]) -> None:
             "cs_both with 6 attenuation passes; optical_depth: the largest along the projector's "
             "path; nrmse_uncorrected: cs_both without attenuation; correction_recovered: "
             "(uncorrected - estimated) / (uncorrected - true sigma_t) NRMSE; seconds_estimated: "
-            "the whole job with the estimate."
+            "the whole job with the estimate.",
+            "sigma_t is the value whose corrected density best explains the data through the "
+            "attenuation it implies (engine.systems.structured_light.consistency_residual); the "
+            "held-out prediction it replaced read seeds 0-1 2-43 % off (NRMSE up to 2.1x the "
+            "true sigma_t's) and seeds 2-3 up to 100 % off (up to 143x), at 10-16 s a job. Near "
+            "an exact fit the NRMSE moves a lot with sigma_t (seed 2: 13x at +9 %, 0.18x at "
+            "+0.4 %): correction_recovered is the steadier figure.",
         ],
     )
 
@@ -364,7 +370,7 @@ def main(quick: bool = False) -> int:
             "projector and camera paths computed from the previous density."
         ],
     )
-    write_sigma_table((0,) if quick else (0, 1))
+    write_sigma_table((0,) if quick else (0, 1, 2, 3))
     write_table(
         "structured_light_temporal",
         temporal_rows(32 if quick else 64, 4 if quick else 8),

@@ -19,7 +19,8 @@ best, on the brightest block of rays.
 
 Attenuation (Gu et al., section 5): solve without it, compute from that density how much light
 each voxel receives and returns (engine.operators.structured_light), re-solve with those
-factors, and repeat; sigma_t null is chosen among a range by the same held-out prediction.
+factors, and repeat; sigma_t null is the value whose corrected density best explains the data
+through the attenuation it implies itself (consistency_residual).
 """
 
 from __future__ import annotations
@@ -79,12 +80,16 @@ NOISE_WEIGHT = 0.6
 SIGMA_OPTICAL_DEPTHS = np.geomspace(
     0.05, 5.0, 7
 )  # the largest optical depth each tried value gives
-SIGMA_LINES, SIGMA_PASSES = 4, 4
+# sigma_t is scored on SIGMA_LINES whole lines of rays, each value after SIGMA_PASSES passes:
+# on the two-sided captures of bench.structured_light.sigma_rows (seeds 0 and 1, optical depths
+# 0.1-2, noise-free) 4 passes lost 1.5-3.5x NRMSE at depths 1-2 against the true sigma_t, 6 and
+# 8 were within 10 % everywhere; checked on seeds 2 and 3 and at 1 % noise
+SIGMA_LINES, SIGMA_PASSES = 4, 6
 # golden-section steps after the coarse grid: the bracket around the best value spans two
 # neighbours 2.15x apart (a log-width of 1.53), and 8 steps narrow it to 0.618^8 of that (0.03,
 # a few per cent)
 SIGMA_REFINE = 8
-SIGMA_FLAT = 1.05  # held-out errors within 5% of the best: sigma_t is not pinned down
+SIGMA_FLAT = 1.05  # residuals within 5% of the best: sigma_t is not pinned down
 # passes stop once the density changes by less than 1%: past that a pass moves the error by
 # the per-pass solve's own inexactness (measured on the simulated medium: +-15% of an error
 # already 20x below the uncorrected one), not by the correction
@@ -166,27 +171,33 @@ def _folds(m: int, rng) -> list[np.ndarray]:
     return np.array_split(rng.permutation(m), FOLDS)
 
 
-def held_out_error(settings, patterns, b, factors_of=None, passes: int = 0) -> float:
-    """Relative error predicting each quarter of the patterns from the other three quarters;
-    with factors_of(x) -> attenuation factors, through the attenuated model after `passes`
-    correction passes."""
+def held_out_error(settings, patterns, b) -> float:
+    """Relative error predicting each quarter of the patterns from the other three quarters."""
     m = patterns.shape[0]
     errors, norms = 0.0, 0.0
     for held in _folds(m, np.random.default_rng(0)):
         keep = np.setdiff1d(np.arange(m), held)
         x, _ = solve_rays(settings, patterns[keep], b[..., keep])
-        factors = None
-        if factors_of is not None:
-            for _ in range(passes):
-                a = per_ray.restrict(factors_of(x), keep)
-                x, _ = solve_rays(settings, patterns[keep], b[..., keep], a, x0=x)
-            factors = per_ray.restrict(factors_of(x), held)
-        seen = per_ray.patterns_only(patterns[held], factors, settings.dtype)
+        seen = per_ray.patterns_only(patterns[held], None, settings.dtype)
         predicted = np.asarray(per_ray.forward(seen, x))
         truth = np.asarray(b[..., held])
         errors += float(np.sum((predicted - truth) ** 2))
         norms += float(np.sum(truth**2))
     return float(np.sqrt(errors / max(norms, 1e-300)))
+
+
+def consistency_residual(settings, patterns, b, factors_of=None, passes: int = 0) -> float:
+    """How far the density found with attenuation factors_of(x) (None: none) after `passes`
+    correction passes is from explaining b through the factors it implies itself:
+    ||A diag(factors_of(x)) x - b|| / ||b||."""
+    x, _ = solve_rays(settings, patterns, b)
+    factors = None
+    if factors_of is not None:
+        for _ in range(passes):
+            x, _ = solve_rays(settings, patterns, b, factors_of(x), x0=x)
+        factors = factors_of(x)
+    seen = per_ray.patterns_only(patterns, factors, settings.dtype)
+    return float(relative_misfit(per_ray.forward(seen, x), b))
 
 
 def code_rows(patterns: np.ndarray, rows) -> np.ndarray:
@@ -367,12 +378,17 @@ def lowest_transmission(factors) -> float:
 
 
 def estimate_sigma(settings, patterns, b, shape, attenuation_spec, x0):
-    """sigma_t (internal units): the value whose attenuated model best predicts held-out
-    patterns, on SIGMA_LINES whole lines along the projector's path (attenuation couples their
-    rays). First among values giving the reconstruction a largest optical depth of 0.05 .. 5
-    (and 0), then refined by golden-section search in log sigma between the best one's
-    neighbours. Only a capture with patterns from two opposite sides pins it down (the schema
-    refuses the estimate otherwise): from one side a denser medium predicts as well."""
+    """sigma_t (internal units): the value whose corrected density, after SIGMA_PASSES passes,
+    best explains the data through the attenuation it implies (consistency_residual), on
+    SIGMA_LINES whole lines along the projector's path (attenuation couples their rays). First
+    among values giving the reconstruction a largest optical depth of 0.05 .. 5 (and 0), then
+    refined by golden-section search in log sigma between the best one's neighbours. Only a
+    capture with patterns from two opposite sides pins it down (the schema refuses the
+    estimate otherwise): from one side a denser medium explains the data as well, and from two
+    only the right sigma_t lets one non-negative density meet both sides' patterns exactly.
+    (Before, each value was scored by how well it predicted held-out patterns: 2-43 % off the
+    true sigma_t and up to 2.1x its NRMSE on the noise-free bench captures; now within 1 %
+    and 10 %, at a third of the time, since no folds are fitted.)"""
     _, depth, h, w = shape
     m = patterns.shape[0]
     sides, _ = pattern_sides(attenuation_spec.projector_from, m)
@@ -398,7 +414,9 @@ def estimate_sigma(settings, patterns, b, shape, attenuation_spec, x0):
             factors_of = None
             if sigma > 0:
                 factors_of = attenuation_of(sigma, attenuation_spec.projector_from, sub_shape, m)
-            scores[sigma] = held_out_error(settings, patterns, sub_b, factors_of, SIGMA_PASSES)
+            scores[sigma] = consistency_residual(
+                settings, patterns, sub_b, factors_of, SIGMA_PASSES
+            )
         return scores[sigma]
 
     coarse = [0.0] + [float(od / depth_max) for od in SIGMA_OPTICAL_DEPTHS if depth_max > 0]
@@ -553,13 +571,14 @@ def solve(
             # on whole lines of rays, not a grid: cs_3d's per-ray start stands in for it there
             line_method = CS_3D_START if method == "cs_3d" else method
             sigma_int, scores = estimate_sigma(settings_of(line_method), patterns, b, shape, att, x)
-            sigma_reason = "estimated: best held-out prediction among " + ", ".join(
+            sigma_reason = "estimated: the most self-consistent (relative residual through the "
+            "attenuation the corrected density implies) among " + ", ".join(
                 f"{s / scale:.3g}: {e:.4g}" for s, e in scores.items()
             )
             close = [s / scale for s, e in scores.items() if e <= SIGMA_FLAT * scores[sigma_int]]
             if max(close) > 2 * max(min(close), 1e-300) or min(close) == 0 < max(close):
                 warnings.append(
-                    f"sigma_t is poorly determined by these data: held-out errors within 5% of "
+                    f"sigma_t is poorly determined by these data: residuals within 5% of "
                     f"the best for sigma_t from {min(close):.3g} to {max(close):.3g}; give "
                     "sigma_t if it is known (a calibration of the medium)."
                 )

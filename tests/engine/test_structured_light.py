@@ -154,16 +154,22 @@ def test_sigma_is_estimated_from_patterns_projected_from_two_sides(optical_depth
     capture = simulate_structured_light(
         depth=32, height=16, width=16, patterns=16, seed=0, sigma_t=sigma, projector_from=sides
     )
-    att = {"sigma_t": None, "iterations": 6, "projector_from": sides}
-    estimated = _run(capture, method="cs_both", attenuation=att)
+
+    def run(sigma_t):
+        att = {"sigma_t": sigma_t, "iterations": 6, "projector_from": sides}
+        return _run(capture, method="cs_both", attenuation=att)
+
+    estimated, true = run(None), run(sigma)
     report = estimated.report.model["attenuation"]
-    assert report["sigma_t_reason"].startswith("estimated: best held-out prediction among 0:")
-    # measured: +1.9% / -2.1% off the true sigma_t (optical depth 0.5 / 2)
-    assert report["sigma_t"] == pytest.approx(sigma, rel=0.2)
-    uncorrected = _run(capture, method="cs_both")
-    # measured NRMSE 0.0074 / 0.218 estimated, 0.0039 / 0.188 with the true sigma_t, 0.233 /
-    # 0.618 uncorrected
-    assert estimated.report.metrics.nrmse < 0.5 * uncorrected.report.metrics.nrmse
+    assert report["sigma_t_reason"].startswith("estimated: the most self-consistent")
+    # measured: +0.08 % / +0.04 % off the true sigma_t (optical depth 0.5 / 2; the held-out
+    # prediction it replaced: +1.9 % / -2.1 %); within 9 % on all 16 noise-free captures of
+    # seeds 0-3 (bench.structured_light.sigma_rows). Noisy captures are not asserted: at 1 %
+    # noise seeds 2 and 3 read 14-100 % low (the held-out prediction too)
+    assert report["sigma_t"] == pytest.approx(sigma, rel=0.02)
+    # measured NRMSE 0.99 / 1.00 x the true sigma_t's (the held-out's: 1.92 / 1.16). The NRMSE
+    # near an exact fit moves a lot with sigma_t: on seeds 2-3 it is within 10 % on 3 of 8
+    assert estimated.report.metrics.nrmse <= 1.1 * true.report.metrics.nrmse
 
 
 def test_temporal_smoothness_helps_a_slowly_drifting_medium() -> None:
