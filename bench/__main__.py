@@ -22,6 +22,7 @@ BENCHMARKS = {
     "listing": "bench.listing",
     "zoo": "bench.zoo",
     "real_captures": "bench.real_captures",
+    "flexible_still": "bench.flexible_still",
 }
 
 
