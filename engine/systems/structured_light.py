@@ -83,7 +83,8 @@ SIGMA_OPTICAL_DEPTHS = np.geomspace(
 # sigma_t is scored on SIGMA_LINES whole lines of rays, each value after SIGMA_PASSES passes:
 # on the two-sided captures of bench.structured_light.sigma_rows (seeds 0 and 1, optical depths
 # 0.1-2, noise-free) 4 passes lost 1.5-3.5x NRMSE at depths 1-2 against the true sigma_t, 6 and
-# 8 were within 10 % everywhere; checked on seeds 2 and 3 and at 1 % noise
+# 8 were within 10 % everywhere; checked on seeds 2 and 3 (sigma_t within 9 %). At 1 % noise the
+# estimate is not reliable (seeds 2-3 read 14-100 % low; README)
 SIGMA_LINES, SIGMA_PASSES = 4, 6
 # golden-section steps after the coarse grid: the bracket around the best value spans two
 # neighbours 2.15x apart (a log-width of 1.53), and 8 steps narrow it to 0.618^8 of that (0.03,
