@@ -36,23 +36,27 @@ def _tv(image: jax.Array, weight: jax.Array) -> jax.Array:
     return TotalVariation(weight, ndim=2, iterations=TV_ITERATIONS).prox(image, 1.0)
 
 
-def sure_risks(image: np.ndarray, where: np.ndarray, sigma: float) -> dict[float, float]:
+def sure_risks(
+    image: np.ndarray, where: np.ndarray, sigma: float
+) -> tuple[dict[float, float], dict[float, np.ndarray]]:
     """SURE of TV denoising `image` (noise sigma, white) at each candidate weight, over the
     pixels `where`: ||f(z) - z||^2 - n sigma^2 + 2 sigma^2 div f(z), the divergence by one
-    Gaussian probe supported on `where`. Weight 0 (the reading) has risk n sigma^2."""
+    Gaussian probe supported on `where`. Weight 0 (the reading) has risk n sigma^2. Returns
+    the risks and the denoised images, by weight."""
     z = jnp.asarray(image)
     n = int(np.count_nonzero(where))
     probe = np.random.default_rng(PROBE_SEED).standard_normal(image.shape) * where
     step = PROBE_STEP * max(float(np.max(np.abs(image))), 1e-12)
     shifted = z + step * jnp.asarray(probe, z.dtype)
-    risks = {0.0: n * sigma**2}
+    risks, images = {0.0: n * sigma**2}, {0.0: np.asarray(image, np.float64)}
     for factor in SIGMA_FACTORS:
         weight = jnp.asarray(factor * sigma, z.dtype)
         fz = np.asarray(_tv(z, weight), np.float64)
         divergence = float(np.sum(probe * (np.asarray(_tv(shifted, weight)) - fz))) / step
         miss = float(np.sum(((fz - image) * where) ** 2))
         risks[factor * sigma] = miss - n * sigma**2 + 2 * sigma**2 * divergence
-    return risks
+        images[factor * sigma] = fz
+    return risks, images
 
 
 def denoise_still(
@@ -67,15 +71,14 @@ def denoise_still(
     if sigma <= 0:
         return x, {**report, "used": False, "reason": "noise_sigma 0: the readings are exact"}
     peak = max(float(np.max(np.abs(value))), 1e-12)
-    risks = sure_risks(np.asarray(value, np.float64) / peak, pinned, sigma / peak)
+    risks, images = sure_risks(np.asarray(value, np.float64) / peak, pinned, sigma / peak)
     best = min(risks, key=risks.get)
     table = {f"{w * peak:.4g}": r * peak**2 for w, r in risks.items()}
     report |= {"sure_by_weight": table}
     if best == 0.0:
         reason = "SURE: every TV weight tried has a higher risk than the reading as it is"
         return x, {**report, "used": False, "weight": 0.0, "reason": reason}
-    image = jnp.asarray(value / peak, jnp.float32 if x.dtype == np.float32 else x.dtype)
-    denoised = np.asarray(_tv(image, jnp.asarray(best, image.dtype)), x.dtype) * peak
+    denoised = (images[best] * peak).astype(x.dtype)
     out = np.where(pinned[None], denoised[None], x).astype(x.dtype)
     reason = (
         f"SURE: TV at weight {best * peak:.4g} (input units; {best / (sigma / peak):g} sigma) "

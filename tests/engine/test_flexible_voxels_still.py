@@ -80,7 +80,7 @@ def test_sure_tracks_the_true_risk_of_tv_on_a_noisy_image() -> None:
     sigma = 0.03
     noisy = clean + rng.normal(0.0, sigma, clean.shape)
     where = np.ones(clean.shape, bool)
-    risks = sure_risks(noisy, where, sigma)
+    risks, _ = sure_risks(noisy, where, sigma)
     from engine.systems.flexible_voxels_still import _tv
 
     for weight, risk in risks.items():
