@@ -13,15 +13,9 @@ import numpy as np
 
 from bench.report import write_table
 from scenes import zoo
-from scenes.zoo_captures import case, psnr
+from scenes.zoo_captures import added_noise_sigma, case, psnr
 
 SEEDS = (100, 11, 23, 2027)
-
-
-def noise_level(c) -> float:
-    """The noise the zoo added (scenes.zoo.add_noise: a fraction of the capture's rms)."""
-    meas = c.arrays["measurements"].astype(np.float64)
-    return c.member.noise * float(np.sqrt(np.mean(meas**2)))
 
 
 def rows(seeds: tuple[int, ...]) -> list[dict]:
@@ -35,7 +29,7 @@ def rows(seeds: tuple[int, ...]) -> list[dict]:
                 continue
             c = case("flexible_voxels", member)
             runs = {}
-            for label, recon in (("without", {}), ("with", {"noise_sigma": noise_level(c)})):
+            for label, recon in (("without", {}), ("with", {"noise_sigma": added_noise_sigma(c)})):
                 spec = parse_spec({"model": c.model, "recon": {**c.recon, **recon}})
                 t0 = time.perf_counter()
                 result = engine.reconstruct(spec, c.arrays)

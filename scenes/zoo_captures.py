@@ -47,6 +47,13 @@ def psnr(x: np.ndarray, truth: np.ndarray) -> float:
     return min(PSNR_CAP_DB, 10 * np.log10(peak**2 / max(mse, 1e-30)))
 
 
+def added_noise_sigma(c: Case) -> float:
+    """The standard deviation of the noise zoo.add_noise put on a case's measurements (a
+    fraction of their rms): the level a lab would give as recon.noise_sigma."""
+    meas = c.arrays["measurements"].astype(np.float64)
+    return c.member.noise * float(np.sqrt(np.mean(meas**2)))
+
+
 def _rng(member: Member, salt: int) -> np.random.Generator:
     return np.random.default_rng([member.seed, salt])  # the codes: their own seed stream
 

@@ -9,6 +9,7 @@ import engine
 from api_schemas import parse_spec
 from engine.systems.flexible_voxels_still import sure_risks
 from scenes import zoo
+from scenes.zoo_captures import added_noise_sigma as _sigma
 from scenes.zoo_captures import case, psnr
 
 # zoo seed 11 (the candidates' range was set on the still members of seeds 100, 11, 23 and
@@ -16,12 +17,6 @@ from scenes.zoo_captures import case, psnr
 SAMPLE = zoo.sample(18, seed=11)
 STILL = [m for m in SAMPLE if m.motion == "static"]
 OBJECTS = [m for m in SAMPLE if m.motion == "object" and m.noise > 0][:2]
-
-
-def _sigma(c) -> float:
-    """The noise the zoo added (zoo.add_noise: a fraction of the capture's rms)."""
-    meas = c.arrays["measurements"].astype(np.float64)
-    return c.member.noise * float(np.sqrt(np.mean(meas**2)))
 
 
 def _run(c, precision: str = "float32", **recon):
