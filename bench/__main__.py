@@ -23,6 +23,7 @@ BENCHMARKS = {
     "zoo": "bench.zoo",
     "real_captures": "bench.real_captures",
     "flexible_still": "bench.flexible_still",
+    "coded_exposure_still": "bench.coded_exposure_still",
 }
 
 

@@ -36,6 +36,7 @@ from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
 from engine.systems.coded_exposure_quality import choose_plan, remember_round
 from engine.systems.coded_exposure_start import Start, central_window, choose_start, fit_start
+from engine.systems.coded_exposure_still import hold_still
 from engine.systems.common import SystemOutcome, data_scale
 
 TV_WEIGHT = 0.3
@@ -347,6 +348,26 @@ def _nonlocal_rounds(
     )
 
 
+def _still_scene(spec: JobSpec, use_pdhg: bool, y, mask, terms, x) -> tuple[jax.Array, dict]:
+    """One snapshot under recon.prior auto and no noise level: the still reading where it shows
+    no motion (coded_exposure_still); the report says why it was or was not tested."""
+    if y.shape[0] > 1:
+        why = "more than one snapshot: static pixels are read where the snapshots agree"
+    elif spec.recon.prior != "auto":
+        why = f"recon.prior {spec.recon.prior!r} was asked for by name"
+    elif use_pdhg:
+        why = "recon.solver pdhg was asked for"
+    elif spec.recon.noise_sigma:
+        why = (
+            "recon.noise_sigma is given: the noise-aware reconstruction denoises, the still "
+            "reading would not"
+        )
+    else:
+        held, report = hold_still(np.asarray(y), np.asarray(mask), terms, np.asarray(x))
+        return jnp.asarray(held), report
+    return x, {"used": False, "reason": "not tested: " + why}
+
+
 def _pdhg(
     spec: JobSpec, op, y, sigma: float | None, progress, data_terms=None
 ) -> tuple[jnp.ndarray, Trace, dict]:
@@ -483,6 +504,9 @@ def solve(
         x, trace, chosen = _pdhg(spec, op, y, sigma, progress, data_terms)
     else:
         x, trace, chosen = _gap(spec, op, y, progress, sigma, data_terms)
+    x, still = _still_scene(spec, use_pdhg, y, mask, terms, x)
+    if still.get("used"):
+        trace.stop_reason += "; then read as a still scene (still_scene)"
 
     # the residual over the linear measurements
     residual = float(relative_misfit(op.forward(x), y, jnp.asarray(linear, y.dtype)))
@@ -504,6 +528,7 @@ def solve(
         "noise_sigma": noise_sigma,
         "noise_sigma_reason": noise_reason,
         "unobserved_pixels": unobserved,
+        "still_scene": still,
         **drift,
         **validity,
     }

@@ -11,6 +11,7 @@ import pytest
 
 import engine
 import engine.systems.coded_exposure as coded_exposure
+import engine.systems.coded_exposure_still as coded_exposure_still
 from api_schemas import parse_spec
 from bench.sci_data import load_scene, sci_data_dir
 from scenes import zoo
@@ -33,6 +34,9 @@ def _psnr(c) -> tuple[float, dict]:
 
 
 def test_the_held_out_start_beats_always_starting_from_per_frame_tv(monkeypatch) -> None:
+    # the start's own effect: a still member's result is otherwise its reading whatever the
+    # start (engine.systems.coded_exposure_still)
+    monkeypatch.setattr(coded_exposure_still, "MOTION_Z", -np.inf)
     chosen, per_frame, picks = [], [], []
     for member in SAMPLE:
         c = case("coded_exposure", member)

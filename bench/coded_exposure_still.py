@@ -1,0 +1,85 @@
+"""coded_exposure, one snapshot, with and without the still-scene test
+(engine.systems.coded_exposure_still): the gain over the held reading on every member of four
+zoo samples, the motion score, and whether the reading replaced the reconstruction.
+
+`python -m bench coded_exposure_still` (seeds 23, 2027, 100, 11, 18 members each, about 3
+minutes; --quick: 23 alone) writes bench/results/coded_exposure_still.md and .csv. "Without"
+is the same engine with the test's threshold at minus infinity (every reconstruction kept).
+"""
+
+from __future__ import annotations
+
+import time
+from unittest import mock
+
+import numpy as np
+
+from bench.report import write_table
+from scenes import zoo
+from scenes.zoo_captures import case, psnr
+
+SEEDS = (23, 2027, 100, 11)
+
+
+def rows(seeds: tuple[int, ...]) -> list[dict]:
+    import engine
+    from api_schemas import parse_spec
+    from engine.systems import coded_exposure_still
+
+    out = []
+    for seed in seeds:
+        for member in zoo.sample(18, seed=seed):
+            c = case("coded_exposure", member)
+            spec = parse_spec({"model": c.model, "recon": c.recon})
+            baseline = psnr(c.baseline, c.truth)
+            t0 = time.perf_counter()
+            result = engine.reconstruct(spec, c.arrays)
+            seconds = time.perf_counter() - t0
+            with mock.patch.object(coded_exposure_still, "MOTION_Z", -np.inf):
+                kept = engine.reconstruct(spec, c.arrays)
+            report = result.report.model["still_scene"]
+            out.append(
+                {
+                    "seed": seed,
+                    "member": member.label(),
+                    "baseline_psnr": baseline,
+                    "gain_without_db": psnr(kept.array, c.truth) - baseline,
+                    "gain_db": psnr(result.array, c.truth) - baseline,
+                    "motion_z": report["motion_z"],
+                    "read_still": bool(report["used"]),
+                    "seconds": seconds,
+                }
+            )
+            print(out[-1], flush=True)
+    return out
+
+
+def _spread(values: list[float]) -> str:
+    return f"{min(values):+.2f} / {np.median(values):+.2f} / {max(values):+.2f}"
+
+
+def main(quick: bool = False) -> None:
+    seeds = SEEDS[:1] if quick else SEEDS
+    table = rows(seeds)
+    notes = [
+        f"Zoo seeds {', '.join(map(str, seeds))}, 18 members each (48 x 48, T = 8, one "
+        "snapshot): gain in PSNR over the held reading (snapshot / code sum), min / median / "
+        f"max: without the test {_spread([r['gain_without_db'] for r in table])} dB, with it "
+        f"{_spread([r['gain_db'] for r in table])} dB."
+    ]
+    for kind in ("static", "translate", "object"):
+        part = [r for r in table if f"/{kind}/" in r["member"]]
+        z = [r["motion_z"] for r in part]
+        notes.append(
+            f"{kind}: {len(part)} members, read still {sum(r['read_still'] for r in part)}; "
+            f"motion z {min(z):+.2f} to {max(z):+.2f}; gain without "
+            f"{_spread([r['gain_without_db'] for r in part])}, with "
+            f"{_spread([r['gain_db'] for r in part])} dB"
+        )
+    notes.append("Seconds per capture with the test, on this machine, the first compiling.")
+    write_table(
+        "coded_exposure_still",
+        table,
+        "coded_exposure: a still snapshot read as its reading (zoo, one snapshot)",
+        notes,
+    )

@@ -1,0 +1,96 @@
+"""coded_exposure, one snapshot: a still scene comes back as its own reading (snapshot / code
+sum), a moving one as the reconstruction (engine.systems.coded_exposure_still).
+
+The members are the still, panning and crossing-object members of zoo seed 11 (the threshold
+is a 3-sigma convention, the still members' z on seeds 23, 2027, 100 and 11 ranged -2.2 to
++2.7 with it); the naive baseline is scenes.zoo_captures' held reading.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engine
+from api_schemas import parse_spec
+from engine.systems import coded_exposure_still as still
+from scenes import zoo
+from scenes.zoo_captures import case, psnr
+
+SAMPLE = zoo.sample(9, seed=11)
+STILL = [m for m in SAMPLE if m.motion == "static"]
+PANS = [m for m in SAMPLE if m.motion == "translate" and m.speed >= 1]
+
+
+def _run(member, recon=None):
+    c = case("coded_exposure", member)
+    spec = parse_spec({"model": c.model, "recon": recon or {}})
+    return c, engine.reconstruct(spec, c.arrays)
+
+
+@pytest.mark.parametrize("member", STILL, ids=lambda m: m.label())
+def test_a_still_scene_is_its_reading_where_every_pixel_was_seen(member) -> None:
+    c, result = _run(member)
+    report = result.report.model["still_scene"]
+    assert report["used"], report
+    assert report["motion_z"] < still.MOTION_Z
+    meas = c.arrays["measurements"][0].astype(np.float64)
+    code = c.arrays["mask"].sum(0)
+    level = result.report.model["saturation_level"]  # what the engine reads as clipped
+    seen = (code > 0) & (meas < (np.inf if level is None else level))
+    reading = meas[seen] / code[seen]
+    for frame in result.array:
+        np.testing.assert_allclose(frame[seen], reading, rtol=1e-4, atol=1e-3)
+    # never below the naive reading, which fills the unseen pixels with a flat value
+    assert psnr(result.array, c.truth) >= psnr(c.baseline, c.truth) + 0.5
+
+
+@pytest.mark.parametrize("member", PANS, ids=lambda m: m.label())
+def test_a_panning_scene_keeps_its_reconstruction(member) -> None:
+    c, result = _run(member)
+    report = result.report.model["still_scene"]
+    assert not report["used"], report
+    assert report["motion_z"] >= still.MOTION_Z
+    assert psnr(result.array, c.truth) >= psnr(c.baseline, c.truth) + 3.0
+
+
+def test_the_motion_score_of_a_still_scene_does_not_depend_on_its_noise() -> None:
+    """The reading's noise grows where fewer sub-frames open, and so does the raw centroid's
+    spread: standardised within each code sum, noise alone does not read as motion."""
+    rng = np.random.default_rng(3)
+    mask = (rng.random((8, 48, 48)) < 0.5).astype(np.float64)
+    scene = np.full((48, 48), 100.0)
+    code = mask.sum(0)
+    seen = code > 0
+    scores = []
+    for seed in range(6):
+        noisy = scene * code + np.random.default_rng(seed).normal(0, 3.0, code.shape)
+        reading = np.where(seen, noisy / np.maximum(code, 1), 0)
+        scores.append(still.motion_z(reading, mask, seen))
+    assert max(scores) < still.MOTION_Z, scores
+
+
+def test_a_prior_asked_for_by_name_is_not_replaced() -> None:
+    c, result = _run(STILL[0], {"prior": "tv"})
+    report = result.report.model["still_scene"]
+    assert not report["used"]
+    assert "asked for by name" in report["reason"]
+    reading = c.arrays["measurements"][0] / np.maximum(c.arrays["mask"].sum(0), 1)
+    assert not np.allclose(result.array[0], reading, rtol=1e-3)
+
+
+def test_a_given_noise_level_keeps_the_noise_aware_reconstruction() -> None:
+    _, result = _run(STILL[0], {"noise_sigma": 1.0})
+    report = result.report.model["still_scene"]
+    assert not report["used"] and "noise_sigma is given" in report["reason"]
+
+
+def test_several_snapshots_are_left_to_the_static_pixel_reading() -> None:
+    rng = np.random.default_rng(0)
+    mask = (rng.random((8, 32, 32)) < 0.5).astype(np.float32)
+    scene = rng.random((32, 32)).astype(np.float32)
+    meas = np.stack([(mask * scene).sum(0)] * 2)
+    spec = parse_spec({"model": {"system": "coded_exposure"}, "recon": {"quality": "fast"}})
+    result = engine.reconstruct(spec, {"measurements": meas, "mask": mask})
+    report = result.report.model["still_scene"]
+    assert not report["used"] and "more than one snapshot" in report["reason"]
