@@ -45,7 +45,8 @@ def rows(seeds: tuple[int, ...]) -> list[dict]:
                     "baseline_psnr": baseline,
                     "gain_without_db": psnr(kept.array, c.truth) - baseline,
                     "gain_db": psnr(result.array, c.truth) - baseline,
-                    "motion_z": report["motion_z"],
+                    "detail_z": report["motion_z"]["detail"],
+                    "level_z": report["motion_z"]["level"],
                     "read_still": bool(report["used"]),
                     "seconds": seconds,
                 }
@@ -69,10 +70,11 @@ def main(quick: bool = False) -> None:
     ]
     for kind in ("static", "translate", "object"):
         part = [r for r in table if f"/{kind}/" in r["member"]]
-        z = [r["motion_z"] for r in part]
+        detail, level = ([r[f"{k}_z"] for r in part] for k in ("detail", "level"))
         notes.append(
             f"{kind}: {len(part)} members, read still {sum(r['read_still'] for r in part)}; "
-            f"motion z {min(z):+.2f} to {max(z):+.2f}; gain without "
+            f"detail z {min(detail):+.2f} to {max(detail):+.2f}, level z {min(level):+.2f} to "
+            f"{max(level):+.2f}; gain without "
             f"{_spread([r['gain_without_db'] for r in part])}, with "
             f"{_spread([r['gain_db'] for r in part])} dB"
         )

@@ -10,25 +10,29 @@ that pixel's open sub-frames (sum_t t m_t / sum_t m_t, centred), so the reading'
 follows c times the image's gradient. Where it did not, the reading does not depend on the
 code at all.
 
-motion_z measures that: in each BLOCK x BLOCK block, the share of the reading's high-pass
-explained by c * d/dy and c * d/dx of the (smoothed) reading, summed over blocks, against the
-same with c moved by random circular shifts (a code that belongs to another place, as a still
-scene's reading is to its own); z = (true - shifts' mean) / their spread. c is standardised
-within each code sum first: the reading's noise (y's noise / sum_t m_t) and |c| both grow as
-fewer sub-frames open, which read noisy still scenes as moving (z +2 to +5) before.
+motion_scores measures that, twice: in each BLOCK x BLOCK block, the share of the reading's
+high-pass explained by c * d/dy and c * d/dx of the (smoothed) reading ("detail": a texture
+moving) and by c alone ("level": a pixel's brightness changing during the exposure, as where
+an object's edge sweeps past), averaged over blocks, each against the same with c moved by
+random circular shifts (a code that belongs to another place, as a still scene's reading is to
+its own); z = (true - shifts' mean) / their spread. c is standardised within each code sum
+first: the reading's noise (y's noise / sum_t m_t) and |c| both grow as fewer sub-frames open,
+which read noisy still scenes as moving (z +2 to +5) before.
 
 On zoo seeds 23, 2027, 100 and 11 (72 members, 24 still; 48 x 48, T = 8) with NULL_SHIFTS
-shifts: the still members read z -2.2 to +2.7; pans +2.9 (0.4 px a sub-frame at 2 % noise) to
-+91; crossing objects +1.7 to +16. Where z < MOTION_Z (3, the usual three standard deviations;
-not fitted: 32 shifts left still members at up to 2.5 and 2 would have missed two of them) the
-still reading replaces the reconstruction on every linear, observed pixel, and the
-reconstruction's mean in time fills the rest. A moving scene read still costs what the
-reconstruction gained over that reading (a crossing object at z 2.4: 3.3 dB), never more: the
-reading is the naive baseline. Not tested with recon.noise_sigma given (the noise-aware
+shifts the still members read "detail" z -2.2 to +2.7 and "level" z up to +1.0; a scene moved
+where either reaches MOTION_Z (3, the usual three standard deviations; not fitted: 32 shifts
+left still members at up to 2.5). "detail" alone read 5 of the 24 crossing objects still
+(+1.7 to +2.8), two at a cost of 3.3 dB, whose "level" z was +6.6 and +9.4; with both, two of
+them (+2.7 and +0.9 "level"), where the reading was 0.2 dB below the reconstruction and 1.4 dB
+above it. Where the scene is read still, the reading replaces the reconstruction on every
+linear, observed pixel, and the reconstruction's mean in time fills the rest: a moving scene
+read still costs what the reconstruction gained over that reading, never more, the reading
+being the naive baseline. Not tested with recon.noise_sigma given (the noise-aware
 reconstruction denoises a still scene; the reading, not yet). On those 72 members the gain over
-the held reading, min / median: -10.03 / +3.81 dB before, +0.39 / +5.10 with the test (still
+the held reading, min / median: -10.03 / +3.81 dB before, +0.71 / +5.10 with the test (still
 members -10.03 / +3.67 -> +2.54 / +7.89, all 24 read still; crossing objects -0.39 / +3.19 ->
-+0.39 / +2.97, 5 of 24 read still; pans the same but one slow noisy pan, +2.25 -> +3.58):
++0.98 / +3.19; pans the same but one slow noisy pan read still, +2.25 -> +3.58):
 python -m bench coded_exposure_still.
 """
 
@@ -64,20 +68,22 @@ def _blocks(a: np.ndarray) -> np.ndarray:
     return flat - flat.mean(axis=1, keepdims=True)
 
 
-def explained_share(high_pass: np.ndarray, gy: np.ndarray, gx: np.ndarray, c: np.ndarray):
-    """Mean over blocks of the share of the high-pass that c * gy and c * gx explain."""
+def explained_share(high_pass: np.ndarray, features: list[np.ndarray]) -> float:
+    """Mean over blocks of the share of the high-pass that the features explain (least squares
+    in each block, every array's block mean removed)."""
     target = _blocks(high_pass)
-    features = np.stack([_blocks(c * gy), _blocks(c * gx)], axis=2)
-    gram = np.einsum("npi,npj->nij", features, features) + 1e-12 * np.eye(2)
-    rhs = np.einsum("npi,np->ni", features, target)
+    stacked = np.stack([_blocks(f) for f in features], axis=2)
+    gram = np.einsum("npi,npj->nij", stacked, stacked) + 1e-12 * np.eye(len(features))
+    rhs = np.einsum("npi,np->ni", stacked, target)
     coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
     energy = np.maximum(np.einsum("np,np->n", target, target), 1e-30)
     return float(np.mean(np.einsum("ni,ni->n", coef, rhs) / energy))
 
 
-def motion_z(reading: np.ndarray, mask: np.ndarray, valid: np.ndarray) -> float:
-    """How far the reading's detail follows its own code's timing beyond a shifted code's, in
-    the shifts' standard deviations (module docstring)."""
+def motion_scores(reading: np.ndarray, mask: np.ndarray, valid: np.ndarray) -> dict[str, float]:
+    """How far the reading's detail ("detail": c times its gradient) and its level ("level":
+    c) follow its own code's timing beyond a shifted code's, in the shifts' standard
+    deviations (module docstring)."""
     code_sum = mask.sum(axis=0)
     c = standardised_centroid(mask, code_sum, valid)
     weight = valid.astype(np.float64)
@@ -86,6 +92,13 @@ def motion_z(reading: np.ndarray, mask: np.ndarray, valid: np.ndarray) -> float:
     r = np.where(valid, reading, filled)
     gy, gx = np.gradient(gaussian_filter(r, SMOOTH_PX))
     high_pass = r - uniform_filter(r, 3)
+
+    def shares(timing: np.ndarray) -> tuple[float, float]:
+        return (
+            explained_share(high_pass, [timing * gy, timing * gx]),
+            explained_share(high_pass, [timing]),
+        )
+
     h, w = r.shape
     rng = np.random.default_rng(SHIFT_SEED)
     shifted = []
@@ -94,10 +107,11 @@ def motion_z(reading: np.ndarray, mask: np.ndarray, valid: np.ndarray) -> float:
             int(rng.integers(BLOCK // 2, h - BLOCK // 2)),
             int(rng.integers(BLOCK // 2, w - BLOCK // 2)),
         )
-        shifted.append(explained_share(high_pass, gy, gx, np.roll(c, offset, axis=(0, 1))))
-    spread = float(np.std(shifted))
-    true = explained_share(high_pass, gy, gx, c)
-    return (true - float(np.mean(shifted))) / max(spread, 1e-30)
+        shifted.append(shares(np.roll(c, offset, axis=(0, 1))))
+    null = np.asarray(shifted)
+    true = np.asarray(shares(c))
+    z = (true - null.mean(axis=0)) / np.maximum(null.std(axis=0), 1e-30)
+    return {"detail": float(z[0]), "level": float(z[1])}
 
 
 def hold_still(
@@ -118,13 +132,14 @@ def hold_still(
     if valid.sum() < BLOCK * BLOCK:
         return x, {"used": False, "reason": "not tested: too few observed linear pixels"}
     reading = np.where(observed, y[0] / np.where(observed, code_sum, 1), 0.0)
-    z = motion_z(np.where(valid, reading, 0.0), mask, valid)
-    report = {"motion_z": float(z), "motion_z_threshold": MOTION_Z}
-    if z >= MOTION_Z:
+    scores = motion_scores(np.where(valid, reading, 0.0), mask, valid)
+    report = {"motion_z": scores, "motion_z_threshold": MOTION_Z}
+    shown = ", ".join(f"{name} {z:+.2f}" for name, z in scores.items())
+    if max(scores.values()) >= MOTION_Z:
         reason = (
-            f"the reading's detail follows the code's timing {z:.2f} standard deviations "
-            f"beyond shifted codes' (>= {MOTION_Z:g}): the scene moved; the reconstruction "
-            "is kept"
+            f"the reading follows the code's timing beyond shifted codes' ({shown} standard "
+            f"deviations; {MOTION_Z:g} or more is motion): the scene moved; the "
+            "reconstruction is kept"
         )
         return x, {**report, "used": False, "reason": reason}
     mean = x.mean(axis=0)
@@ -132,8 +147,8 @@ def hold_still(
     clipped = observed & (terms[0] == -1)
     still = np.where(valid, reading, np.where(clipped, np.maximum(mean, reading), mean))
     reason = (
-        f"the reading's detail follows the code's timing only {z:.2f} standard deviations "
-        f"beyond shifted codes' (< {MOTION_Z:g}): read as a still scene, every sub-frame is "
+        f"the reading follows the code's timing no further than shifted codes' do ({shown} "
+        f"standard deviations, under {MOTION_Z:g}): read as a still scene, every sub-frame is "
         "the snapshot divided by its code sum; where a pixel has no linear measurement, the "
         "reconstruction's mean in time (at least the reading where it is clipped)"
     )

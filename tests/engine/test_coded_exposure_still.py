@@ -1,9 +1,9 @@
 """coded_exposure, one snapshot: a still scene comes back as its own reading (snapshot / code
 sum), a moving one as the reconstruction (engine.systems.coded_exposure_still).
 
-The members are the still, panning and crossing-object members of zoo seed 11 (the threshold
-is a 3-sigma convention, the still members' z on seeds 23, 2027, 100 and 11 ranged -2.2 to
-+2.7 with it); the naive baseline is scenes.zoo_captures' held reading.
+The members are the still and panning members of zoo seed 11 (the threshold is a 3-sigma
+convention; the still members' scores on seeds 23, 2027, 100 and 11 reached +2.7 at most); the
+naive baseline is scenes.zoo_captures' held reading.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def test_a_still_scene_is_its_reading_where_every_pixel_was_seen(member) -> None
     c, result = _run(member)
     report = result.report.model["still_scene"]
     assert report["used"], report
-    assert report["motion_z"] < still.MOTION_Z
+    assert max(report["motion_z"].values()) < still.MOTION_Z
     meas = c.arrays["measurements"][0].astype(np.float64)
     code = c.arrays["mask"].sum(0)
     level = result.report.model["saturation_level"]  # what the engine reads as clipped
@@ -50,7 +50,7 @@ def test_a_panning_scene_keeps_its_reconstruction(member) -> None:
     c, result = _run(member)
     report = result.report.model["still_scene"]
     assert not report["used"], report
-    assert report["motion_z"] >= still.MOTION_Z
+    assert max(report["motion_z"].values()) >= still.MOTION_Z
     assert psnr(result.array, c.truth) >= psnr(c.baseline, c.truth) + 3.0
 
 
@@ -66,7 +66,7 @@ def test_the_motion_score_of_a_still_scene_does_not_depend_on_its_noise() -> Non
     for seed in range(6):
         noisy = scene * code + np.random.default_rng(seed).normal(0, 3.0, code.shape)
         reading = np.where(seen, noisy / np.maximum(code, 1), 0)
-        scores.append(still.motion_z(reading, mask, seen))
+        scores.append(max(still.motion_scores(reading, mask, seen).values()))
     assert max(scores) < still.MOTION_Z, scores
 
 
