@@ -348,22 +348,20 @@ def _nonlocal_rounds(
     )
 
 
-def _still_scene(spec: JobSpec, use_pdhg: bool, y, mask, terms, x) -> tuple[jax.Array, dict]:
-    """One snapshot under recon.prior auto and no noise level: the still reading where it shows
-    no motion (coded_exposure_still); the report says why it was or was not tested."""
+def _still_scene(
+    spec: JobSpec, use_pdhg: bool, y, mask, terms, x, sigma: float | None
+) -> tuple[jax.Array, dict]:
+    """One snapshot under recon.prior auto: the still reading where it shows no motion
+    (coded_exposure_still), denoised given the noise level `sigma` (internal scale); the
+    report says why it was or was not tested."""
     if y.shape[0] > 1:
         why = "more than one snapshot: static pixels are read where the snapshots agree"
     elif spec.recon.prior != "auto":
         why = f"recon.prior {spec.recon.prior!r} was asked for by name"
     elif use_pdhg:
         why = "recon.solver pdhg was asked for"
-    elif spec.recon.noise_sigma:
-        why = (
-            "recon.noise_sigma is given: the noise-aware reconstruction denoises, the still "
-            "reading would not"
-        )
     else:
-        held, report = hold_still(np.asarray(y), np.asarray(mask), terms, np.asarray(x))
+        held, report = hold_still(np.asarray(y), np.asarray(mask), terms, np.asarray(x), sigma)
         return jnp.asarray(held), report
     return x, {"used": False, "reason": "not tested: " + why}
 
@@ -504,7 +502,7 @@ def solve(
         x, trace, chosen = _pdhg(spec, op, y, sigma, progress, data_terms)
     else:
         x, trace, chosen = _gap(spec, op, y, progress, sigma, data_terms)
-    x, still = _still_scene(spec, use_pdhg, y, mask, terms, x)
+    x, still = _still_scene(spec, use_pdhg, y, mask, terms, x, sigma)
     if still.get("used"):
         trace.stop_reason += "; then read as a still scene (still_scene)"
 

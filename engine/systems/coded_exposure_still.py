@@ -28,8 +28,13 @@ them (+2.7 and +0.9 "level"), where the reading was 0.2 dB below the reconstruct
 above it. Where the scene is read still, the reading replaces the reconstruction on every
 linear, observed pixel, and the reconstruction's mean in time fills the rest: a moving scene
 read still costs what the reconstruction gained over that reading, never more, the reading
-being the naive baseline. Not tested with recon.noise_sigma given (the noise-aware
-reconstruction denoises a still scene; the reading, not yet). On those 72 members the gain over
+being the naive baseline. Given recon.noise_sigma (or its estimate) the reading is then
+denoised (denoise_reading): weighted TV or a quadratic smoothness penalty, whichever SURE
+prefers, or none. On the 18 noisy still members of those seeds the denoised reading gained
++0.06 to +11.8 dB over the reading (median +4.9; photographs least), and against the
+noise-aware reconstruction it replaces +2.1 to +16.9 on shapes and photographs but -0.3 to
+-3.0 on the five smooth fields, where the non-local prior is the better smoother. Without a
+level, on those 72 members the gain over
 the held reading, min / median: -10.03 / +3.81 dB before, +0.71 / +5.10 with the test (still
 members -10.03 / +3.67 -> +2.54 / +7.89, all 24 read still; crossing objects -0.39 / +3.19 ->
 +0.98 / +3.19; pans the same but one slow noisy pan read still, +2.25 -> +3.58):
@@ -38,14 +43,111 @@ python -m bench coded_exposure_still.
 
 from __future__ import annotations
 
+import functools
+
+import jax
+import jax.numpy as jnp
 import numpy as np
 from scipy.ndimage import gaussian_filter, uniform_filter
+
+from engine.auto.sure import reading_risk, sure_risk
+from engine.priors.total_variation import TotalVariation
 
 MOTION_Z = 3.0
 BLOCK = 8  # px: a block's motion is one velocity (c times the gradient on two axes)
 NULL_SHIFTS = 128
 SMOOTH_PX = 1.0  # the gradient's Gaussian, so that the reading's speckle does not make it
 SHIFT_SEED = 0
+# With a noise level, the still reading's denoisers, among which SURE picks (and the reading
+# itself): TV at these multiples of the noise sigma times the rms code sum (the weight that is
+# that many sigmas of the reading's noise where every pixel opens as often), and a quadratic
+# smoothness penalty at these multiples of the mean squared code sum (a blur of about
+# sqrt(2 x factor) px where every pixel opens as often), which smooth fields want: TV alone
+# left the smooth still members of four zoo seeds (23, 2027, 100, 11) 2.2-3.3 dB below the
+# noise-aware reconstruction, which shapes and photographs it beat by up to 17 dB; with these
+# (SURE picked 0.1 or 0.3; 0.5-32, tried first, all lost to the reading) 0.3-3.0 below
+TV_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
+SMOOTH_FACTORS = (0.03, 0.1, 0.3, 1.0)
+FISTA_ITERATIONS, TV_INNER = 100, 10
+
+
+def _gradient_energy_gradient(s: jax.Array) -> jax.Array:
+    """D^T D s, D the forward differences on both axes (nothing across the border)."""
+    dy, dx = jnp.diff(s, axis=0), jnp.diff(s, axis=1)
+    out = jnp.zeros_like(s).at[:-1].add(-dy).at[1:].add(dy)
+    return out.at[:, :-1].add(-dx).at[:, 1:].add(dx)
+
+
+@functools.partial(jax.jit, static_argnames=("penalty", "iterations"))
+def weighted_denoise(
+    reading: jax.Array,
+    precision: jax.Array,
+    weight: jax.Array,
+    penalty: str,
+    iterations: int = FISTA_ITERATIONS,
+) -> jax.Array:
+    """argmin_s 0.5 sum_p precision_p (s_p - reading_p)^2 + weight TV(s) (penalty "tv") or
+    + 0.5 weight ||D s||^2 ("smooth"), by FISTA; its step 1 / the smooth part's exact
+    Lipschitz bound (the data term is diagonal, ||D^T D|| <= 8). With the code sum squared as
+    precision the data term is 0.5 ||code_sum s - y||^2: each pixel weighed by how often it
+    opened, its reading's noise being the snapshot's over the code sum."""
+    top = jnp.max(precision) + (8.0 * weight if penalty == "smooth" else 0.0)
+    step = 1.0 / jnp.maximum(top, jnp.finfo(reading.dtype).tiny)
+    prior = TotalVariation(weight, ndim=2, iterations=TV_INNER)
+
+    def body(_, state):
+        x, z, t = state
+        gradient = precision * (z - reading)
+        if penalty == "smooth":
+            moved = z - step * (gradient + weight * _gradient_energy_gradient(z))
+        else:
+            moved = prior.prox(z - step * gradient, step)
+        t_next = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0
+        return moved, moved + ((t - 1.0) / t_next) * (moved - x), t_next
+
+    one = jnp.asarray(1.0, reading.dtype)
+    return jax.lax.fori_loop(0, iterations, body, (reading, reading, one))[0]
+
+
+def denoise_reading(
+    still: np.ndarray, code_sum: np.ndarray, valid: np.ndarray, sigma: float
+) -> tuple[np.ndarray, dict]:
+    """The still reading (H, W) denoised by whichever of TV_FACTORS' and SMOOTH_FACTORS'
+    penalties has the lowest SURE (engine.auto.sure; the reading's noise sigma / code sum on
+    each valid pixel), or kept where none is below the reading's; sigma is the snapshot's noise
+    on the same scale. Returns the image and the report."""
+    dtype = still.dtype
+    squared = np.where(valid, code_sum, 0.0) ** 2
+    precision = jnp.asarray(squared, dtype)
+    per_pixel = np.where(valid, sigma / np.maximum(code_sum, 1e-30), 0.0)
+    candidates = {
+        f"tv x{f:g}": ("tv", f * sigma * float(np.sqrt(squared[valid].mean()))) for f in TV_FACTORS
+    }
+    candidates |= {f"smooth x{f:g}": ("smooth", f * float(squared[valid].mean()))
+                   for f in SMOOTH_FACTORS}  # fmt: skip
+    risks = {"reading": reading_risk(valid, per_pixel)}
+    images = {"reading": np.asarray(still, np.float64)}
+    for name, (penalty, weight) in candidates.items():
+        strength = jnp.asarray(weight, dtype)
+        risks[name], images[name] = sure_risk(
+            lambda a, p=penalty, w=strength: weighted_denoise(
+                jnp.asarray(a, dtype), precision, w, p
+            ),
+            np.asarray(still, np.float64),
+            valid,
+            per_pixel,
+        )
+    best = min(risks, key=risks.get)
+    report = {"sure_by_denoiser": risks, "denoiser": best}
+    if best == "reading":
+        reason = "SURE: every denoiser tried has a higher risk than the reading as it is"
+        return still, {**report, "used": False, "reason": reason}
+    reason = (
+        f"SURE: {best} (TV: times sigma and the rms code sum; smooth: times the mean squared "
+        "code sum), each pixel weighed by its code sum squared, has the lowest estimated "
+        "risk, below the reading's"
+    )
+    return images[best].astype(dtype), {**report, "used": True, "reason": reason}
 
 
 def standardised_centroid(mask: np.ndarray, code_sum: np.ndarray, valid: np.ndarray):
@@ -115,11 +217,12 @@ def motion_scores(reading: np.ndarray, mask: np.ndarray, valid: np.ndarray) -> d
 
 
 def hold_still(
-    y: np.ndarray, mask: np.ndarray, terms: np.ndarray, x: np.ndarray
+    y: np.ndarray, mask: np.ndarray, terms: np.ndarray, x: np.ndarray, sigma: float | None = None
 ) -> tuple[np.ndarray, dict]:
     """y (1, H, W) and x (T, H, W) on one scale, terms (1, H, W) each measurement's data term
-    (engine.measurement_validity: 1 linear, -1 clipped, 0 left out): x, or the still reading
-    where the snapshot shows no motion; and the report."""
+    (engine.measurement_validity: 1 linear, -1 clipped, 0 left out), sigma the snapshot's noise
+    on that scale if known: x, or the still reading where the snapshot shows no motion
+    (TV-denoised by SURE given a positive sigma); and the report."""
     h, w = mask.shape[1:]
     if min(h, w) < 2 * BLOCK:
         return x, {
@@ -152,5 +255,11 @@ def hold_still(
         "the snapshot divided by its code sum; where a pixel has no linear measurement, the "
         "reconstruction's mean in time (at least the reading where it is clipped)"
     )
-    out = np.broadcast_to(still.astype(x.dtype), x.shape).copy()
+    still = still.astype(x.dtype)
+    if sigma:
+        still, report["denoise"] = denoise_reading(still, code_sum, valid, sigma)
+        still = np.where(clipped, np.maximum(still, reading), still).astype(x.dtype)
+        if report["denoise"]["used"]:
+            reason += "; then " + report["denoise"]["reason"]
+    out = np.broadcast_to(still, x.shape).copy()
     return out, {**report, "used": True, "reason": reason}

@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from engine.auto.sure import reading_risk, sure_risk
 from engine.priors.total_variation import TotalVariation
 
 # TV weights tried, in units of the noise sigma (on the same scale as the image): a range around
@@ -27,8 +28,6 @@ from engine.priors.total_variation import TotalVariation
 # further; the test's family (seed 11) is among those four seeds.
 SIGMA_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
 TV_ITERATIONS = 100
-PROBE_SEED = 0
-PROBE_STEP = 1e-3  # of the image's peak: the Monte Carlo divergence's finite difference
 
 
 @jax.jit
@@ -39,23 +38,16 @@ def _tv(image: jax.Array, weight: jax.Array) -> jax.Array:
 def sure_risks(
     image: np.ndarray, where: np.ndarray, sigma: float
 ) -> tuple[dict[float, float], dict[float, np.ndarray]]:
-    """SURE of TV denoising `image` (noise sigma, white) at each candidate weight, over the
-    pixels `where`: ||f(z) - z||^2 - n sigma^2 + 2 sigma^2 div f(z), the divergence by one
-    Gaussian probe supported on `where`. Weight 0 (the reading) has risk n sigma^2. Returns
-    the risks and the denoised images, by weight."""
-    z = jnp.asarray(image)
-    n = int(np.count_nonzero(where))
-    probe = np.random.default_rng(PROBE_SEED).standard_normal(image.shape) * where
-    step = PROBE_STEP * max(float(np.max(np.abs(image))), 1e-12)
-    shifted = z + step * jnp.asarray(probe, z.dtype)
-    risks, images = {0.0: n * sigma**2}, {0.0: np.asarray(image, np.float64)}
+    """SURE (engine.auto.sure) of TV denoising `image` (noise sigma, white) at each candidate
+    weight, over the pixels `where`; weight 0 is the reading. Returns the risks and the
+    denoised images, by weight."""
+    risks, images = {0.0: reading_risk(where, sigma)}, {0.0: np.asarray(image, np.float64)}
+    z = np.asarray(image, np.float64)
     for factor in SIGMA_FACTORS:
-        weight = jnp.asarray(factor * sigma, z.dtype)
-        fz = np.asarray(_tv(z, weight), np.float64)
-        divergence = float(np.sum(probe * (np.asarray(_tv(shifted, weight)) - fz))) / step
-        miss = float(np.sum(((fz - image) * where) ** 2))
-        risks[factor * sigma] = miss - n * sigma**2 + 2 * sigma**2 * divergence
-        images[factor * sigma] = fz
+        weight = jnp.asarray(factor * sigma, jnp.asarray(image).dtype)
+        risks[factor * sigma], images[factor * sigma] = sure_risk(
+            lambda a, w=weight: _tv(jnp.asarray(a, w.dtype), w), z, where, sigma
+        )
     return risks, images
 
 

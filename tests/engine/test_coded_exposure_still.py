@@ -8,14 +8,16 @@ naive baseline is scenes.zoo_captures' held reading.
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import engine
 from api_schemas import parse_spec
+from engine.auto.sure import reading_risk, sure_risk
 from engine.systems import coded_exposure_still as still
 from scenes import zoo
-from scenes.zoo_captures import case, psnr
+from scenes.zoo_captures import added_noise_sigma, case, psnr
 
 SAMPLE = zoo.sample(9, seed=11)
 STILL = [m for m in SAMPLE if m.motion == "static"]
@@ -79,10 +81,45 @@ def test_a_prior_asked_for_by_name_is_not_replaced() -> None:
     assert not np.allclose(result.array[0], reading, rtol=1e-3)
 
 
-def test_a_given_noise_level_keeps_the_noise_aware_reconstruction() -> None:
-    _, result = _run(STILL[0], {"noise_sigma": 1.0})
-    report = result.report.model["still_scene"]
-    assert not report["used"] and "noise_sigma is given" in report["reason"]
+@pytest.mark.parametrize("member", STILL, ids=lambda m: m.label())
+def test_a_given_noise_level_denoises_the_still_reading(member) -> None:
+    c, blind = _run(member)
+    _, aware = _run(member, {"noise_sigma": added_noise_sigma(c)})
+    report = aware.report.model["still_scene"]
+    assert report["used"], report
+    if member.noise == 0:  # a level of 0: the reading is exact and kept
+        assert "denoise" not in report
+        np.testing.assert_array_equal(aware.array, blind.array)
+        return
+    risks = report["denoise"]["sure_by_denoiser"]
+    assert report["denoise"]["denoiser"] == min(risks, key=risks.get)
+    # measured on these members: +0.63, +11.78, +4.62 dB
+    assert psnr(aware.array, c.truth) >= psnr(blind.array, c.truth) + 0.3
+
+
+def test_sure_tracks_the_true_risk_of_the_weighted_denoisers() -> None:
+    """Each pixel's noise its own (sigma / code sum): SURE within 15 % of the reading's risk of
+    the true one, for TV and the quadratic penalty, on a piecewise-constant image."""
+    rng = np.random.default_rng(5)
+    clean = np.kron(rng.uniform(0.2, 0.8, (6, 6)), np.ones((8, 8)))
+    code = rng.integers(1, 9, clean.shape).astype(np.float64)
+    sigma = 0.1
+    noisy = clean + rng.normal(0.0, 1.0, clean.shape) * sigma / code
+    where = np.ones(clean.shape, bool)
+    per_pixel = sigma / code
+    precision = jnp.asarray(code**2)
+    reading = reading_risk(where, per_pixel)
+    for penalty, weight in (("tv", 0.05), ("tv", 0.2), ("smooth", 0.3 * np.mean(code**2))):
+        risk, image = sure_risk(
+            lambda a, p=penalty, w=weight: still.weighted_denoise(
+                jnp.asarray(a), precision, jnp.asarray(w), p
+            ),
+            noisy,
+            where,
+            per_pixel,
+        )
+        true = float(np.sum((image - clean) ** 2))
+        assert abs(risk - true) < 0.15 * reading, (penalty, weight, risk, true, reading)
 
 
 def test_several_snapshots_are_left_to_the_static_pixel_reading() -> None:
