@@ -1,8 +1,10 @@
 """coded_exposure, one snapshot, with and without the still-scene test
 (engine.systems.coded_exposure_still): the gain over the held reading on every member of four
-zoo samples, the motion score, and whether the reading replaced the reconstruction.
+zoo samples, the motion scores, and whether the reading replaced the reconstruction; on the
+noisy members the same given the noise level the zoo added (recon.noise_sigma), where a still
+reading is denoised.
 
-`python -m bench coded_exposure_still` (seeds 23, 2027, 100, 11, 18 members each, about 3
+`python -m bench coded_exposure_still` (seeds 23, 2027, 100, 11, 18 members each, about 5
 minutes; --quick: 23 alone) writes bench/results/coded_exposure_still.md and .csv. "Without"
 is the same engine with the test's threshold at minus infinity (every reconstruction kept).
 """
@@ -16,7 +18,7 @@ import numpy as np
 
 from bench.report import write_table
 from scenes import zoo
-from scenes.zoo_captures import case, psnr
+from scenes.zoo_captures import added_noise_sigma, case, psnr
 
 SEEDS = (23, 2027, 100, 11)
 
@@ -38,6 +40,17 @@ def rows(seeds: tuple[int, ...]) -> list[dict]:
             with mock.patch.object(coded_exposure_still, "MOTION_Z", -np.inf):
                 kept = engine.reconstruct(spec, c.arrays)
             report = result.report.model["still_scene"]
+            level = {"gain_with_level_db": np.nan, "gain_with_level_without_db": np.nan}
+            if member.noise > 0:
+                given = parse_spec(
+                    {"model": c.model, "recon": {**c.recon, "noise_sigma": added_noise_sigma(c)}}
+                )
+                level["gain_with_level_db"] = (
+                    psnr(engine.reconstruct(given, c.arrays).array, c.truth) - baseline
+                )
+                with mock.patch.object(coded_exposure_still, "MOTION_Z", -np.inf):
+                    kept_given = engine.reconstruct(given, c.arrays)
+                level["gain_with_level_without_db"] = psnr(kept_given.array, c.truth) - baseline
             out.append(
                 {
                     "seed": seed,
@@ -48,6 +61,7 @@ def rows(seeds: tuple[int, ...]) -> list[dict]:
                     "detail_z": report["motion_z"]["detail"],
                     "level_z": report["motion_z"]["level"],
                     "read_still": bool(report["used"]),
+                    **level,
                     "seconds": seconds,
                 }
             )
@@ -77,6 +91,18 @@ def main(quick: bool = False) -> None:
             f"{max(level):+.2f}; gain without "
             f"{_spread([r['gain_without_db'] for r in part])}, with "
             f"{_spread([r['gain_db'] for r in part])} dB"
+        )
+    noisy_still = [r for r in table if "/static/" in r["member"] and "/n0/" not in r["member"]]
+    for family in ("natural", "shapes", "smooth"):
+        part = [r for r in noisy_still if r["member"].startswith(family)]
+        if not part:
+            continue
+        over_reading = [r["gain_with_level_db"] - r["gain_db"] for r in part]
+        over_recon = [r["gain_with_level_db"] - r["gain_with_level_without_db"] for r in part]
+        notes.append(
+            f"noisy still {family}, the level given ({len(part)} members): the denoised "
+            f"reading over the reading {_spread(over_reading)} dB, over the noise-aware "
+            f"reconstruction {_spread(over_recon)} dB"
         )
     notes.append("Seconds per capture with the test, on this machine, the first compiling.")
     write_table(
