@@ -28,7 +28,16 @@ them (+2.7 and +0.9 "level"), where the reading was 0.2 dB below the reconstruct
 above it. Where the scene is read still, the reading replaces the reconstruction on every
 linear, observed pixel, and the reconstruction's mean in time fills the rest: a moving scene
 read still costs what the reconstruction gained over that reading, never more, the reading
-being the naive baseline. Given recon.noise_sigma (or its estimate) the reading is then
+being the naive baseline.
+
+Other labs' masks (zoo seed 11's members): a calibrated mask (transmissions up to 2) has
+continuous code sums, standardised in quantile classes (code_sum_classes), and read its three
+still members still and its pans and objects moving; a pattern translated a row a sub-frame
+(CACTI) and an 8 x 8 tile are the same code again when shifted by their period, so such shifts
+are no null (null_timings); a 2 x 2 tile leaves too few distinct shifts and is not tested
+(those shifts had read every member of it still, z up to 1e14 from a null of three values).
+
+Given recon.noise_sigma (or its estimate) the reading is then
 denoised (denoise_reading): weighted TV or a quadratic smoothness penalty, whichever SURE
 prefers, or none. On the 18 noisy still members of those seeds the denoised reading gained
 +0.06 to +11.8 dB over the reading (median +4.9; photographs least), and against the
@@ -58,6 +67,12 @@ BLOCK = 8  # px: a block's motion is one velocity (c times the gradient on two a
 NULL_SHIFTS = 128
 SMOOTH_PX = 1.0  # the gradient's Gaussian, so that the reading's speckle does not make it
 SHIFT_SEED = 0
+# A shift whose timing correlates with the code's own beyond this is the same code, not a null
+# (a random mask's shifts correlate within +-0.1 at 48 x 48); shifts are drawn up to
+# NULL_ATTEMPTS x NULL_SHIFTS times, and with fewer than half of NULL_SHIFTS kept there is no
+# test
+MAX_NULL_CORRELATION, NULL_ATTEMPTS = 0.3, 4
+CODE_SUM_CLASSES = 16
 # With a noise level, the still reading's denoisers, among which SURE picks (and the reading
 # itself): TV at these multiples of the noise sigma times the rms code sum (the weight that is
 # that many sigmas of the reading's noise where every pixel opens as often), and a quadratic
@@ -150,14 +165,27 @@ def denoise_reading(
     return images[best].astype(dtype), {**report, "used": True, "reason": reason}
 
 
+def code_sum_classes(code_sum: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(H, W) int: pixels that open alike. A 0/1 mask's code sums are a few integers, each a
+    class; a calibrated mask's are all different, and then CODE_SUM_CLASSES quantile bins
+    are (one pixel a class would leave no spread to standardise)."""
+    values = np.unique(code_sum[valid])
+    if len(values) <= CODE_SUM_CLASSES:
+        return np.searchsorted(values, code_sum)
+    edges = np.quantile(code_sum[valid], np.linspace(0, 1, CODE_SUM_CLASSES + 1)[1:-1])
+    return np.searchsorted(edges, code_sum)
+
+
 def standardised_centroid(mask: np.ndarray, code_sum: np.ndarray, valid: np.ndarray):
-    """(H, W): each pixel's time centroid of its open sub-frames, centred and scaled to unit
-    spread among the valid pixels with the same code sum; 0 elsewhere."""
+    """(H, W): each pixel's time centroid of its open sub-frames (weighted by the mask's
+    transmissions), centred and scaled to unit spread among the valid pixels of its code-sum
+    class (code_sum_classes); 0 elsewhere."""
     frames = mask.shape[0]
     t = np.arange(frames, dtype=np.float64)[:, None, None] - (frames - 1) / 2
-    c = np.where(valid, (mask * t).sum(0) / np.maximum(code_sum, 1), 0.0)
-    for k in np.unique(code_sum[valid]):
-        same = valid & (code_sum == k)
+    c = np.where(valid, (mask * t).sum(0) / np.where(valid, code_sum, 1), 0.0)
+    classes = code_sum_classes(code_sum, valid)
+    for k in np.unique(classes[valid]):
+        same = valid & (classes == k)
         spread = c[same].std()
         c[same] = (c[same] - c[same].mean()) / spread if spread > 0 else 0.0
     return c
@@ -182,10 +210,13 @@ def explained_share(high_pass: np.ndarray, features: list[np.ndarray]) -> float:
     return float(np.mean(np.einsum("ni,ni->n", coef, rhs) / energy))
 
 
-def motion_scores(reading: np.ndarray, mask: np.ndarray, valid: np.ndarray) -> dict[str, float]:
+def motion_scores(
+    reading: np.ndarray, mask: np.ndarray, valid: np.ndarray
+) -> dict[str, float] | None:
     """How far the reading's detail ("detail": c times its gradient) and its level ("level":
     c) follow its own code's timing beyond a shifted code's, in the shifts' standard
-    deviations (module docstring)."""
+    deviations (module docstring); None where too few shifts give a code of another timing
+    (null_timings)."""
     code_sum = mask.sum(axis=0)
     c = standardised_centroid(mask, code_sum, valid)
     weight = valid.astype(np.float64)
@@ -201,19 +232,44 @@ def motion_scores(reading: np.ndarray, mask: np.ndarray, valid: np.ndarray) -> d
             explained_share(high_pass, [timing]),
         )
 
-    h, w = r.shape
+    null = np.asarray([shares(timing) for timing in null_timings(c, valid)])
+    if len(null) < NULL_SHIFTS // 2:
+        return None
+    true = np.asarray(shares(c))
+    z = (true - null.mean(axis=0)) / np.maximum(null.std(axis=0), 1e-30)
+    return {"detail": float(z[0]), "level": float(z[1])}
+
+
+def null_timings(c: np.ndarray, valid: np.ndarray) -> list[np.ndarray]:
+    """Up to NULL_SHIFTS distinct circular shifts of the timing c that differ from it (a
+    correlation with c over the valid pixels of at most MAX_NULL_CORRELATION): a mask that
+    repeats itself (a tile, or one pattern translated from sub-frame to sub-frame) shifted by
+    its period is the same code, and such shifts would read a moving scene as still; a tile
+    of a few pixels has too few distinct shifts for a null at all."""
+    h, w = c.shape
     rng = np.random.default_rng(SHIFT_SEED)
-    shifted = []
-    for _ in range(NULL_SHIFTS):
+    centred = np.where(valid, c - c[valid].mean(), 0.0)
+    norm = float(np.sqrt(np.sum(centred**2)))
+    if norm == 0:
+        return []
+    kept, seen = [], {c.tobytes()}
+    for _ in range(NULL_ATTEMPTS * NULL_SHIFTS):
         offset = (
             int(rng.integers(BLOCK // 2, h - BLOCK // 2)),
             int(rng.integers(BLOCK // 2, w - BLOCK // 2)),
         )
-        shifted.append(shares(np.roll(c, offset, axis=(0, 1))))
-    null = np.asarray(shifted)
-    true = np.asarray(shares(c))
-    z = (true - null.mean(axis=0)) / np.maximum(null.std(axis=0), 1e-30)
-    return {"detail": float(z[0]), "level": float(z[1])}
+        moved = np.roll(c, offset, axis=(0, 1))
+        key = moved.tobytes()
+        if key in seen:  # a tiled mask's shifts by its period give the same code again
+            continue
+        seen.add(key)
+        centred_moved = np.where(valid, moved - moved[valid].mean(), 0.0)
+        denominator = norm * max(float(np.sqrt(np.sum(centred_moved**2))), 1e-30)
+        if abs(float(np.sum(centred * centred_moved))) / denominator <= MAX_NULL_CORRELATION:
+            kept.append(moved)
+            if len(kept) == NULL_SHIFTS:
+                break
+    return kept
 
 
 def hold_still(
@@ -236,6 +292,9 @@ def hold_still(
         return x, {"used": False, "reason": "not tested: too few observed linear pixels"}
     reading = np.where(observed, y[0] / np.where(observed, code_sum, 1), 0.0)
     scores = motion_scores(np.where(valid, reading, 0.0), mask, valid)
+    if scores is None:
+        why = "the code's timing repeats itself too closely for a shifted code to differ from it"
+        return x, {"used": False, "reason": f"not tested: {why}"}
     report = {"motion_z": scores, "motion_z_threshold": MOTION_Z}
     shown = ", ".join(f"{name} {z:+.2f}" for name, z in scores.items())
     if max(scores.values()) >= MOTION_Z:

@@ -131,3 +131,31 @@ def test_several_snapshots_are_left_to_the_static_pixel_reading() -> None:
     result = engine.reconstruct(spec, {"measurements": meas, "mask": mask})
     report = result.report.model["still_scene"]
     assert not report["used"] and "more than one snapshot" in report["reason"]
+
+
+def _peer_capture(mask: np.ndarray, member) -> tuple[dict, np.ndarray]:
+    truth = zoo.video(member, 8, 48, 48) * 255
+    meas = (truth * mask).sum(0)[None].astype(np.float32)
+    return {"measurements": meas, "mask": mask.astype(np.float32)}, truth
+
+
+def _still_report(arrays: dict) -> dict:
+    spec = parse_spec({"model": {"system": "coded_exposure"}, "recon": {"quality": "fast"}})
+    return engine.reconstruct(spec, arrays).report.model["still_scene"]
+
+
+def test_other_labs_masks_keep_the_test_honest() -> None:
+    """A calibrated mask (transmissions up to 2), one pattern translated a row a sub-frame
+    (CACTI) and a 2 x 2 tile: the first two still read a still scene still and a pan as moving;
+    the tile's shifts are the same code again, so it is not tested at all."""
+    rng = np.random.default_rng(7)
+    pan = next(m for m in SAMPLE if m.motion == "translate" and m.speed >= 1)
+    calibrated = rng.uniform(0.0, 2.0, (8, 48, 48)) * (rng.random((8, 48, 48)) < 0.5)
+    pattern = (rng.random((56, 48)) < 0.5).astype(np.float64)
+    translated = np.stack([pattern[t : t + 48] for t in range(8)])
+    for mask in (calibrated, translated):
+        assert _still_report(_peer_capture(mask, STILL[0])[0])["used"]
+        assert not _still_report(_peer_capture(mask, pan)[0])["used"]
+    tile = np.tile((rng.random((8, 2, 2)) < 0.5).astype(np.float64), (1, 24, 24))
+    report = _still_report(_peer_capture(tile, STILL[0])[0])
+    assert not report["used"] and "repeats itself" in report["reason"]
