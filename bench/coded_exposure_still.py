@@ -61,12 +61,22 @@ def rows(seeds: tuple[int, ...]) -> list[dict]:
                     "detail_z": report["motion_z"]["detail"],
                     "level_z": report["motion_z"]["level"],
                     "read_still": bool(report["used"]),
+                    "noise_estimate_ratio": _estimate_ratio(result, c),
                     **level,
                     "seconds": seconds,
                 }
             )
             print(out[-1], flush=True)
     return out
+
+
+def _estimate_ratio(result, c) -> float:
+    """The still reading's own noise estimate over the noise the zoo added (nan where there
+    is none or no estimate)."""
+    estimate = result.report.model["still_scene"].get("noise_sigma_estimate")
+    if estimate is None or c.member.noise == 0:
+        return float("nan")
+    return estimate["sigma"] * float(result.report.model["data_scale"]) / added_noise_sigma(c)
 
 
 def _spread(values: list[float]) -> str:
@@ -99,10 +109,12 @@ def main(quick: bool = False) -> None:
             continue
         over_reading = [r["gain_with_level_db"] - r["gain_db"] for r in part]
         over_recon = [r["gain_with_level_db"] - r["gain_with_level_without_db"] for r in part]
+        ratios = [r["noise_estimate_ratio"] for r in part]
         notes.append(
-            f"noisy still {family}, the level given ({len(part)} members): the denoised "
-            f"reading over the reading {_spread(over_reading)} dB, over the noise-aware "
-            f"reconstruction {_spread(over_recon)} dB"
+            f"noisy still {family} ({len(part)} members): the reading's own noise estimate "
+            f"{min(ratios):.2f}-{max(ratios):.2f} x the noise added; the level given instead "
+            f"{_spread(over_reading)} dB over that, and the reading denoised at the given "
+            f"level {_spread(over_recon)} dB over the noise-aware reconstruction"
         )
     notes.append("Seconds per capture with the test, on this machine, the first compiling.")
     write_table(

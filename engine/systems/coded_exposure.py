@@ -361,7 +361,10 @@ def _still_scene(
     elif use_pdhg:
         why = "recon.solver pdhg was asked for"
     else:
-        held, report = hold_still(np.asarray(y), np.asarray(mask), terms, np.asarray(x), sigma)
+        # a level given as a number is the lab's; else (none, or "estimate": an upper bound on
+        # textures) the still reading estimates its own
+        given = sigma if isinstance(spec.recon.noise_sigma, float | int) else None
+        held, report = hold_still(np.asarray(y), np.asarray(mask), terms, np.asarray(x), given)
         return jnp.asarray(held), report
     return x, {"used": False, "reason": "not tested: " + why}
 

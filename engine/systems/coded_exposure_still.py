@@ -37,17 +37,21 @@ still members still and its pans and objects moving; a pattern translated a row 
 are no null (null_timings); a 2 x 2 tile leaves too few distinct shifts and is not tested
 (those shifts had read every member of it still, z up to 1e14 from a null of three values).
 
-Given recon.noise_sigma (or its estimate) the reading is then
-denoised (denoise_reading): weighted TV or a quadratic smoothness penalty, whichever SURE
-prefers, or none. On the 18 noisy still members of those seeds the denoised reading gained
-+0.06 to +11.8 dB over the reading (median +4.9; photographs least), and against the
-noise-aware reconstruction it replaces +2.1 to +16.9 on shapes and photographs but -0.3 to
--3.0 on the five smooth fields, where the non-local prior is the better smoother. Without a
-level, on those 72 members the gain over
-the held reading, min / median: -10.03 / +3.81 dB before, +0.71 / +5.10 with the test (still
-members -10.03 / +3.67 -> +2.54 / +7.89, all 24 read still; crossing objects -0.39 / +3.19 ->
-+0.98 / +3.19; pans the same but one slow noisy pan read still, +2.25 -> +3.58):
-python -m bench coded_exposure_still.
+The reading of a still scene is then denoised (denoise_reading): weighted TV or a quadratic
+smoothness penalty, whichever SURE prefers, or none, at the noise level recon.noise_sigma gives
+as a number, else at the reading's own estimate (still_noise_sigma: the code sums scatter the
+noise's strength over the frame independently of the scene; "estimate" reads textures as noise
+and is not used here). On the 18 noisy still members of those seeds the own estimate came
+within 0.83-1.19 of the noise added, 0 or a trace (0.002 of the scale) on the noise-free ones,
+which SURE then left as read; the given level instead of it -1.97 to +2.45 dB; the reading
+denoised at the given level against the noise-aware reconstruction it replaces +2.1 to +16.9 dB
+on shapes and photographs, -0.3 to -3.0 on the five smooth fields, where the non-local prior
+is the better smoother.
+
+On those 72 members, without a level, the gain over the held reading, min / median: -10.03 /
++3.81 dB before, +0.71 / +6.91 with the test (still members -10.03 / +3.67 -> +6.78 / +11.98,
+all 24 read still; crossing objects -0.39 / +3.19 -> +1.20 / +3.19; pans the same but one slow
+noisy pan read still, +2.25 -> +3.58): python -m bench coded_exposure_still.
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.ndimage import gaussian_filter, uniform_filter
+from scipy.ndimage import convolve, gaussian_filter, uniform_filter
 
 from engine.auto.sure import reading_risk, sure_risk
 from engine.priors.total_variation import TotalVariation
@@ -73,6 +77,9 @@ SHIFT_SEED = 0
 # test
 MAX_NULL_CORRELATION, NULL_ATTEMPTS = 0.3, 4
 CODE_SUM_CLASSES = 16
+# The still reading's own noise estimate (still_noise_sigma): its gradient's smoothing, and the
+# fewest pixels a code-sum class needs to enter
+SIGMA_SMOOTH_PX, MIN_CLASS_PIXELS = 1.5, 10
 # With a noise level, the still reading's denoisers, among which SURE picks (and the reading
 # itself): TV at these multiples of the noise sigma times the rms code sum (the weight that is
 # that many sigmas of the reading's noise where every pixel opens as often), and a quadratic
@@ -272,6 +279,52 @@ def null_timings(c: np.ndarray, valid: np.ndarray) -> list[np.ndarray]:
     return kept
 
 
+def still_noise_sigma(
+    reading: np.ndarray, code_sum: np.ndarray, valid: np.ndarray
+) -> tuple[float, dict]:
+    """The noise of a still snapshot, from its reading alone: a pixel's reading carries the
+    snapshot's noise over its code sum, and the code sums are scattered over the frame
+    independently of the scene, so the mean squared high-pass of the reading (a pixel less the
+    mean of its valid 3 x 3 neighbourhood), class by class of code sum, grows with the noise
+    variance that high-pass carries there (v sigma^2, v from the code sums) on top of the
+    scene's own, which is the same in every class: the slope of those means against v is
+    sigma^2. Only the flatter half of the frame (its smoothed gradient at most the median)
+    enters: edges add a texture too uneven between classes. Returns (sigma, report)."""
+    weight = valid.astype(np.float64)
+    box = np.ones((3, 3))
+    count = convolve(weight, box, mode="nearest")
+    mean = convolve(reading * weight, box, mode="nearest") / np.maximum(count, 1)
+    high_pass = reading - mean
+    inverse = np.where(valid, 1.0 / np.where(valid, code_sum, 1) ** 2, 0.0)
+    n = np.maximum(count, 1)
+    factor = (1 - 1 / n) ** 2 * inverse + (convolve(inverse, box, mode="nearest") - inverse) / n**2
+    gy, gx = np.gradient(gaussian_filter(np.where(valid, reading, mean), SIGMA_SMOOTH_PX))
+    steep = np.hypot(gy, gx)
+    used = valid & (count >= 6)
+    if not used.any():
+        return 0.0, {"sigma": 0.0, "reason": "no pixel with a valid neighbourhood"}
+    used &= steep <= np.median(steep[used])
+    classes = code_sum_classes(code_sum, valid)
+    x, y, w = [], [], []
+    for k in np.unique(classes[used]):
+        same = used & (classes == k)
+        if same.sum() >= MIN_CLASS_PIXELS:
+            x.append(factor[same].mean())
+            y.append(np.mean(high_pass[same] ** 2))
+            w.append(same.sum())
+    x, y, w = np.asarray(x), np.asarray(y), np.asarray(w, np.float64)
+    if len(x) < 3 or np.ptp(x) == 0:
+        return 0.0, {"sigma": 0.0, "reason": "too few code-sum classes to read the noise from"}
+    dx = x - np.average(x, weights=w)
+    slope = float(np.sum(w * dx * (y - np.average(y, weights=w))) / np.sum(w * dx * dx))
+    sigma = float(np.sqrt(max(slope, 0.0)))
+    reason = (
+        f"estimated from the still reading: its high-pass energy against the noise it carries, "
+        f"over {len(x)} code-sum classes of its flatter half"
+    )
+    return sigma, {"sigma": sigma, "reason": reason}
+
+
 def hold_still(
     y: np.ndarray, mask: np.ndarray, terms: np.ndarray, x: np.ndarray, sigma: float | None = None
 ) -> tuple[np.ndarray, dict]:
@@ -315,6 +368,8 @@ def hold_still(
         "reconstruction's mean in time (at least the reading where it is clipped)"
     )
     still = still.astype(x.dtype)
+    if sigma is None:
+        sigma, report["noise_sigma_estimate"] = still_noise_sigma(reading, code_sum, valid)
     if sigma:
         still, report["denoise"] = denoise_reading(still, code_sum, valid, sigma)
         still = np.where(clipped, np.maximum(still, reading), still).astype(x.dtype)

@@ -30,21 +30,52 @@ def _run(member, recon=None):
     return c, engine.reconstruct(spec, c.arrays)
 
 
-@pytest.mark.parametrize("member", STILL, ids=lambda m: m.label())
-def test_a_still_scene_is_its_reading_where_every_pixel_was_seen(member) -> None:
-    c, result = _run(member)
-    report = result.report.model["still_scene"]
-    assert report["used"], report
-    assert max(report["motion_z"].values()) < still.MOTION_Z
+def _reading(c, result) -> tuple[np.ndarray, np.ndarray]:
+    """The snapshot over its code sum, and where it is a linear, observed pixel."""
     meas = c.arrays["measurements"][0].astype(np.float64)
     code = c.arrays["mask"].sum(0)
     level = result.report.model["saturation_level"]  # what the engine reads as clipped
     seen = (code > 0) & (meas < (np.inf if level is None else level))
-    reading = meas[seen] / code[seen]
+    return np.where(seen, meas / np.maximum(code, 1e-30), 0.0), seen
+
+
+@pytest.mark.parametrize(
+    "member", zoo.sample(9, seed=11, noises=(0.0,))[6:8], ids=lambda m: m.label()
+)
+def test_a_noise_free_still_scene_is_its_reading_where_every_pixel_was_seen(member) -> None:
+    assert member.motion == "static"  # the photograph and the shapes
+    c, result = _run(member)
+    report = result.report.model["still_scene"]
+    assert report["used"] and max(report["motion_z"].values()) < still.MOTION_Z, report
+    # no noise read (0 or a trace of the scene's own detail), and none taken out
+    assert report["noise_sigma_estimate"]["sigma"] < 0.005
+    assert not report.get("denoise", {}).get("used"), report
+    reading, seen = _reading(c, result)
     for frame in result.array:
-        np.testing.assert_allclose(frame[seen], reading, rtol=1e-4, atol=1e-3)
+        np.testing.assert_allclose(frame[seen], reading[seen], rtol=1e-4, atol=1e-3)
     # never below the naive reading, which fills the unseen pixels with a flat value
     assert psnr(result.array, c.truth) >= psnr(c.baseline, c.truth) + 0.5
+
+
+@pytest.mark.parametrize("member", STILL, ids=lambda m: m.label())
+def test_a_noisy_still_scene_is_its_reading_denoised_at_its_own_noise_level(member) -> None:
+    """Without a level the still reading estimates its noise (still_noise_sigma); measured on
+    these members within 0.86-1.01 of the noise added, the result 0.7, 12.1 and 4.6 dB above
+    the reading."""
+    c, result = _run(member)
+    report = result.report.model["still_scene"]
+    assert report["used"], report
+    ratio = report["noise_sigma_estimate"]["sigma"] * c_scale(result) / added_noise_sigma(c)
+    assert 0.75 <= ratio <= 1.25, ratio
+    reading, seen = _reading(c, result)
+    assert report["denoise"]["used"]
+    held = np.repeat(np.where(seen, reading, result.array.mean(0))[None], 8, 0)
+    assert psnr(result.array, c.truth) >= psnr(held, c.truth) + 0.3
+
+
+def c_scale(result) -> float:
+    """The engine's internal scale: the still estimate is on it."""
+    return float(result.report.model["data_scale"])
 
 
 @pytest.mark.parametrize("member", PANS, ids=lambda m: m.label())
@@ -82,19 +113,25 @@ def test_a_prior_asked_for_by_name_is_not_replaced() -> None:
 
 
 @pytest.mark.parametrize("member", STILL, ids=lambda m: m.label())
-def test_a_given_noise_level_denoises_the_still_reading(member) -> None:
-    c, blind = _run(member)
+def test_a_given_noise_level_is_the_one_the_still_reading_is_denoised_at(member) -> None:
+    c, _ = _run(member)
     _, aware = _run(member, {"noise_sigma": added_noise_sigma(c)})
     report = aware.report.model["still_scene"]
     assert report["used"], report
-    if member.noise == 0:  # a level of 0: the reading is exact and kept
-        assert "denoise" not in report
-        np.testing.assert_array_equal(aware.array, blind.array)
-        return
+    assert "noise_sigma_estimate" not in report  # the lab's level, not an estimate
     risks = report["denoise"]["sure_by_denoiser"]
     assert report["denoise"]["denoiser"] == min(risks, key=risks.get)
-    # measured on these members: +0.63, +11.78, +4.62 dB
-    assert psnr(aware.array, c.truth) >= psnr(blind.array, c.truth) + 0.3
+    reading, seen = _reading(c, aware)
+    held = np.repeat(np.where(seen, reading, aware.array.mean(0))[None], 8, 0)
+    assert psnr(aware.array, c.truth) >= psnr(held, c.truth) + 0.3
+
+
+def test_a_level_of_zero_keeps_the_reading_exact() -> None:
+    c, result = _run(STILL[0], {"noise_sigma": 0.0})
+    report = result.report.model["still_scene"]
+    assert report["used"] and "denoise" not in report
+    reading, seen = _reading(c, result)
+    np.testing.assert_allclose(result.array[0][seen], reading[seen], rtol=1e-4, atol=1e-3)
 
 
 def test_sure_tracks_the_true_risk_of_the_weighted_denoisers() -> None:

@@ -52,9 +52,9 @@ def _psnr(arrays: dict, truth: np.ndarray, **recon) -> float:
 
 def test_the_quality_mode_aware_of_the_noise_beats_fitting_it() -> None:
     """3 % noise: the noise-aware quality mode (the level estimated) against the noise-blind one
-    on every member. Measured at 48 x 48: -1.67 to +4.97 dB (median +0.80), both runs reading
-    the crossing photograph still (engine.systems.coded_exposure_still), the aware one
-    denoising that reading by SURE; -2.77 to +4.97 (median +0.80) before; -0.06 to +5.5
+    on every member. Measured at 48 x 48: -0.08 to +4.97 dB (median +0.80), both runs reading
+    the crossing photograph still (engine.systems.coded_exposure_still) and denoising that
+    reading alike, at its own noise estimate; -2.77 to +4.97 (median +0.80) before; -0.06 to +5.5
     (median +0.69) before the start with sparse changes in time, which lifted the crossing
     photograph from 20.5 to 28.8 dB blind and from 20.8 to 26.0 aware: there the estimate, an
     upper bound on a photograph's texture, now costs the most. Against PDHG-TV (what auto ran

@@ -20,8 +20,8 @@ from scenes.zoo_captures import case, psnr
 
 SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object, and still
 # system: (floor on every member, floor on the median), dB over the naive baseline;
-# measured on this sample (min / median): coded_exposure +1.20 / +3.89 (+1.20 / +3.66 before a
-# still snapshot was read as its reading; -1.51 / +3.68 before
+# measured on this sample (min / median): coded_exposure +1.20 / +5.92 (+1.20 / +3.66 before a
+# still snapshot was read as its reading, denoised at its own noise level; -1.51 / +3.68 before
 # its hold-out also tried spatial TV with sparse changes in time; -6.70 / +2.37 before it
 # chose between a per-frame and a 3-D TV start by hold-out), p2c2
 # -0.70 / +1.23 (-2.16 / +0.53 before the non-local candidate of its hold-out),
@@ -44,7 +44,7 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # structured_light +4.33 / +7.87, coded_strobing +6.79 / +11.48, cs_lds +10.70 / +12.29 (at
 # the smaller SIZES below; the bench's 60 frames of 64 x 64 take 20 s a capture)
 FLOORS = {
-    "coded_exposure": (0.7, 3.4),
+    "coded_exposure": (0.7, 5.4),
     "p2c2": (-1.2, 0.7),
     "flexible_voxels": (-0.5, 3.2),
     "single_pixel": (2.0, 5.5),
