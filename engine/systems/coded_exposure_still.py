@@ -57,6 +57,7 @@ noisy pan read still, +2.25 -> +3.58): python -m bench coded_exposure_still.
 from __future__ import annotations
 
 import functools
+import hashlib
 
 import jax
 import jax.numpy as jnp
@@ -80,6 +81,8 @@ CODE_SUM_CLASSES = 16
 # The still reading's own noise estimate (still_noise_sigma): its gradient's smoothing, and the
 # fewest pixels a code-sum class needs to enter
 SIGMA_SMOOTH_PX, MIN_CLASS_PIXELS = 1.5, 10
+# and how many standard errors (of the class means' own sampling) the slope must stand out by
+NOISE_SLOPE_Z = 2.0
 # With a noise level, the still reading's denoisers, among which SURE picks (and the reading
 # itself): TV at these multiples of the noise sigma times the rms code sum (the weight that is
 # that many sigmas of the reading's noise where every pixel opens as often), and a quadratic
@@ -91,6 +94,7 @@ SIGMA_SMOOTH_PX, MIN_CLASS_PIXELS = 1.5, 10
 TV_FACTORS = (0.25, 0.5, 1.0, 2.0, 4.0)
 SMOOTH_FACTORS = (0.03, 0.1, 0.3, 1.0)
 FISTA_ITERATIONS, TV_INNER = 100, 10
+SURE_WINDOW = 128  # px a side: a larger frame's denoiser is chosen on its central window
 
 
 def _gradient_energy_gradient(s: jax.Array) -> jax.Array:
@@ -137,39 +141,49 @@ def denoise_reading(
     """The still reading (H, W) denoised by whichever of TV_FACTORS' and SMOOTH_FACTORS'
     penalties has the lowest SURE (engine.auto.sure; the reading's noise sigma / code sum on
     each valid pixel), or kept where none is below the reading's; sigma is the snapshot's noise
-    on the same scale. Returns the image and the report."""
+    on the same scale. On a frame larger than SURE_WINDOW a side the risks are those of its
+    central window (two solves a candidate there; the chosen one then runs on the whole
+    frame). Returns the image and the report."""
     dtype = still.dtype
     squared = np.where(valid, code_sum, 0.0) ** 2
-    precision = jnp.asarray(squared, dtype)
     per_pixel = np.where(valid, sigma / np.maximum(code_sum, 1e-30), 0.0)
     candidates = {
         f"tv x{f:g}": ("tv", f * sigma * float(np.sqrt(squared[valid].mean()))) for f in TV_FACTORS
     }
     candidates |= {f"smooth x{f:g}": ("smooth", f * float(squared[valid].mean()))
                    for f in SMOOTH_FACTORS}  # fmt: skip
-    risks = {"reading": reading_risk(valid, per_pixel)}
-    images = {"reading": np.asarray(still, np.float64)}
-    for name, (penalty, weight) in candidates.items():
+
+    def denoiser(penalty: str, weight: float, precision: jax.Array):
         strength = jnp.asarray(weight, dtype)
-        risks[name], images[name] = sure_risk(
-            lambda a, p=penalty, w=strength: weighted_denoise(
-                jnp.asarray(a, dtype), precision, w, p
-            ),
-            np.asarray(still, np.float64),
-            valid,
-            per_pixel,
+        return lambda a: weighted_denoise(jnp.asarray(a, dtype), precision, strength, penalty)
+
+    window = tuple(
+        slice(max((n - SURE_WINDOW) // 2, 0), max((n - SURE_WINDOW) // 2, 0) + SURE_WINDOW)
+        for n in still.shape
+    )
+    part = np.asarray(still[window], np.float64)
+    precision = jnp.asarray(squared[window], dtype)
+    risks = {"reading": reading_risk(valid[window], per_pixel[window])}
+    for name, (penalty, weight) in candidates.items():
+        risks[name], _ = sure_risk(
+            denoiser(penalty, weight, precision), part, valid[window], per_pixel[window]
         )
     best = min(risks, key=risks.get)
-    report = {"sure_by_denoiser": risks, "denoiser": best}
+    report = {
+        "sure_by_denoiser": risks,
+        "denoiser": best,
+        "sure_window": [int(n) for n in part.shape],
+    }
     if best == "reading":
         reason = "SURE: every denoiser tried has a higher risk than the reading as it is"
         return still, {**report, "used": False, "reason": reason}
+    denoised = denoiser(*candidates[best], jnp.asarray(squared, dtype))(still)
     reason = (
         f"SURE: {best} (TV: times sigma and the rms code sum; smooth: times the mean squared "
         "code sum), each pixel weighed by its code sum squared, has the lowest estimated "
         "risk, below the reading's"
     )
-    return images[best].astype(dtype), {**report, "used": True, "reason": reason}
+    return np.asarray(denoised).astype(dtype), {**report, "used": True, "reason": reason}
 
 
 def code_sum_classes(code_sum: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -239,7 +253,9 @@ def motion_scores(
             explained_share(high_pass, [timing]),
         )
 
-    null = np.asarray([shares(timing) for timing in null_timings(c, valid)])
+    null = np.asarray(
+        [shares(np.roll(c, offset, axis=(0, 1))) for offset in null_timings(c, valid)]
+    )
     if len(null) < NULL_SHIFTS // 2:
         return None
     true = np.asarray(shares(c))
@@ -247,33 +263,35 @@ def motion_scores(
     return {"detail": float(z[0]), "level": float(z[1])}
 
 
-def null_timings(c: np.ndarray, valid: np.ndarray) -> list[np.ndarray]:
-    """Up to NULL_SHIFTS distinct circular shifts of the timing c that differ from it (a
-    correlation with c over the valid pixels of at most MAX_NULL_CORRELATION): a mask that
-    repeats itself (a tile, or one pattern translated from sub-frame to sub-frame) shifted by
-    its period is the same code, and such shifts would read a moving scene as still; a tile
-    of a few pixels has too few distinct shifts for a null at all."""
+def null_timings(c: np.ndarray, valid: np.ndarray) -> list[tuple[int, int]]:
+    """Up to NULL_SHIFTS circular shifts (dy, dx) of the timing c that give another code (a
+    correlation with c over the valid pixels of at most MAX_NULL_CORRELATION, and not one
+    already drawn): a mask that repeats itself (a tile, or one pattern translated from
+    sub-frame to sub-frame) shifted by its period is the same code, and such shifts would read
+    a moving scene as still; a tile of a few pixels has too few distinct shifts for a null at
+    all. Offsets, not arrays: a large frame's shifted copies would not all fit in memory."""
     h, w = c.shape
     rng = np.random.default_rng(SHIFT_SEED)
     centred = np.where(valid, c - c[valid].mean(), 0.0)
     norm = float(np.sqrt(np.sum(centred**2)))
     if norm == 0:
         return []
-    kept, seen = [], {c.tobytes()}
+    kept: list[tuple[int, int]] = []
+    seen = {hashlib.sha1(c.tobytes()).digest()}
     for _ in range(NULL_ATTEMPTS * NULL_SHIFTS):
         offset = (
             int(rng.integers(BLOCK // 2, h - BLOCK // 2)),
             int(rng.integers(BLOCK // 2, w - BLOCK // 2)),
         )
         moved = np.roll(c, offset, axis=(0, 1))
-        key = moved.tobytes()
+        key = hashlib.sha1(moved.tobytes()).digest()
         if key in seen:  # a tiled mask's shifts by its period give the same code again
             continue
         seen.add(key)
         centred_moved = np.where(valid, moved - moved[valid].mean(), 0.0)
         denominator = norm * max(float(np.sqrt(np.sum(centred_moved**2))), 1e-30)
         if abs(float(np.sum(centred * centred_moved))) / denominator <= MAX_NULL_CORRELATION:
-            kept.append(moved)
+            kept.append(offset)
             if len(kept) == NULL_SHIFTS:
                 break
     return kept
@@ -305,24 +323,37 @@ def still_noise_sigma(
         return 0.0, {"sigma": 0.0, "reason": "no pixel with a valid neighbourhood"}
     used &= steep <= np.median(steep[used])
     classes = code_sum_classes(code_sum, valid)
-    x, y, w = [], [], []
+    x, y, w, spread = [], [], [], []
     for k in np.unique(classes[used]):
         same = used & (classes == k)
         if same.sum() >= MIN_CLASS_PIXELS:
             x.append(factor[same].mean())
             y.append(np.mean(high_pass[same] ** 2))
+            spread.append(np.var(high_pass[same] ** 2))
             w.append(same.sum())
-    x, y, w = np.asarray(x), np.asarray(y), np.asarray(w, np.float64)
+    x, y, w, spread = (np.asarray(a, np.float64) for a in (x, y, w, spread))
     if len(x) < 3 or np.ptp(x) == 0:
         return 0.0, {"sigma": 0.0, "reason": "too few code-sum classes to read the noise from"}
     dx = x - np.average(x, weights=w)
-    slope = float(np.sum(w * dx * (y - np.average(y, weights=w))) / np.sum(w * dx * dx))
-    sigma = float(np.sqrt(max(slope, 0.0)))
+    leverage = float(np.sum(w * dx * dx))
+    slope = float(np.sum(w * dx * (y - np.average(y, weights=w))) / leverage)
+    # each class mean's own sampling error, not the fit's: a strong texture's energy makes
+    # the means wander, and the slope with them
+    error = float(np.sqrt(np.sum(w * dx * dx * spread))) / leverage
+    report = {"slope_z": slope / max(error, 1e-300), "slope_z_needed": NOISE_SLOPE_Z}
+    if slope < NOISE_SLOPE_Z * error:
+        reason = (
+            f"no noise read from the still reading: its high-pass energy rises with the noise it "
+            f"would carry by {report['slope_z']:.2f} standard errors, under {NOISE_SLOPE_Z:g}"
+        )
+        return 0.0, {"sigma": 0.0, **report, "reason": reason}
+    sigma = float(np.sqrt(slope))
     reason = (
         f"estimated from the still reading: its high-pass energy against the noise it carries, "
-        f"over {len(x)} code-sum classes of its flatter half"
+        f"over {len(x)} code-sum classes of its flatter half ({report['slope_z']:.1f} standard "
+        "errors)"
     )
-    return sigma, {"sigma": sigma, "reason": reason}
+    return sigma, {"sigma": sigma, **report, "reason": reason}
 
 
 def hold_still(
@@ -330,8 +361,9 @@ def hold_still(
 ) -> tuple[np.ndarray, dict]:
     """y (1, H, W) and x (T, H, W) on one scale, terms (1, H, W) each measurement's data term
     (engine.measurement_validity: 1 linear, -1 clipped, 0 left out), sigma the snapshot's noise
-    on that scale if known: x, or the still reading where the snapshot shows no motion
-    (TV-denoised by SURE given a positive sigma); and the report."""
+    on that scale if given (else the reading's own estimate, still_noise_sigma): x, or the
+    still reading where the snapshot shows no motion, denoised by SURE at a positive noise
+    level (denoise_reading); and the report."""
     h, w = mask.shape[1:]
     if min(h, w) < 2 * BLOCK:
         return x, {

@@ -196,3 +196,20 @@ def test_other_labs_masks_keep_the_test_honest() -> None:
     tile = np.tile((rng.random((8, 2, 2)) < 0.5).astype(np.float64), (1, 24, 24))
     report = _still_report(_peer_capture(tile, STILL[0])[0])
     assert not report["used"] and "repeats itself" in report["reason"]
+
+
+def test_a_noise_free_texture_reads_no_noise() -> None:
+    """White texture, the scene's own detail at its strongest: the slope of the high-pass
+    energy against the noise it would carry stays within the noise of the class means (its z
+    measured -1.6 to +1.8 on these 12 codes), so no noise is read."""
+    scores = []
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        mask = (rng.random((8, 128, 128)) < 0.5).astype(np.float64)
+        code = mask.sum(0)
+        seen = code > 0
+        reading = np.where(seen, (mask * rng.random((128, 128))).sum(0) / np.maximum(code, 1), 0)
+        sigma, report = still.still_noise_sigma(reading, code, seen)
+        scores.append(report["slope_z"])
+        assert sigma == 0.0, (seed, report)
+    assert max(np.abs(scores)) < 3.0, scores
