@@ -42,11 +42,13 @@ smoothness penalty, whichever SURE prefers, or none, at the noise level recon.no
 as a number, else at the reading's own estimate (still_noise_sigma: the code sums scatter the
 noise's strength over the frame independently of the scene; "estimate" reads textures as noise
 and is not used here). On the 18 noisy still members of those seeds the own estimate came
-within 0.83-1.19 of the noise added, 0 or a trace (0.002 of the scale) on the noise-free ones,
-which SURE then left as read; the given level instead of it -1.97 to +2.45 dB; the reading
-denoised at the given level against the noise-aware reconstruction it replaces +2.1 to +16.9 dB
-on shapes and photographs, -0.3 to -3.0 on the five smooth fields, where the non-local prior
-is the better smoother.
+within 0.83-1.19 of the noise added on 16; on two photographs its slope stood under
+NOISE_SLOPE_Z standard errors and no noise was read (with their estimates SURE had kept their
+readings anyway); 0 on the six noise-free ones (a white texture of 128 x 128 read 0.085 of
+its range before the slope had to stand out, 0 on 12 codes since). The given level instead of
+the estimate: -1.97 to +2.45 dB; the reading denoised at the given level against the
+noise-aware reconstruction it replaces: +2.1 to +16.9 dB on shapes and photographs, -0.3 to
+-3.0 on the five smooth fields, where the non-local prior is the better smoother.
 
 On those 72 members, without a level, the gain over the held reading, min / median: -10.03 /
 +3.81 dB before, +0.71 / +6.91 with the test (still members -10.03 / +3.67 -> +6.78 / +11.98,
