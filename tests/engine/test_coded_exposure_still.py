@@ -57,12 +57,16 @@ def test_a_noise_free_still_scene_is_its_reading_where_every_pixel_was_seen(memb
     assert psnr(result.array, c.truth) >= psnr(c.baseline, c.truth) + 0.5
 
 
+@pytest.mark.parametrize("precision", ["float32", "float64"])
 @pytest.mark.parametrize("member", STILL, ids=lambda m: m.label())
-def test_a_noisy_still_scene_is_its_reading_denoised_at_its_own_noise_level(member) -> None:
+def test_a_noisy_still_scene_is_its_reading_denoised_at_its_own_noise_level(
+    member, precision: str
+) -> None:
     """Without a level the still reading estimates its noise (still_noise_sigma); measured on
     these members within 0.86-1.01 of the noise added, the result 0.7, 12.1 and 4.6 dB above
-    the reading."""
-    c, result = _run(member)
+    the reading; the same in float64."""
+    c, result = _run(member, {"precision": precision})
+    assert result.array.dtype == np.dtype(precision)
     report = result.report.model["still_scene"]
     assert report["used"], report
     ratio = report["noise_sigma_estimate"]["sigma"] * c_scale(result) / added_noise_sigma(c)
