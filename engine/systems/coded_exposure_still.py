@@ -358,30 +358,30 @@ def still_noise_sigma(
     return sigma, {"sigma": sigma, **report, "reason": reason}
 
 
-def hold_still(
-    y: np.ndarray, mask: np.ndarray, terms: np.ndarray, x: np.ndarray, sigma: float | None = None
-) -> tuple[np.ndarray, dict]:
-    """y (1, H, W) and x (T, H, W) on one scale, terms (1, H, W) each measurement's data term
-    (engine.measurement_validity: 1 linear, -1 clipped, 0 left out), sigma the snapshot's noise
-    on that scale if given (else the reading's own estimate, still_noise_sigma): x, or the
-    still reading where the snapshot shows no motion, denoised by SURE at a positive noise
-    level (denoise_reading); and the report."""
+def still_test(y: np.ndarray, mask: np.ndarray, terms: np.ndarray) -> tuple[bool, dict, dict]:
+    """Whether one snapshot y (1, H, W) under mask (T, H, W) shows no motion (terms: each
+    measurement's data term, engine.measurement_validity): (still, report, parts), parts
+    the reading (H, W), its valid, observed and clipped pixels and the code sum."""
     h, w = mask.shape[1:]
     if min(h, w) < 2 * BLOCK:
-        return x, {
-            "used": False,
-            "reason": f"not tested: a frame under {2 * BLOCK} px a side has too few blocks",
-        }
+        why = f"a frame under {2 * BLOCK} px a side has too few blocks"
+        return False, {"used": False, "reason": f"not tested: {why}"}, {}
     code_sum = mask.sum(axis=0)
     observed = code_sum > 0
     valid = observed & (terms[0] == 1)
     if valid.sum() < BLOCK * BLOCK:
-        return x, {"used": False, "reason": "not tested: too few observed linear pixels"}
+        return False, {"used": False, "reason": "not tested: too few observed linear pixels"}, {}
     reading = np.where(observed, y[0] / np.where(observed, code_sum, 1), 0.0)
+    parts = {
+        "reading": reading,
+        "valid": valid,
+        "clipped": observed & (terms[0] == -1),
+        "code_sum": code_sum,
+    }
     scores = motion_scores(np.where(valid, reading, 0.0), mask, valid)
     if scores is None:
         why = "the code's timing repeats itself too closely for a shifted code to differ from it"
-        return x, {"used": False, "reason": f"not tested: {why}"}
+        return False, {"used": False, "reason": f"not tested: {why}"}, parts
     report = {"motion_z": scores, "motion_z_threshold": MOTION_Z}
     shown = ", ".join(f"{name} {z:+.2f}" for name, z in scores.items())
     if max(scores.values()) >= MOTION_Z:
@@ -390,24 +390,42 @@ def hold_still(
             f"deviations; {MOTION_Z:g} or more is motion): the scene moved; the "
             "reconstruction is kept"
         )
-        return x, {**report, "used": False, "reason": reason}
-    mean = x.mean(axis=0)
-    # a clipped reading is a floor on the scene there, as the reconstruction's bound is
-    clipped = observed & (terms[0] == -1)
-    still = np.where(valid, reading, np.where(clipped, np.maximum(mean, reading), mean))
+        return False, {**report, "used": False, "reason": reason}, parts
     reason = (
         f"the reading follows the code's timing no further than shifted codes' do ({shown} "
-        f"standard deviations, under {MOTION_Z:g}): read as a still scene, every sub-frame is "
-        "the snapshot divided by its code sum; where a pixel has no linear measurement, the "
-        "reconstruction's mean in time (at least the reading where it is clipped)"
+        f"standard deviations, under {MOTION_Z:g}): read as a still scene"
     )
-    still = still.astype(x.dtype)
+    return True, {**report, "used": True, "reason": reason}, parts
+
+
+def hold_still(
+    y: np.ndarray, mask: np.ndarray, terms: np.ndarray, x: np.ndarray, sigma: float | None = None
+) -> tuple[np.ndarray, dict]:
+    """y (1, H, W) and x (T, H, W) on one scale, terms (1, H, W) each measurement's data term
+    (engine.measurement_validity: 1 linear, -1 clipped, 0 left out), sigma the snapshot's noise
+    on that scale if given (else the reading's own estimate, still_noise_sigma): x, or the
+    still reading where the snapshot shows no motion (still_test), denoised by SURE at a
+    positive noise level (denoise_reading); and the report."""
+    still, report, parts = still_test(y, mask, terms)
+    if not still:
+        return x, report
+    reading, valid, clipped = parts["reading"], parts["valid"], parts["clipped"]
+    code_sum = parts["code_sum"]
+    mean = x.mean(axis=0)
+    # a clipped reading is a floor on the scene there, as the reconstruction's bound is
+    image = np.where(valid, reading, np.where(clipped, np.maximum(mean, reading), mean))
+    reason = report["reason"] + (
+        ", every sub-frame the snapshot divided by its code sum; where a pixel has no linear "
+        "measurement, the reconstruction's mean in time (at least the reading where it is "
+        "clipped)"
+    )
+    image = image.astype(x.dtype)
     if sigma is None:
         sigma, report["noise_sigma_estimate"] = still_noise_sigma(reading, code_sum, valid)
     if sigma:
-        still, report["denoise"] = denoise_reading(still, code_sum, valid, sigma)
-        still = np.where(clipped, np.maximum(still, reading), still).astype(x.dtype)
+        image, report["denoise"] = denoise_reading(image, code_sum, valid, sigma)
+        image = np.where(clipped, np.maximum(image, reading), image).astype(x.dtype)
         if report["denoise"]["used"]:
             reason += "; then " + report["denoise"]["reason"]
-    out = np.broadcast_to(still, x.shape).copy()
-    return out, {**report, "used": True, "reason": reason}
+    out = np.broadcast_to(image, x.shape).copy()
+    return out, {**report, "reason": reason}
