@@ -15,6 +15,7 @@ from engine.operators import CodedExposure
 from engine.solvers import gap_denoise
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback
+from engine.systems.coded_exposure_still import still_test
 from engine.systems.common import SystemOutcome
 
 # Fitted on colour scenes seeds 0-5 (scenes.colour, 64 x 64, 0.5-2 px per sub-frame, all four
@@ -39,6 +40,45 @@ class Prepared:
     model: dict  # drift, validity and other report fields
 
 
+def _still_colour(spec: JobSpec, prepared: Prepared, x, weight: float, trace):
+    """One snapshot under recon.prior auto that shows no motion (coded_exposure_still's
+    test on the mosaic's reading): one still colour image, whose mask is the code sum, by GAP
+    with the same colour TV (each pixel's own colour is then its reading; the prior gives the
+    other two), held for every sub-frame. Returns x and the report."""
+    k = prepared.meas.shape[0]
+    if k > 1 or spec.recon.prior != "auto":
+        why = "more than one snapshot" if k > 1 else f"recon.prior {spec.recon.prior!r}"
+        return x, {"used": False, "reason": f"not tested: {why}"}
+    frames = prepared.mask.shape[0]
+    terms = (
+        np.ones(prepared.meas.shape, np.int8)
+        if prepared.terms is None
+        else np.asarray(prepared.terms)
+    )
+    still, report, _ = still_test(np.asarray(prepared.y), np.asarray(prepared.mask), terms)
+    if not still:
+        return x, report
+    code_sum = np.asarray(prepared.mask).sum(axis=0, keepdims=True)
+    op = CodedExposure(jnp.asarray(colour_mask(code_sum, spec.model.bayer)), snapshots=1)
+    image, still_trace = gap_denoise(
+        op,
+        prepared.y,
+        DENOISER,
+        weight,
+        TV_INNER,
+        max_iter=spec.recon.max_iter or GAP_ITERATIONS,
+        tol=spec.recon.tol,
+        terms=prepared.terms,
+    )
+    trace.absorb(still_trace)
+    trace.stop_reason += "; then read as a still scene (still_scene)"
+    reason = report["reason"] + (
+        ": one colour image whose mask is the code sum, GAP with the same colour TV, held "
+        "for every sub-frame"
+    )
+    return jnp.tile(image, (frames, 1, 1)), {**report, "reason": reason}
+
+
 def solve_colour(
     spec: JobSpec, prepared: Prepared, progress: ProgressCallback | None
 ) -> SystemOutcome:
@@ -59,6 +99,7 @@ def solve_colour(
         progress=progress,
         terms=prepared.terms,
     )
+    x, still = _still_colour(spec, prepared, x, weight, trace)
     linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
     residual = float(relative_misfit(op.forward(x), prepared.y, linear))
     video = np.asarray(x).reshape(k * frames, 3, h, w).transpose(0, 2, 3, 1)
@@ -83,6 +124,7 @@ def solve_colour(
         else f"{TV_WEIGHT:g} on the internal [0, 1] scale (luminance), fitted on colour zoo scenes",
         "data_scale": prepared.scale,
         "data_scale_reason": prepared.scale_reason,
+        "still_scene": still,
         **prepared.model,
     }
     return SystemOutcome(

@@ -50,6 +50,13 @@ the estimate: -1.97 to +2.45 dB; the reading denoised at the given level against
 noise-aware reconstruction it replaces: +2.1 to +16.9 dB on shapes and photographs, -0.3 to
 -3.0 on the five smooth fields, where the non-local prior is the better smoother.
 
+A colour sensor (model.bayer; engine.systems.coded_exposure_colour) takes the same test on the
+mosaic's reading; a still scene there is one colour image whose mask is the code sum (GAP with
+the colour TV: each pixel's own colour is its reading, the prior gives the other two), not
+denoised further (bayer takes no noise level). Colour seeds 10-13 (64 x 64, RGGB, 0 and 1 %
+noise): the eight still captures read still, +1.3 to +7.3 dB over reading them as a video; the
+eight pans at 1 px moving (detail z +4.0 to +51).
+
 On those 72 members, without a level, the gain over the held reading, min / median: -10.03 /
 +3.81 dB before, +0.71 / +6.91 with the test (still members -10.03 / +3.67 -> +6.78 / +11.98,
 all 24 read still; crossing objects -0.39 / +3.19 -> +1.20 / +3.19; pans the same but one slow

@@ -217,3 +217,28 @@ def test_a_noise_free_texture_reads_no_noise() -> None:
         scores.append(report["slope_z"])
         assert sigma == 0.0, (seed, report)
     assert max(np.abs(scores)) < 3.0, scores
+
+
+@pytest.mark.parametrize("seed", [10, 13])
+def test_a_still_colour_snapshot_is_one_colour_image(seed: int) -> None:
+    """model.bayer: the same test on the mosaic's reading; a still scene becomes one colour
+    image whose mask is the code sum (its own colour at each pixel exact, the colour TV giving
+    the other two). Measured on colour seeds 10-13 (64 x 64, RGGB, 0 and 1 % noise): +1.3 to
+    +7.3 dB over the reconstruction that reads it as a video; pans at 1 px read as moving."""
+    from unittest import mock
+
+    from scenes.colour import colour_video, mosaic_capture
+
+    spec = parse_spec({"model": {"system": "coded_exposure", "bayer": "RGGB"}})
+    for speed in (0.0, 1.0):
+        capture = mosaic_capture(colour_video(seed, 8, 64, speed=speed) * 255, "RGGB", seed)
+        arrays = {"measurements": capture["measurements"], "mask": capture["mask"]}
+        result = engine.reconstruct(spec, arrays)
+        report = result.report.model["still_scene"]
+        assert report["used"] is (speed == 0), report
+        if speed == 0:
+            assert np.allclose(result.array, result.array[:1], atol=1e-3)  # held
+            with mock.patch.object(still, "MOTION_Z", -np.inf):
+                video = engine.reconstruct(spec, arrays)
+            truth = capture["ground_truth"]
+            assert psnr(result.array, truth) >= psnr(video.array, truth) + 1.0
