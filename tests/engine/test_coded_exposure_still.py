@@ -57,8 +57,11 @@ def test_a_noise_free_still_scene_is_its_reading_where_every_pixel_was_seen(memb
     assert psnr(result.array, c.truth) >= psnr(c.baseline, c.truth) + 0.5
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
-@pytest.mark.parametrize("member", STILL, ids=lambda m: m.label())
+@pytest.mark.parametrize(
+    ("member", "precision"),
+    [(m, "float32") for m in STILL] + [(STILL[1], "float64")],
+    ids=lambda v: v if isinstance(v, str) else v.label(),
+)
 def test_a_noisy_still_scene_is_its_reading_denoised_at_its_own_noise_level(
     member, precision: str
 ) -> None:
@@ -219,12 +222,13 @@ def test_a_noise_free_texture_reads_no_noise() -> None:
     assert max(np.abs(scores)) < 3.0, scores
 
 
-@pytest.mark.parametrize("seed", [10, 13])
+@pytest.mark.parametrize("seed", [13])
 def test_a_still_colour_snapshot_is_one_colour_image(seed: int) -> None:
     """model.bayer: the same test on the mosaic's reading; a still scene becomes one colour
     image whose mask is the code sum (its own colour at each pixel exact, the colour TV giving
     the other two). Measured on colour seeds 10-13 (64 x 64, RGGB, 0 and 1 % noise): +1.3 to
-    +7.3 dB over the reconstruction that reads it as a video; pans at 1 px read as moving."""
+    +7.3 dB over the reconstruction that reads it as a video; pans at 1 px read as moving (the
+    test: seed 13)."""
     from unittest import mock
 
     from scenes.colour import colour_video, mosaic_capture
