@@ -15,6 +15,7 @@ from engine.operators import CodedExposure
 from engine.solvers import gap_denoise
 from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback
+from engine.systems.coded_exposure_colour_still import denoise_mosaic_reading, mosaic_noise_sigma
 from engine.systems.coded_exposure_still import still_test
 from engine.systems.common import SystemOutcome
 
@@ -44,7 +45,8 @@ def _still_colour(spec: JobSpec, prepared: Prepared, x, weight: float, trace):
     """One snapshot under recon.prior auto that shows no motion (coded_exposure_still's
     test on the mosaic's reading): one still colour image, whose mask is the code sum, by GAP
     with the same colour TV (each pixel's own colour is then its reading; the prior gives the
-    other two), held for every sub-frame. Returns x and the report."""
+    other two), held for every sub-frame; the reading first denoised where its own noise
+    estimate finds noise (coded_exposure_colour_still). Returns x and the report."""
     k = prepared.meas.shape[0]
     if k > 1 or spec.recon.prior != "auto":
         why = "more than one snapshot" if k > 1 else f"recon.prior {spec.recon.prior!r}"
@@ -55,14 +57,15 @@ def _still_colour(spec: JobSpec, prepared: Prepared, x, weight: float, trace):
         if prepared.terms is None
         else np.asarray(prepared.terms)
     )
-    still, report, _ = still_test(np.asarray(prepared.y), np.asarray(prepared.mask), terms)
+    still, report, parts = still_test(np.asarray(prepared.y), np.asarray(prepared.mask), terms)
     if not still:
         return x, report
+    y, report = _denoised(prepared.y, parts, report)
     code_sum = np.asarray(prepared.mask).sum(axis=0, keepdims=True)
     op = CodedExposure(jnp.asarray(colour_mask(code_sum, spec.model.bayer)), snapshots=1)
     image, still_trace = gap_denoise(
         op,
-        prepared.y,
+        y,
         DENOISER,
         weight,
         TV_INNER,
@@ -76,7 +79,21 @@ def _still_colour(spec: JobSpec, prepared: Prepared, x, weight: float, trace):
         ": one colour image whose mask is the code sum, GAP with the same colour TV, held "
         "for every sub-frame"
     )
+    if report.get("denoise", {}).get("used"):
+        reason += "; its reading first " + report["denoise"]["reason"]
     return jnp.tile(image, (frames, 1, 1)), {**report, "reason": reason}
+
+
+def _denoised(y, parts: dict, report: dict) -> tuple[jnp.ndarray, dict]:
+    """The still snapshot y (1, H, W) with its linear pixels' reading denoised at the mosaic's
+    own noise estimate (coded_exposure_colour_still); clipped and unseen pixels as they are."""
+    reading, code_sum, valid = parts["reading"], parts["code_sum"], parts["valid"]
+    sigma, report["noise_sigma_estimate"] = mosaic_noise_sigma(reading, code_sum, valid)
+    if not sigma:
+        return y, report
+    denoised, report["denoise"] = denoise_mosaic_reading(reading, code_sum, valid, sigma)
+    cleaned = np.where(valid, denoised * code_sum, np.asarray(y)[0])[None]
+    return jnp.asarray(cleaned, y.dtype), report
 
 
 def solve_colour(

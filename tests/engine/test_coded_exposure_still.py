@@ -246,3 +246,42 @@ def test_a_still_colour_snapshot_is_one_colour_image(seed: int) -> None:
                 video = engine.reconstruct(spec, arrays)
             truth = capture["ground_truth"]
             assert psnr(result.array, truth) >= psnr(video.array, truth) + 1.0
+
+
+@pytest.mark.parametrize(
+    ("seed", "noise", "precision"),
+    [(11, 0.02, "float32"), (13, 0.02, "float64"), (11, 0.0, "float32")],
+)
+def test_a_noisy_still_colour_snapshot_is_denoised_at_its_own_noise_level(
+    seed: int, noise: float, precision: str
+) -> None:
+    """The still mosaic's reading estimates its noise over its four 2 x 2 phases side by side
+    and each phase is denoised by SURE before the colour image is made. Measured on colour
+    seeds 10-17 (64 and 128 px, RGGB, 1 and 2 % noise): the noise read on 8 of 16 noisy
+    captures (within -10 % to +65 %), +0.08 to +2.75 dB where it was, none lower; the other
+    eight and every noise-free capture read none."""
+    from unittest import mock
+
+    from engine.systems import coded_exposure_colour as colour
+    from scenes.colour import colour_video, mosaic_capture
+
+    spec = parse_spec(
+        {"model": {"system": "coded_exposure", "bayer": "RGGB"}, "recon": {"precision": precision}}
+    )
+    capture = mosaic_capture(colour_video(seed, 8, 64, speed=0.0) * 255, "RGGB", seed, noise)
+    arrays = {"measurements": capture["measurements"], "mask": capture["mask"]}
+    result = engine.reconstruct(spec, arrays)
+    assert result.array.dtype == np.dtype(precision)
+    report = result.report.model["still_scene"]
+    estimate = report["noise_sigma_estimate"]["sigma"] * result.report.model["data_scale"]
+    if noise == 0:
+        assert estimate == 0 and "denoise" not in report, report
+        return
+    meas = capture["measurements"].astype(np.float64)
+    truth_sigma = noise * np.sqrt(np.mean(meas**2))  # as mosaic_capture adds it
+    assert abs(estimate / truth_sigma - 1) <= 0.25, (estimate, truth_sigma)
+    assert report["denoise"]["used"], report
+    with mock.patch.object(colour, "mosaic_noise_sigma", lambda *a: (0.0, {"sigma": 0.0})):
+        kept = engine.reconstruct(spec, arrays)
+    truth = capture["ground_truth"]
+    assert psnr(result.array, truth) >= psnr(kept.array, truth) + 1.0
