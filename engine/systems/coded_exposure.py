@@ -348,25 +348,39 @@ def _nonlocal_rounds(
     )
 
 
-def _still_scene(
-    spec: JobSpec, use_pdhg: bool, y, mask, terms, x, sigma: float | None
-) -> tuple[jax.Array, dict]:
-    """One snapshot under recon.prior auto: the still reading where it shows no motion
-    (coded_exposure_still), denoised given the noise level `sigma` (internal scale); the
-    report says why it was or was not tested."""
+def _not_tested(spec: JobSpec, use_pdhg: bool, y) -> str | None:
+    """Why one snapshot's still test does not apply here (None: it does)."""
     if y.shape[0] > 1:
-        why = "more than one snapshot: static pixels are read where the snapshots agree"
-    elif spec.recon.prior != "auto":
-        why = f"recon.prior {spec.recon.prior!r} was asked for by name"
-    elif use_pdhg:
-        why = "recon.solver pdhg was asked for"
-    else:
-        # a level given as a number is the lab's; else (none, or "estimate": an upper bound on
-        # textures) the still reading estimates its own
-        given = sigma if isinstance(spec.recon.noise_sigma, float | int) else None
-        held, report = hold_still(np.asarray(y), np.asarray(mask), terms, np.asarray(x), given)
-        return jnp.asarray(held), report
-    return x, {"used": False, "reason": "not tested: " + why}
+        return "more than one snapshot: static pixels are read where the snapshots agree"
+    if spec.recon.prior != "auto":
+        return f"recon.prior {spec.recon.prior!r} was asked for by name"
+    if use_pdhg:
+        return "recon.solver pdhg was asked for"
+    return None
+
+
+def _still_scene(spec: JobSpec, use_pdhg: bool, y, mask, terms, sigma: float | None, dtype):
+    """One snapshot under recon.prior auto, before any reconstruction: the still reading (T,
+    H, W) where it shows no motion (coded_exposure_still.hold_still), denoised given the noise
+    level `sigma` (internal scale) or at its own estimate; else None. The report says why it
+    was or was not tested."""
+    why = _not_tested(spec, use_pdhg, y)
+    if why is not None:
+        return None, {"used": False, "reason": "not tested: " + why}
+    # a level given as a number is the lab's; else (none, or "estimate": an upper bound on
+    # textures) the still reading estimates its own
+    given = sigma if isinstance(spec.recon.noise_sigma, float | int) else None
+    return hold_still(np.asarray(y), np.asarray(mask), terms, dtype, given)
+
+
+STILL_READING = {
+    "prior": "none: the still reading",
+    "prior_reason": "one snapshot that shows no motion: every sub-frame is the snapshot over "
+    "its code sum (still_scene), so no reconstruction is run",
+    "solver": "none",
+    "solver_reason": "the still reading needs none",
+    "quality_mode": False,
+}
 
 
 def _pdhg(
@@ -501,13 +515,17 @@ def solve(
     use_pdhg = recon.solver == "pdhg" or (
         recon.solver == "auto" and bool(sigma) and not quality_asked
     )
-    if use_pdhg:
+    t0 = time.perf_counter()
+    held, still = _still_scene(spec, use_pdhg, y, mask, terms, sigma, dtype)
+    if held is not None:
+        x = jnp.asarray(held)
+        trace = Trace(solver="still_reading", stop_reason="read as a still scene (still_scene)")
+        trace.solve_s = time.perf_counter() - t0
+        chosen = {**STILL_READING, "quality": recon.quality}
+    elif use_pdhg:
         x, trace, chosen = _pdhg(spec, op, y, sigma, progress, data_terms)
     else:
         x, trace, chosen = _gap(spec, op, y, progress, sigma, data_terms)
-    x, still = _still_scene(spec, use_pdhg, y, mask, terms, x, sigma)
-    if still.get("used"):
-        trace.stop_reason += "; then read as a still scene (still_scene)"
 
     # the residual over the linear measurements
     residual = float(relative_misfit(op.forward(x), y, jnp.asarray(linear, y.dtype)))

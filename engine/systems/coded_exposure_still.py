@@ -74,6 +74,7 @@ import numpy as np
 from scipy.ndimage import convolve, gaussian_filter, uniform_filter
 
 from engine.auto.sure import reading_risk, sure_risk
+from engine.harmonic_fill import harmonic_fill
 from engine.priors.total_variation import TotalVariation
 
 MOTION_Z = 3.0
@@ -406,33 +407,39 @@ def still_test(y: np.ndarray, mask: np.ndarray, terms: np.ndarray) -> tuple[bool
 
 
 def hold_still(
-    y: np.ndarray, mask: np.ndarray, terms: np.ndarray, x: np.ndarray, sigma: float | None = None
-) -> tuple[np.ndarray, dict]:
-    """y (1, H, W) and x (T, H, W) on one scale, terms (1, H, W) each measurement's data term
+    y: np.ndarray,
+    mask: np.ndarray,
+    terms: np.ndarray,
+    dtype,
+    sigma: float | None = None,
+    tested: tuple[bool, dict, dict] | None = None,
+) -> tuple[np.ndarray | None, dict]:
+    """y (1, H, W) on the internal scale, terms (1, H, W) each measurement's data term
     (engine.measurement_validity: 1 linear, -1 clipped, 0 left out), sigma the snapshot's noise
-    on that scale if given (else the reading's own estimate, still_noise_sigma): x, or the
-    still reading where the snapshot shows no motion (still_test), denoised by SURE at a
-    positive noise level (denoise_reading); and the report."""
-    still, report, parts = still_test(y, mask, terms)
+    on that scale if given (else the reading's own estimate, still_noise_sigma): where the
+    snapshot shows no motion (still_test, or its answer `tested`), the still reading (T, H, W)
+    denoised by SURE at a positive noise level (denoise_reading); else None. And the report."""
+    still, report, parts = tested if tested is not None else still_test(y, mask, terms)
     if not still:
-        return x, report
+        return None, report
     reading, valid, clipped = parts["reading"], parts["valid"], parts["clipped"]
     code_sum = parts["code_sum"]
-    mean = x.mean(axis=0)
-    # a clipped reading is a floor on the scene there, as the reconstruction's bound is
-    image = np.where(valid, reading, np.where(clipped, np.maximum(mean, reading), mean))
+    # a pixel with no linear measurement: the harmonic fill of the reading around it (at least
+    # its reading where it is clipped: a clipped reading is a floor on the scene there)
+    fill = harmonic_fill(np.where(valid, reading, 0.0), valid)
+    image = np.where(valid, reading, np.where(clipped, np.maximum(fill, reading), fill))
     reason = report["reason"] + (
         ", every sub-frame the snapshot divided by its code sum; where a pixel has no linear "
-        "measurement, the reconstruction's mean in time (at least the reading where it is "
-        "clipped)"
+        "measurement, the harmonic fill of the reading around it (at least the reading where "
+        "it is clipped); no reconstruction is run"
     )
-    image = image.astype(x.dtype)
+    image = image.astype(dtype)
     if sigma is None:
         sigma, report["noise_sigma_estimate"] = still_noise_sigma(reading, code_sum, valid)
     if sigma:
         image, report["denoise"] = denoise_reading(image, code_sum, valid, sigma)
-        image = np.where(clipped, np.maximum(image, reading), image).astype(x.dtype)
+        image = np.where(clipped, np.maximum(image, reading), image).astype(dtype)
         if report["denoise"]["used"]:
             reason += "; then " + report["denoise"]["reason"]
-    out = np.broadcast_to(image, x.shape).copy()
+    out = np.broadcast_to(image, mask.shape).copy()
     return out, {**report, "reason": reason}

@@ -15,6 +15,7 @@ import pytest
 import engine
 from api_schemas import parse_spec
 from engine.auto.sure import reading_risk, sure_risk
+from engine.harmonic_fill import harmonic_fill
 from engine.systems import coded_exposure_still as still
 from scenes import zoo
 from scenes.zoo_captures import added_noise_sigma, case, psnr
@@ -55,6 +56,13 @@ def test_a_noise_free_still_scene_is_its_reading_where_every_pixel_was_seen(memb
         np.testing.assert_allclose(frame[seen], reading[seen], rtol=1e-4, atol=1e-3)
     # never below the naive reading, which fills the unseen pixels with a flat value
     assert psnr(result.array, c.truth) >= psnr(c.baseline, c.truth) + 0.5
+    # the test ran first and settled it: no reconstruction was run, and the pixels no
+    # sub-frame saw are the harmonic fill of the reading around them
+    assert result.report.solver.name == "still_reading" and result.report.solver.iterations == 0
+    assert result.report.model["prior"].startswith("none")
+    assert (~seen).any()
+    filled = harmonic_fill(np.where(seen, reading, 0.0), seen)
+    np.testing.assert_allclose(result.array[0][~seen], filled[~seen], rtol=1e-4, atol=1e-3)
 
 
 @pytest.mark.parametrize(
