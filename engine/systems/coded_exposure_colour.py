@@ -41,16 +41,17 @@ class Prepared:
     model: dict  # drift, validity and other report fields
 
 
-def _still_colour(spec: JobSpec, prepared: Prepared, x, weight: float, trace):
+def _still_colour(spec: JobSpec, prepared: Prepared, weight: float, progress):
     """One snapshot under recon.prior auto that shows no motion (coded_exposure_still's
-    test on the mosaic's reading): one still colour image, whose mask is the code sum, by GAP
-    with the same colour TV (each pixel's own colour is then its reading; the prior gives the
-    other two), held for every sub-frame; the reading first denoised where its own noise
-    estimate finds noise (coded_exposure_colour_still). Returns x and the report."""
+    test on the mosaic's reading, run before any reconstruction): one still colour image,
+    whose mask is the code sum, by GAP with the same colour TV (each pixel's own colour is
+    then its reading; the prior gives the other two), held for every sub-frame; the reading
+    first denoised where its own noise estimate finds noise (coded_exposure_colour_still).
+    Returns (x, trace), or (None, None) where the capture is not read still; and the report."""
     k = prepared.meas.shape[0]
     if k > 1 or spec.recon.prior != "auto":
         why = "more than one snapshot" if k > 1 else f"recon.prior {spec.recon.prior!r}"
-        return x, {"used": False, "reason": f"not tested: {why}"}
+        return None, None, {"used": False, "reason": f"not tested: {why}"}
     frames = prepared.mask.shape[0]
     terms = (
         np.ones(prepared.meas.shape, np.int8)
@@ -59,7 +60,7 @@ def _still_colour(spec: JobSpec, prepared: Prepared, x, weight: float, trace):
     )
     still, report, parts = still_test(np.asarray(prepared.y), np.asarray(prepared.mask), terms)
     if not still:
-        return x, report
+        return None, None, report
     y, report = _denoised(prepared.y, parts, report)
     code_sum = np.asarray(prepared.mask).sum(axis=0, keepdims=True)
     op = CodedExposure(jnp.asarray(colour_mask(code_sum, spec.model.bayer)), snapshots=1)
@@ -71,17 +72,18 @@ def _still_colour(spec: JobSpec, prepared: Prepared, x, weight: float, trace):
         TV_INNER,
         max_iter=spec.recon.max_iter or GAP_ITERATIONS,
         tol=spec.recon.tol,
+        time_budget_s=spec.recon.time_budget_s,
+        progress=progress,
         terms=prepared.terms,
     )
-    trace.absorb(still_trace)
-    trace.stop_reason += "; then read as a still scene (still_scene)"
+    still_trace.stop_reason += "; read as a still scene (still_scene)"
     reason = report["reason"] + (
         ": one colour image whose mask is the code sum, GAP with the same colour TV, held "
         "for every sub-frame"
     )
     if report.get("denoise", {}).get("used"):
         reason += "; its reading first " + report["denoise"]["reason"]
-    return jnp.tile(image, (frames, 1, 1)), {**report, "reason": reason}
+    return jnp.tile(image, (frames, 1, 1)), still_trace, {**report, "reason": reason}
 
 
 def _denoised(y, parts: dict, report: dict) -> tuple[jnp.ndarray, dict]:
@@ -104,19 +106,20 @@ def solve_colour(
     frames, h, w = prepared.mask.shape
     op = CodedExposure(jnp.asarray(colour_mask(prepared.mask, pattern)), snapshots=k)
     weight = TV_WEIGHT if recon.weight is None else recon.weight
-    x, trace = gap_denoise(
-        op,
-        prepared.y,
-        DENOISER,
-        weight,
-        TV_INNER,
-        max_iter=recon.max_iter or GAP_ITERATIONS,
-        tol=recon.tol,
-        time_budget_s=recon.time_budget_s,
-        progress=progress,
-        terms=prepared.terms,
-    )
-    x, still = _still_colour(spec, prepared, x, weight, trace)
+    x, trace, still = _still_colour(spec, prepared, weight, progress)
+    if x is None:
+        x, trace = gap_denoise(
+            op,
+            prepared.y,
+            DENOISER,
+            weight,
+            TV_INNER,
+            max_iter=recon.max_iter or GAP_ITERATIONS,
+            tol=recon.tol,
+            time_budget_s=recon.time_budget_s,
+            progress=progress,
+            terms=prepared.terms,
+        )
     linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
     residual = float(relative_misfit(op.forward(x), prepared.y, linear))
     video = np.asarray(x).reshape(k * frames, 3, h, w).transpose(0, 2, 3, 1)
