@@ -34,10 +34,11 @@ METHODS = ("ls", "nnls", "cs_value", "cs_gradient", "cs_both", "cs_3d")
 SEED_1D = {"ls": 0.330, "nnls": 0.177, "cs_value": 0.026, "cs_gradient": 0.007, "cs_both": 0.001}
 
 
-def _job(capture: dict, **model) -> object:
+def _job(capture: dict, recon: dict | None = None, **model) -> object:
     import engine
 
-    return engine.reconstruct({"model": {"system": "structured_light", **model}}, capture)
+    spec = {"model": {"system": "structured_light", **model}, "recon": recon or {}}
+    return engine.reconstruct(spec, capture)
 
 
 def _ray_errors(x: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -200,10 +201,11 @@ def attenuation_rows(size: int, sigma_t: float) -> list[dict]:
     return rows
 
 
-def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
+def sigma_rows(seeds: tuple[int, ...] = (0, 1), noises: tuple[float, ...] = (0.0,)) -> list[dict]:
     """sigma_t estimated from a two-sided capture (patterns alternately from the left and the
-    right), D = 32, 16 x 16 rays, m = 16, at largest optical depths 0.1 .. 2: the estimate's
-    error and the corrected NRMSE against the result with the true sigma_t."""
+    right), D = 32, 16 x 16 rays, m = 16, at largest optical depths 0.1 .. 2, with Gaussian
+    noise of each `noises` fraction of the images' rms (its level given as recon.noise_sigma):
+    the estimate's error and the corrected NRMSE against the result with the true sigma_t."""
     import jax.numpy as jnp
 
     from engine.operators.structured_light import attenuation_factors
@@ -211,7 +213,7 @@ def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
 
     sides = ["left", "right"] * 8
     rows = []
-    for seed in seeds:
+    for seed, noise in ((seed, noise) for noise in noises for seed in seeds):
         clear = simulate_structured_light(depth=32, height=16, width=16, patterns=16, seed=seed)
         unit = attenuation_factors(jnp.asarray(clear["ground_truth"]), 1.0, "left")
         for depth in (0.1, 0.5, 1.0, 2.0):
@@ -225,22 +227,30 @@ def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
                 sigma_t=sigma,
                 projector_from=sides,
             )
+            recon = {}
+            if noise > 0:
+                clean = capture["measurements"].astype(np.float64)
+                level = noise * float(np.sqrt(np.mean(clean**2)))
+                noisy = clean + np.random.default_rng(seed + 100).normal(0, level, clean.shape)
+                capture = {**capture, "measurements": noisy.astype(np.float32)}
+                recon = {"noise_sigma": level}
             results = {}
             for label, given in (("estimated", None), ("true", sigma)):
                 att = {"sigma_t": given, "iterations": 6, "projector_from": sides}
                 t0 = time.perf_counter()
                 results[label] = (
-                    _job(capture, method="cs_both", attenuation=att),
+                    _job(capture, recon, method="cs_both", attenuation=att),
                     time.perf_counter() - t0,
                 )
             est, seconds = results["estimated"]
             true = results["true"][0]
             found = est.report.model["attenuation"]["sigma_t"]
-            uncorrected = _job(capture, method="cs_both").report.metrics.nrmse
+            uncorrected = _job(capture, recon, method="cs_both").report.metrics.nrmse
             gap = uncorrected - true.report.metrics.nrmse
             rows.append(
                 {
                     "seed": seed,
+                    "noise": noise,
                     "optical_depth": depth,
                     "sigma_t": sigma,
                     "estimated": found,
@@ -258,14 +268,18 @@ def sigma_rows(seeds: tuple[int, ...] = (0, 1)) -> list[dict]:
     return rows
 
 
-def write_sigma_table(seeds: tuple[int, ...]) -> None:
+def write_sigma_table(
+    seeds: tuple[int, ...], noises: tuple[float, ...] = (0.0, 0.01, 0.03)
+) -> None:
     """Part 6 alone:
     python -c 'from bench.structured_light import write_sigma_table as w; w((0, 1, 2, 3))'."""
     write_table(
         "structured_light_sigma",
-        sigma_rows(seeds),
+        sigma_rows(seeds, noises),
         "Structured light: sigma_t estimated from patterns projected from two opposite sides",
         [
+            "noise: Gaussian, that fraction of the images' rms, its level given as "
+            "recon.noise_sigma (the penalised data term, for every job of the row).",
             "D = 32, 16 x 16 rays, m = 16 patterns alternately from the left and the right; "
             "cs_both with 6 attenuation passes; optical_depth: the largest along the projector's "
             "path; nrmse_uncorrected: cs_both without attenuation; correction_recovered: "
@@ -277,6 +291,8 @@ def write_sigma_table(seeds: tuple[int, ...]) -> None:
             "true sigma_t's) and seeds 2-3 up to 100 % off (up to 143x), at 10-16 s a job. Near "
             "an exact fit the NRMSE moves a lot with sigma_t (seed 2: 13x at +9 %, 0.18x at "
             "+0.4 %): correction_recovered is the steadier figure.",
+            "Scored on all 16 lines of rays (at least 256 rays, SIGMA_RAYS): with 4 lines, seeds "
+            "2-3 at 1 % noise read up to 60 % off (NRMSE up to 2.9x the true sigma_t's).",
         ],
     )
 

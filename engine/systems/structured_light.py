@@ -83,9 +83,11 @@ SIGMA_OPTICAL_DEPTHS = np.geomspace(
 # sigma_t is scored on SIGMA_LINES whole lines of rays, each value after SIGMA_PASSES passes:
 # on the two-sided captures of bench.structured_light.sigma_rows (seeds 0 and 1, optical depths
 # 0.1-2, noise-free) 4 passes lost 1.5-3.5x NRMSE at depths 1-2 against the true sigma_t, 6 and
-# 8 were within 10 % everywhere; checked on seeds 2 and 3 (sigma_t within 9 %). At 1 % noise the
-# estimate is not reliable (seeds 2-3 read 14-100 % low; README)
-SIGMA_LINES, SIGMA_PASSES = 4, 6
+# 8 were within 10 % everywhere; checked on seeds 2 and 3 (sigma_t within 9 %). The lines hold
+# at least SIGMA_RAYS rays: with 4 lines of 16 rays, 1 % noise read seeds 2-3 up to 60 % off;
+# with all 16 lines sigma_t was within 10 % on every capture of seeds 0-3 at 0, 1 and 3 % noise
+# (bench.structured_light, `sigma`), within 2.3 % noise-free (9 % before)
+SIGMA_LINES, SIGMA_PASSES, SIGMA_RAYS = 4, 6, 256
 # golden-section steps after the coarse grid: the bracket around the best value spans two
 # neighbours 2.15x apart (a log-width of 1.53), and 8 steps narrow it to 0.618^8 of that (0.03,
 # a few per cent)
@@ -383,7 +385,8 @@ def estimate_sigma(settings, patterns, b, shape, attenuation_spec, x0):
     best explains the data through the attenuation it implies (consistency_residual), on
     SIGMA_LINES whole lines along the projector's path (attenuation couples their rays). First
     among values giving the reconstruction a largest optical depth of 0.05 .. 5 (and 0), then
-    refined by golden-section search in log sigma between the best one's neighbours. Only a
+    refined by golden-section search in log sigma between the best one's neighbours (the
+    lines: SIGMA_LINES, or more to score at least SIGMA_RAYS rays). Only a
     capture with patterns from two opposite sides pins it down (the schema refuses the
     estimate otherwise): from one side a denser medium explains the data as well, and from two
     only the right sigma_t lets one non-negative density meet both sides' patterns exactly.
@@ -395,10 +398,12 @@ def estimate_sigma(settings, patterns, b, shape, attenuation_spec, x0):
     sides, _ = pattern_sides(attenuation_spec.projector_from, m)
     grid = np.arange(h * w).reshape(h, w)
     if sides[0] in ("left", "right"):  # light runs along rows
-        lines = np.unique(np.linspace(0, h - 1, min(SIGMA_LINES, h)).round().astype(int))
+        count = min(h, max(SIGMA_LINES, -(-SIGMA_RAYS // w)))
+        lines = np.unique(np.linspace(0, h - 1, count).round().astype(int))
         rays, sub_shape = grid[lines].ravel(), (1, depth, len(lines), w)
     else:
-        lines = np.unique(np.linspace(0, w - 1, min(SIGMA_LINES, w)).round().astype(int))
+        count = min(w, max(SIGMA_LINES, -(-SIGMA_RAYS // h)))
+        lines = np.unique(np.linspace(0, w - 1, count).round().astype(int))
         rays, sub_shape = grid[:, lines].ravel(), (1, depth, h, len(lines))
     sub_b = b[:1, rays]
     if patterns.ndim == 3:  # per-row codes: the schema admits them with light along rows only

@@ -142,33 +142,46 @@ def test_attenuation_correction_lowers_the_error_every_iteration(precision: str)
     assert changes[0] > changes[-1]
 
 
-@pytest.mark.parametrize("optical_depth", [0.5, 2.0])
-def test_sigma_is_estimated_from_patterns_projected_from_two_sides(optical_depth: float) -> None:
+@pytest.mark.parametrize(
+    ("optical_depth", "seed", "noise"), [(0.5, 0, 0.0), (2.0, 0, 0.0), (0.1, 2, 0.01)]
+)
+def test_sigma_is_estimated_from_patterns_projected_from_two_sides(
+    optical_depth: float, seed: int, noise: float
+) -> None:
     from engine.operators.structured_light import attenuation_factors
 
     runtime.configure()
     sides = ["left", "right"] * 8
-    clear = simulate_structured_light(depth=32, height=16, width=16, patterns=16, seed=0)
+    clear = simulate_structured_light(depth=32, height=16, width=16, patterns=16, seed=seed)
     unit = attenuation_factors(jnp.asarray(clear["ground_truth"]), 1.0, "left")
     sigma = optical_depth / float(jnp.max(-jnp.log(unit)))
     capture = simulate_structured_light(
-        depth=32, height=16, width=16, patterns=16, seed=0, sigma_t=sigma, projector_from=sides
+        depth=32, height=16, width=16, patterns=16, seed=seed, sigma_t=sigma, projector_from=sides
     )
+    recon = {}
+    if noise:  # as bench.structured_light.sigma_rows adds it; the lab gives its level
+        clean = capture["measurements"].astype(np.float64)
+        level = noise * float(np.sqrt(np.mean(clean**2)))
+        noisy = clean + np.random.default_rng(seed + 100).normal(0, level, clean.shape)
+        capture, recon = (
+            {**capture, "measurements": noisy.astype(np.float32)},
+            {"noise_sigma": level},
+        )
 
     def run(sigma_t):
         att = {"sigma_t": sigma_t, "iterations": 6, "projector_from": sides}
-        return _run(capture, method="cs_both", attenuation=att)
+        return _run(capture, method="cs_both", attenuation=att, recon=recon)
 
     estimated, true = run(None), run(sigma)
     report = estimated.report.model["attenuation"]
     assert report["sigma_t_reason"].startswith("estimated: the most self-consistent")
-    # measured: +0.08 % / +0.04 % off the true sigma_t (optical depth 0.5 / 2; the held-out
-    # prediction it replaced: +1.9 % / -2.1 %); within 9 % on all 16 noise-free captures of
-    # seeds 0-3 (bench.structured_light.sigma_rows). Noisy captures are not asserted: at 1 %
-    # noise seeds 2 and 3 read 14-100 % low (the held-out prediction too)
-    assert report["sigma_t"] == pytest.approx(sigma, rel=0.02)
-    # measured NRMSE 0.99 / 1.00 x the true sigma_t's (the held-out's: 1.92 / 1.16). The NRMSE
-    # near an exact fit moves a lot with sigma_t: on seeds 2-3 it is within 10 % on 3 of 8
+    # measured: -0.2 % / -0.1 % off the true sigma_t noise-free (optical depth 0.5 / 2); seed 2
+    # at 1 % noise, depth 0.1: +3.8 % (-60 % when only 4 lines of rays were scored, not 16);
+    # within 10 % on all 48 captures of seeds 0-3 at 0, 1 and 3 % noise
+    # (bench.structured_light.sigma_rows)
+    assert report["sigma_t"] == pytest.approx(sigma, rel=0.02 if noise == 0 else 0.1)
+    # measured NRMSE 1.0 x the true sigma_t's on all three. The NRMSE near an exact fit moves a
+    # lot with sigma_t: on the bench it is within 10 % on most captures, up to 1.6x on a few
     assert estimated.report.metrics.nrmse <= 1.1 * true.report.metrics.nrmse
 
 
