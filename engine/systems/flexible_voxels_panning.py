@@ -52,6 +52,9 @@ SEARCH_ITERATIONS = 50
 MARGIN_SE = 1.0
 
 
+PENALTY_NAMES = {"tv": "TV", "smooth": "quadratic-smoothness"}
+
+
 def panning_operator(op: FlexibleVoxelSampling, velocity, keep=None) -> GlobalTranslation:
     """One image moving at `velocity` through this firing order; `keep` (F, H, W; None: all)
     says which measurements it fits."""
@@ -84,7 +87,7 @@ def candidate(
     rng = np.random.default_rng(SEARCH_SPLIT_SEED)
     search_held = (rng.random(y.shape) < HELD_OUT_FRACTION) & ~split.held
     start = float(jnp.mean(y))
-    velocity, weight, _, curve = translation.search_velocity(
+    velocity, weight, _, curve, (final_weight, penalty) = translation.search_velocity(
         lambda v, keep: panning_operator(op, v, verdict_keep if keep is None else keep),
         y,
         search_held,
@@ -106,6 +109,8 @@ def candidate(
         "flow_guess_px": [float(v) for v in guess],
         "search": curve,
         "weight": float(weight),
+        "final_penalty": penalty,
+        "final_weight": float(final_weight),
     }
 
 
@@ -134,11 +139,17 @@ def reconstruct(op: FlexibleVoxelSampling, y: jnp.ndarray, pan: dict) -> tuple[n
     t0 = time.perf_counter()
     panning = panning_operator(op, np.asarray(pan["velocity_px"]))
     x0, trace = translation.fit(
-        panning, y, pan["weight"], float(jnp.mean(y)), translation.FISTA_ITERATIONS
+        panning,
+        y,
+        pan["final_weight"],
+        float(jnp.mean(y)),
+        translation.FISTA_ITERATIONS,
+        pan["final_penalty"],
     )
     trace.stop_reason = (
         f"one image panning at {pan['velocity_px']} px a sub-frame (chosen by hold-out), "
-        f"TV-regularised FISTA, {trace.iterations} iterations"
+        f"{PENALTY_NAMES[pan['final_penalty']]}-regularised FISTA (the penalty by hold-out), "
+        f"{trace.iterations} iterations"
     )
     trace.notes["panning_fit_s"] = time.perf_counter() - t0
     return np.asarray(panning.video(x0)).reshape(op.in_shape), trace

@@ -383,14 +383,16 @@ def translation_candidate(
             f"below {translation.MIN_FLOW_PX:g} (no panning to read)",
         }
     start = float(np.mean(capture.level)) / capture.scale
-    velocity, chosen_weight, prediction, curve = translation.search_velocity(
-        lambda v, keep: translation_operator(capture, op, v, keep),
-        capture.y,
-        held,
-        weight,
-        start,
-        guess,
-        total,
+    velocity, chosen_weight, prediction, curve, (final_weight, penalty) = (
+        translation.search_velocity(
+            lambda v, keep: translation_operator(capture, op, v, keep),
+            capture.y,
+            held,
+            weight,
+            start,
+            guess,
+            total,
+        )
     )
     return {
         "tried": True,
@@ -399,6 +401,8 @@ def translation_candidate(
         "flow_guess_px": [float(v) for v in guess],
         "search": curve,
         "weight": float(chosen_weight),
+        "final_penalty": penalty,
+        "final_weight": float(final_weight),
     }
 
 
@@ -412,22 +416,28 @@ def reconstruct_translation(spec: JobSpec, capture: Capture, choice: dict) -> Sy
     panning = translation_operator(capture, op, np.asarray(pan["velocity_px"]))
     start = float(np.mean(capture.level)) / capture.scale
     x0, trace = translation.fit(
-        panning, capture.y, pan["weight"], start, translation.FISTA_ITERATIONS
+        panning,
+        capture.y,
+        pan["final_weight"],
+        start,
+        translation.FISTA_ITERATIONS,
+        pan["final_penalty"],
     )
     x = panning.video(x0)
+    prior = "TV" if pan["final_penalty"] == "tv" else "a quadratic smoothness penalty"
     trace.stop_reason = (
         f"one image panning at {pan['velocity_px']} px a sub-frame (chosen by hold-out), "
-        f"TV-regularised FISTA, {trace.iterations} iterations"
+        f"{prior} on it, FISTA, {trace.iterations} iterations"
     )
     model = {
         "system": "p2c2",
         "spatial_factor": op.factor,
         "snapshots": k,
         "frames_per_snapshot": t,
-        "prior": "one image moving at a constant velocity, TV on it",
+        "prior": f"one image moving at a constant velocity, {prior} on it",
         "prior_reason": "one image panning at one velocity predicted the held-out "
         "measurements better than the flow pipeline (global_translation)",
-        "weight": pan["weight"],
+        "weight": pan["final_weight"],
         **choice,
         "flow_rounds": [],
         **capture.fields,

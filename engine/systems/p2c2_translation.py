@@ -32,6 +32,7 @@ import numpy as np
 
 from engine.auto.holdout import held_out_squared, paired_z
 from engine.flow import consistent_flow
+from engine.operators.differences import difference, difference_adjoint
 from engine.operators.p2c2 import GlobalTranslation
 from engine.priors.total_variation import TotalVariation
 from engine.solvers.common import NORM_SAFETY, reference_norm, x_of
@@ -42,8 +43,15 @@ MAX_SPEED_PX = 3.0  # px per sub-frame the canvas has room for (the zoo pans at 
 # panning members of zoo seed 100 (the best per member 0.003 to 0.03; 0.01 within 1.5 dB of
 # each member's best)
 TRANSLATION_WEIGHT = 0.01
-# and at the velocity found the hold-out picks the weight among these multiples of it
+# and at the velocity found the hold-out picks the weight among these multiples of it, or a
+# quadratic smoothness penalty (0.5 w ||D x0||^2) at SMOOTH_FACTORS times the operator's
+# ||A||^2 (the data term's curvature: flexible_voxels' is about 1.4, p2c2's at factor 2 about
+# 80): TV alone left flexible_voxels' smooth pans of zoo seeds 11 and 23 1.6-8 dB below the
+# refined merge; with the true velocity the penalty at 0.03-0.1 (||A||^2 ~ 1) fitted them
+# 1.5-5 dB better than TV's best weight, a natural pan alike (42.2 against 42.1 dB)
 WEIGHT_FACTORS = (0.3, 1.0, 3.0)
+SMOOTH_FACTORS = (0.01, 0.03, 0.1, 0.3)
+PENALTIES = ("tv", "smooth")
 FISTA_ITERATIONS, SEARCH_ITERATIONS, TV_INNER = 150, 150, 10
 # Power iterations for each fit's step: a panning operator's top eigenvalues lie close, so the
 # default run (to rtol 1e-6, up to 1000) took 0.7-1.2 s a fit, three times the fit; 100 came
@@ -81,15 +89,28 @@ class FistaState(NamedTuple):
     t: jax.Array
 
 
+def gradient_energy(x: jax.Array) -> jax.Array:
+    """0.5 ||D x||^2, D the differences on both axes of an image (none across its border)."""
+    return 0.5 * sum(jnp.sum(difference(x, axis, "valid") ** 2) for axis in (-2, -1))
+
+
+def gradient_energy_gradient(x: jax.Array) -> jax.Array:
+    """D^T D x: the gradient of gradient_energy (||D^T D|| <= 8)."""
+    return sum(difference_adjoint(difference(x, axis, "valid"), axis, "valid") for axis in (-2, -1))
+
+
 @functools.cache
-def _fista_step(inner: int):
+def _fista_step(inner: int, penalty: str = "tv"):
     @stable_kernel
     def step(state: FistaState, data):
         op, y, step_size, weight, y_norm = data
         miss = op.forward(state.z) - y
         gradient = op.adjoint(miss)
-        prior = TotalVariation(weight, ndim=2, iterations=inner)
-        x = prior.prox(state.z - step_size * gradient, step_size)
+        if penalty == "smooth":
+            x = state.z - step_size * (gradient + weight * gradient_energy_gradient(state.z))
+        else:
+            prior = TotalVariation(weight, ndim=2, iterations=inner)
+            x = prior.prox(state.z - step_size * gradient, step_size)
         t = (1.0 + jnp.sqrt(1.0 + 4.0 * state.t * state.t)) / 2.0
         z = x + ((state.t - 1.0) / t) * (x - state.x)
         return FistaState(x, z, t), jnp.linalg.norm(miss) / y_norm, jnp.nan
@@ -97,11 +118,24 @@ def _fista_step(inner: int):
     return step
 
 
-def fit(op: GlobalTranslation, y: jax.Array, weight: float, start: float, iterations: int) -> tuple:
-    """TV-regularised least squares on x0 by FISTA (step 1/L, L by power iteration), from a
-    flat canvas at `start`: (x0, trace)."""
+def fit(
+    op: GlobalTranslation,
+    y: jax.Array,
+    weight: float,
+    start: float,
+    iterations: int,
+    penalty: str = "tv",
+) -> tuple:
+    """Least squares on x0 with weight TV(x0) (penalty "tv") or weight gradient_energy(x0)
+    ("smooth") by FISTA (step 1/L, L by power iteration, plus 8 weight for the smooth
+    penalty's own part), from a flat canvas at `start`: (x0, trace)."""
+    if penalty not in PENALTIES:
+        raise ValueError(f"unknown penalty {penalty!r}; known: {', '.join(PENALTIES)}")
     x0 = jnp.full(op.in_shape, start, op.dtype)
-    lipschitz = max(op.norm_squared(POWER_ITERATIONS) * NORM_SAFETY, float(np.finfo(op.dtype).tiny))
+    lipschitz = op.norm_squared(POWER_ITERATIONS) * NORM_SAFETY
+    if penalty == "smooth":
+        lipschitz += 8.0 * weight
+    lipschitz = max(lipschitz, float(np.finfo(op.dtype).tiny))
     data = (
         op,
         y * op.keep,
@@ -111,8 +145,8 @@ def fit(op: GlobalTranslation, y: jax.Array, weight: float, start: float, iterat
     )
     state = FistaState(x0, x0, jnp.asarray(1.0, op.dtype))
     final, trace = run_iterations(
-        "fista_tv_global_translation",
-        _fista_step(TV_INNER),
+        f"fista_{penalty}_global_translation",
+        _fista_step(TV_INNER, penalty),
         x_of,
         state,
         data,
@@ -122,12 +156,18 @@ def fit(op: GlobalTranslation, y: jax.Array, weight: float, start: float, iterat
     return final.x, trace
 
 
-def objective(op: GlobalTranslation, x0: jax.Array, y: jax.Array, weight: float) -> float:
-    """0.5 ||A x0 - y||^2 + weight TV(x0) over the fitted measurements (inf if not finite):
-    what the fit minimised. Within a few tenths of a pixel of the true velocity it was lowest
-    at the truth on zoo seed 100's panning members."""
+def objective(
+    op: GlobalTranslation, x0: jax.Array, y: jax.Array, weight: float, penalty: str = "tv"
+) -> float:
+    """0.5 ||A x0 - y||^2 + the penalty over the fitted measurements (inf if not finite): what
+    the fit minimised. Within a few tenths of a pixel of the true velocity it was lowest at
+    the truth on zoo seed 100's panning members (TV)."""
     miss = op.forward(x0) - y * op.keep
-    value = 0.5 * float(jnp.sum(miss * miss)) + float(TotalVariation(weight, ndim=2).value(x0))
+    if penalty == "smooth":
+        prior = weight * float(gradient_energy(x0))
+    else:
+        prior = float(TotalVariation(weight, ndim=2).value(x0))
+    value = 0.5 * float(jnp.sum(miss * miss)) + prior
     return value if np.isfinite(value) else np.inf
 
 
@@ -186,28 +226,30 @@ def search_velocity(
     compass_search from there, then the vertex of the objectives' (objective()) parabola on
     each axis through the last stencil (+-REFINE_PX), kept if it predicts the held-out
     measurements better; there, the TV weight (`weight` times WEIGHT_FACTORS) that predicts
-    them best. make_op(velocity, keep) builds the operator; each fit runs `iterations`
-    FISTA iterations. Returns the velocity, the weight,
-    their fit's prediction of every measurement, and [vy, vx, weight, held-out miss,
-    objective] of each fit."""
+    them best, and the penalty a final fit takes: that TV or the smooth one at SMOOTH_FACTORS
+    times ||A||^2, whichever predicts better. make_op(velocity, keep) builds the operator;
+    each fit runs `iterations` FISTA iterations. Returns the velocity, the TV weight, its
+    fit's prediction of every measurement, [vy, vx, TV weight, held-out miss, objective] of
+    each TV fit, and the final fit's (weight, penalty)."""
     keep = jnp.asarray(~held, y.dtype) * make_op(np.zeros(2), None).keep
     held_y = np.asarray(y, np.float64)[held]
-    tried: dict[tuple[tuple[float, float], float], tuple[float, float, jax.Array]] = {}
+    tried: dict[tuple, tuple[float, float, jax.Array]] = {}
 
     def key(velocity) -> tuple[float, float]:
         clipped = np.clip(np.asarray(velocity, np.float64), -MAX_SPEED_PX, MAX_SPEED_PX)
         return (round(float(clipped[0]), 2), round(float(clipped[1]), 2))
 
-    def tried_at(velocity: tuple[float, float], tv: float = weight) -> tuple:
-        if (velocity, tv) not in tried:
+    def tried_at(velocity: tuple[float, float], tv: float = weight, penalty: str = "tv"):
+        if (velocity, tv, penalty) not in tried:
             op = make_op(np.asarray(velocity), keep)
-            x0, trace = fit(op, y, tv, start, iterations)
+            x0, trace = fit(op, y, tv, start, iterations, penalty)
             total.absorb(trace)
             prediction = make_op(np.asarray(velocity), None).forward(x0)
             miss = np.asarray(prediction, np.float64)[held] - held_y
             held_miss = float(np.sum(miss**2)) if np.isfinite(miss).all() else np.inf
-            tried[velocity, tv] = (held_miss, objective(op, x0, y, tv), prediction)
-        return tried[velocity, tv]
+            value = objective(op, x0, y, tv, penalty)
+            tried[velocity, tv, penalty] = (held_miss, value, prediction)
+        return tried[velocity, tv, penalty]
 
     def held_miss(velocity) -> float:
         return tried_at(velocity)[0]
@@ -233,10 +275,22 @@ def search_velocity(
     if held_miss(key(vertex)) < held_miss(best):
         best = key(vertex)
     # the TV weight at the velocity found: the one whose fit predicts best of WEIGHT_FACTORS
-    # times `weight`
+    # times `weight`; that fit is the candidate's prediction
     chosen = min((weight * f for f in WEIGHT_FACTORS), key=lambda tv: tried_at(best, tv)[0])
-    curve = [[vy, vx, tv, miss, value] for ((vy, vx), tv), (miss, value, _) in tried.items()]
-    return np.asarray(best), chosen, tried_at(best, chosen)[2], curve
+    # and the penalty its final fit takes, if the candidate wins: the best predicting of that
+    # and the smooth one at SMOOTH_FACTORS times ||A||^2. Only then: with the smooth penalty
+    # in the verdict a smooth field shifted by a wrong velocity predicted nearly as well as
+    # the still one (p2c2, a still smooth scene at 2 % noise: the search's (-0.19, -1.08)
+    # beat the flow pipeline's held-out misses with it and lost 11 dB)
+    data_curvature = make_op(best, keep).norm_squared(POWER_ITERATIONS)
+    options = [(chosen, "tv")] + [(round(f * data_curvature, 4), "smooth") for f in SMOOTH_FACTORS]
+    final = min(options, key=lambda option: tried_at(best, *option)[0])
+    curve = [
+        [vy, vx, tv, miss, value]
+        for ((vy, vx), tv, kind), (miss, value, _) in tried.items()
+        if kind == "tv"
+    ]
+    return np.asarray(best), chosen, tried_at(best, chosen)[2], curve, final
 
 
 def translation_verdict(

@@ -88,7 +88,7 @@ def test_the_search_finds_a_pan_from_a_first_pass_that_misreads_it(member) -> No
     angle = np.deg2rad(15.0)
     turn = np.array([[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]])
     guess = turn @ truth / 10
-    velocity, _, prediction, curve = translation.search_velocity(
+    velocity, _, prediction, curve, _ = translation.search_velocity(
         lambda v, keep: system.translation_operator(capture, op, v, keep),
         capture.y,
         held_out_split(capture.y, capture.data_terms).held,
@@ -123,3 +123,43 @@ def test_a_velocity_against_the_first_pass_flow_is_refused_even_where_it_predict
         verdict = translation_verdict(pan, y + 0.1, "40", y, split)
         assert verdict["z"] < 0 and verdict["used"] is used, verdict["reason"]
         assert ("points against the first pass's flow" in verdict["reason"]) is not used
+
+
+def test_a_smooth_pan_is_fitted_with_the_smooth_penalty_where_it_predicts_better() -> None:
+    """The panning image's final fit takes TV or the quadratic smoothness penalty, whichever
+    predicts the held-out measurements better (the verdict itself stays TV's). Measured on
+    smooth pans seeds 35-37 (no zoo sample the factors were read on): p2c2 +6.0 to +6.3 dB over
+    the TV fit where the pan won; this member 27.67 -> 33.69 dB."""
+    from unittest import mock
+
+    from engine.systems import p2c2_translation as translation
+
+    c = case("p2c2", zoo.Member("smooth", "translate", 2.0, 200.0, 0.02, seed=36))
+    spec = parse_spec({"model": c.model, "recon": {}})
+    result = engine.reconstruct(spec, c.arrays)
+    pan = result.report.model["global_translation"]
+    assert pan["used"] and pan["final_penalty"] == "smooth", pan["reason"]
+    assert result.report.model["weight"] == pan["final_weight"]
+    with mock.patch.object(translation, "SMOOTH_FACTORS", ()):
+        tv_only = engine.reconstruct(spec, c.arrays)
+    assert tv_only.report.model["global_translation"]["final_penalty"] == "tv"
+    assert psnr(result.array, c.truth) >= psnr(tv_only.array, c.truth) + 3.0
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_the_smooth_penalty_is_the_gradient_energy_and_an_unknown_one_is_refused(dtype) -> None:
+    import jax
+
+    from engine import runtime
+    from engine.systems import p2c2_translation as translation
+
+    runtime.configure()  # x64 on: the array's dtype is the precision
+    x = jnp.asarray(np.random.default_rng(1).standard_normal((9, 11)), dtype)
+    np.testing.assert_allclose(
+        translation.gradient_energy_gradient(x),
+        jax.grad(translation.gradient_energy)(x),
+        rtol=1e-5,
+        atol=1e-5,
+    )
+    with pytest.raises(ValueError, match="unknown penalty 'l1'"):
+        translation.fit(None, x, 0.1, 0.0, 5, "l1")
