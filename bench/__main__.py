@@ -24,6 +24,7 @@ BENCHMARKS = {
     "real_captures": "bench.real_captures",
     "flexible_still": "bench.flexible_still",
     "coded_exposure_still": "bench.coded_exposure_still",
+    "colour_still": "bench.colour_still",
 }
 
 
