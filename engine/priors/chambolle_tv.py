@@ -8,7 +8,9 @@ stop, evaluated per frame. It returns the iterate from the start of the last ite
 scikit-image does, so a capped number of inner steps gives the same smoothing.
 
 The few inner steps are unrolled over the whole (T, H, W) stack, with a per-frame "still
-running" mask standing in for scikit-image's per-frame `break`, so XLA fuses them.
+running" mask standing in for scikit-image's per-frame `break`, so XLA fuses them. GAP runs
+them without the stop (early_stop=False: scikit-image's iteration at eps = 0), which its
+capped 5 steps hardly ever reach and whose per-frame sums cost a sixth of GAP-TV's time.
 """
 
 from __future__ import annotations
@@ -32,14 +34,22 @@ def _negative_divergence(p0: jax.Array, p1: jax.Array) -> jax.Array:
 
 
 def tv_denoise_per_frame(
-    frames: jax.Array, weight: float | jax.Array, n_iter: int, eps: float = 2.0e-4
+    frames: jax.Array,
+    weight: float | jax.Array,
+    n_iter: int,
+    eps: float = 2.0e-4,
+    early_stop: bool = True,
 ) -> jax.Array:
     """Denoise each frame of a (..., H, W) stack independently.
 
-    A weight of 0 (as a number) returns the input; a traced weight must be positive.
+    A weight of 0 (as a number) returns the input; a traced weight must be positive. With
+    early_stop False, every frame runs all n_iter steps (scikit-image's with eps = 0), which
+    skips the per-frame energy sums: GAP's capped denoiser (see _all_steps).
     """
     if n_iter < 1 or (isinstance(weight, int | float) and weight == 0):
         return frames
+    if not early_stop:
+        return _all_steps(frames, jnp.asarray(weight, frames.dtype), n_iter)
     w = jnp.asarray(weight, frames.dtype)
     size = frames.shape[-1] * frames.shape[-2]
     per_frame = (-2, -1)
@@ -70,3 +80,29 @@ def tv_denoise_per_frame(
             running = running & ~(jnp.abs(e_prev - energy) < eps * e_init)
         e_prev = energy
     return result
+
+
+def _all_steps(frames: jax.Array, w: jax.Array, n_iter: int) -> jax.Array:
+    """n_iter Chambolle steps without the energy stop, the differences as masked rolls (the
+    dual field's last row and column stay zero, so the roll's wrap adds nothing): XLA fuses
+    this into fewer passes, GAP-TV on the SCI scenes 16 % faster end to end (0.079 -> 0.068 s a
+    256 x 256 x 8 snapshot on 2 cores). Within GAP-TV's 5 inner steps the stop moved the
+    results by at most 0.13 of 255 (Drop; Runner and Traffic by round-off), the PSNR by under
+    0.001 dB."""
+    h, w_ = frames.shape[-2:]
+    below = (jnp.arange(h) < h - 1)[:, None]
+    right = (jnp.arange(w_) < w_ - 1)[None, :]
+    p0 = jnp.zeros_like(frames)
+    p1 = jnp.zeros_like(frames)
+    out = frames
+    for i in range(n_iter):
+        if i > 0:
+            out = frames + (jnp.roll(p0, 1, -2) - p0) + (jnp.roll(p1, 1, -1) - p1)
+        if i == n_iter - 1:
+            break  # what follows only shapes the next iterate, which is never returned
+        g0 = jnp.where(below, jnp.roll(out, -1, -2) - out, 0.0)
+        g1 = jnp.where(right, jnp.roll(out, -1, -1) - out, 0.0)
+        scale = 1.0 / (1.0 + jnp.sqrt(g0 * g0 + g1 * g1) * (_TAU / w))
+        p0 = (p0 - _TAU * g0) * scale
+        p1 = (p1 - _TAU * g1) * scale
+    return out

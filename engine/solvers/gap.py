@@ -85,7 +85,7 @@ def _denoise(
 ) -> jax.Array:
     """The plug-in denoiser; 3-D priors act on each snapshot's (T, H, W) block."""
     if name == "tv_per_frame":
-        return tv_denoise_per_frame(x, weight, inner)
+        return tv_denoise_per_frame(x, weight, inner, early_stop=False)
     if name == "tv_colour_3d":  # (sub-frame, colour) stacks of a Bayer capture: engine.colour
         return tv_colour_3d(x, weight, inner, frames // 3)
     if name in ("tv_per_frame_static", "tv_3d_static", "tv_3d_time_static"):
@@ -98,10 +98,12 @@ def _denoise(
             static, value, _denoise(name[: -len("_static")], inner, x, weight, frames, ())
         )
     if name == "tv_per_frame_motion":
-        flat = tv_denoise_per_frame(x, weight, inner).reshape(-1, *x.shape[-2:])
+        flat = tv_denoise_per_frame(x, weight, inner, early_stop=False)
+        flat = flat.reshape(-1, *x.shape[-2:])
         return motion_average(flat, extra).reshape(x.shape)
     if name == "tv_per_frame_constancy":
-        return brightness_constancy_prox(tv_denoise_per_frame(x, weight, inner), *extra)
+        denoised = tv_denoise_per_frame(x, weight, inner, early_stop=False)
+        return brightness_constancy_prox(denoised, *extra)
     block = x.reshape(-1, frames, *x.shape[-2:])
     if name == "tv_3d":
         out = TotalVariation(weight, ndim=3, iterations=inner).prox(block, 1.0)
@@ -160,14 +162,22 @@ def gap_push(y, yb, y1, terms, accelerate: bool):
 GRAM_PROBE_TOLERANCE = 1e-3  # float32 round-off of A A^T r against diag * r is ~1e-7
 
 
+@jax.jit
+def _gram_and_probe(op, probe: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """A A^T 1, ||A A^T probe - (A A^T 1) probe|| and ||(A A^T 1) probe||, in one compiled
+    call (eagerly, a coded operator's per-frame slices cost more than GAP's iterations)."""
+    gram = op.forward(op.adjoint(jnp.ones(op.out_shape, op.dtype)))
+    expected = gram * probe
+    off = jnp.linalg.norm(op.forward(op.adjoint(probe)) - expected)
+    return gram, off, jnp.linalg.norm(expected)
+
+
 def gram_diagonal(op) -> jax.Array:
     """diag(A A^T), after checking on a random probe that A A^T is diagonal: GAP's exact
     projection divides by it, so any other operator is refused, not solved wrongly."""
-    gram = op.forward(op.adjoint(jnp.ones(op.out_shape, op.dtype)))
     probe = jnp.asarray(np.random.default_rng(0).standard_normal(op.out_shape), op.dtype)
-    expected = gram * probe
-    off = jnp.linalg.norm(op.forward(op.adjoint(probe)) - expected)
-    if float(off) > GRAM_PROBE_TOLERANCE * float(jnp.linalg.norm(expected)):
+    gram, off, scale = _gram_and_probe(op, probe)
+    if float(off) > GRAM_PROBE_TOLERANCE * float(scale):
         raise ValueError(
             f"GAP needs an operator whose A A^T is diagonal; {type(op).__name__}'s is not "
             "(use a proximal-gradient or ADMM solver for it)"

@@ -30,7 +30,7 @@ from engine.measurement_validity import data_terms_of, excluded_warnings
 from engine.noise_estimate import estimate_coded_noise
 from engine.operators import CodedExposure, Diagonal
 from engine.solvers import gap_denoise, pdhg
-from engine.solvers.common import relative_misfit
+from engine.solvers.common import operator_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
@@ -528,7 +528,7 @@ def solve(
         x, trace, chosen = _gap(spec, op, y, progress, sigma, data_terms)
 
     # the residual over the linear measurements
-    residual = float(relative_misfit(op.forward(x), y, jnp.asarray(linear, y.dtype)))
+    residual = float(operator_misfit(op, x, y, jnp.asarray(linear, y.dtype)))
 
     warnings = excluded_warnings(validity)
     if unobserved:

@@ -13,7 +13,7 @@ from engine.colour import CHROMA_WEIGHT_FACTOR, colour_mask
 from engine.measurement_validity import excluded_warnings
 from engine.operators import CodedExposure
 from engine.solvers import gap_denoise
-from engine.solvers.common import relative_misfit
+from engine.solvers.common import operator_misfit
 from engine.solvers.driver import ProgressCallback
 from engine.systems.coded_exposure_colour_still import denoise_mosaic_reading, mosaic_noise_sigma
 from engine.systems.coded_exposure_still import still_test
@@ -121,7 +121,7 @@ def solve_colour(
             terms=prepared.terms,
         )
     linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
-    residual = float(relative_misfit(op.forward(x), prepared.y, linear))
+    residual = float(operator_misfit(op, x, prepared.y, linear))
     video = np.asarray(x).reshape(k * frames, 3, h, w).transpose(0, 2, 3, 1)
     model = {
         "system": "coded_exposure",

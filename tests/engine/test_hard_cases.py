@@ -140,3 +140,18 @@ def test_divergence_is_detected_and_named() -> None:
     assert err.value.stage == "exploding"
     assert err.value.iteration <= 10
     assert "NaN or Inf" in str(err.value)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_one_bad_entry_of_the_iterate_is_detected_though_its_residual_is_finite(bad) -> None:
+    """The loop reads a NaN or Inf anywhere in the iterate from its change's norm, not only
+    from the residual the step reports."""
+    import jax.numpy as jnp
+
+    def spoil(state, data):
+        x = state.at[1].set(jnp.where(state[0] > 3.0, bad, state[1])) + 1.0
+        return x, jnp.asarray(0.5, x.dtype), jnp.asarray(0.0, x.dtype)
+
+    with pytest.raises(SolverDiverged) as err:
+        run_iterations("spoiling", spoil, lambda s: s, np.zeros(4, np.float32), None, max_iter=20)
+    assert err.value.iteration == 5  # the fifth step, from x[0] = 4, is the first to spoil it
