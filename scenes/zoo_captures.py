@@ -258,6 +258,18 @@ def _conjugate_gradients(apply, rhs: np.ndarray, x: np.ndarray, steps: int) -> n
 ALIGNMENTS = {"static": "centred", "translate": "start", "object": "start+offsets"}
 
 
+def multi_exposure_offsets(member: Member, lengths, rng: np.random.Generator) -> np.ndarray:
+    """The member's true box centres along the motion (px, mean zero), drawn from `rng` as
+    multi_exposure draws them (rng = _rng(member, 5), first)."""
+    alignment = ALIGNMENTS[member.motion]
+    offsets = np.zeros(len(lengths))
+    if alignment != "centred":  # each box runs from its exposure's start: centre at L_k / 2
+        offsets = np.asarray(lengths) / 2
+    if alignment == "start+offsets":
+        offsets = offsets + rng.uniform(-3, 3, len(lengths))
+    return offsets - offsets.mean()  # the truth: the scene at the mean of the box centres
+
+
 def multi_exposure(
     member: Member, lengths=(5.0, 9.0, 14.0), size: int = 64, noise_floor: float = 0.005
 ) -> Case:
@@ -272,13 +284,7 @@ def multi_exposure(
         member.family, size + 2 * margin, size + 2 * margin, np.random.default_rng(member.seed)
     )
     truth = canvas[margin:-margin, margin:-margin] * PEAK
-    alignment = ALIGNMENTS[member.motion]
-    offsets = np.zeros(len(lengths))
-    if alignment != "centred":  # each box runs from its exposure's start: centre at L_k / 2
-        offsets = np.asarray(lengths) / 2
-    if alignment == "start+offsets":
-        offsets = offsets + rng.uniform(-3, 3, len(lengths))
-    offsets = offsets - offsets.mean()  # the truth: the scene at the mean of the box centres
+    offsets = multi_exposure_offsets(member, lengths, rng)
     frames = motion_blurred(canvas * PEAK, lengths, member.direction_deg, offsets, margin)
     lengths_arr = np.asarray(lengths)
     sigma = (max(member.noise, noise_floor) * PEAK) * lengths_arr.max() / lengths_arr
