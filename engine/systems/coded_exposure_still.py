@@ -75,6 +75,7 @@ from scipy.ndimage import convolve, gaussian_filter, uniform_filter
 
 from engine.auto.sure import reading_risk, sure_risk
 from engine.harmonic_fill import harmonic_fill
+from engine.priors.smoothness import gradient_energy_gradient
 from engine.priors.total_variation import TotalVariation
 
 MOTION_Z = 3.0
@@ -107,13 +108,6 @@ FISTA_ITERATIONS, TV_INNER = 100, 10
 SURE_WINDOW = 128  # px a side: a larger frame's denoiser is chosen on its central window
 
 
-def _gradient_energy_gradient(s: jax.Array) -> jax.Array:
-    """D^T D s, D the forward differences on both axes (nothing across the border)."""
-    dy, dx = jnp.diff(s, axis=0), jnp.diff(s, axis=1)
-    out = jnp.zeros_like(s).at[:-1].add(-dy).at[1:].add(dy)
-    return out.at[:, :-1].add(-dx).at[:, 1:].add(dx)
-
-
 @functools.partial(jax.jit, static_argnames=("penalty", "iterations"))
 def weighted_denoise(
     reading: jax.Array,
@@ -135,7 +129,7 @@ def weighted_denoise(
         x, z, t = state
         gradient = precision * (z - reading)
         if penalty == "smooth":
-            moved = z - step * (gradient + weight * _gradient_energy_gradient(z))
+            moved = z - step * (gradient + weight * gradient_energy_gradient(z))
         else:
             moved = prior.prox(z - step * gradient, step)
         t_next = (1.0 + jnp.sqrt(1.0 + 4.0 * t * t)) / 2.0

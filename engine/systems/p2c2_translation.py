@@ -32,8 +32,8 @@ import numpy as np
 
 from engine.auto.holdout import held_out_squared, paired_z
 from engine.flow import consistent_flow
-from engine.operators.differences import difference, difference_adjoint
 from engine.operators.p2c2 import GlobalTranslation
+from engine.priors.smoothness import gradient_energy, gradient_energy_gradient
 from engine.priors.total_variation import TotalVariation
 from engine.solvers.common import NORM_SAFETY, reference_norm, x_of
 from engine.solvers.driver import Trace, run_iterations, stable_kernel
@@ -87,16 +87,6 @@ class FistaState(NamedTuple):
     x: jax.Array
     z: jax.Array  # the extrapolated point
     t: jax.Array
-
-
-def gradient_energy(x: jax.Array) -> jax.Array:
-    """0.5 ||D x||^2, D the differences on both axes of an image (none across its border)."""
-    return 0.5 * sum(jnp.sum(difference(x, axis, "valid") ** 2) for axis in (-2, -1))
-
-
-def gradient_energy_gradient(x: jax.Array) -> jax.Array:
-    """D^T D x: the gradient of gradient_energy (||D^T D|| <= 8)."""
-    return sum(difference_adjoint(difference(x, axis, "valid"), axis, "valid") for axis in (-2, -1))
 
 
 @functools.cache

@@ -151,13 +151,14 @@ def test_the_smooth_penalty_is_the_gradient_energy_and_an_unknown_one_is_refused
     import jax
 
     from engine import runtime
+    from engine.priors import smoothness
     from engine.systems import p2c2_translation as translation
 
     runtime.configure()  # x64 on: the array's dtype is the precision
     x = jnp.asarray(np.random.default_rng(1).standard_normal((9, 11)), dtype)
     np.testing.assert_allclose(
-        translation.gradient_energy_gradient(x),
-        jax.grad(translation.gradient_energy)(x),
+        smoothness.gradient_energy_gradient(x),
+        jax.grad(smoothness.gradient_energy)(x),
         rtol=1e-5,
         atol=1e-5,
     )
