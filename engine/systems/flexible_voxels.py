@@ -23,10 +23,10 @@ it travels 2 px or more and predicts a held-out tenth of the pixels better by MA
 standard errors. Given recon.noise_sigma, the pixels read still at full resolution are
 TV-denoised where SURE says it pays (flexible_voxels_still); without it a still capture comes
 back equal to its full-resolution reading. Zoo seed 100 (18 members, F = 1), gain over the
-better of the full-resolution and fastest readings: 0.00 / +2.37 / +12.03 min / median / max
-(-0.54 / +1.35 / +7.17 before the panning candidate and the specks; it replaced the merge on
-three of six pans, +2.16, +12.03, +2.82 where they had +1.47, +1.22, +1.87), a moving capture
-3-7 s and a still one 3.3 s on 2 cores (the search is 18-20 fits); seed 11 (9): 0.00 / +3.79
+better of the full-resolution and fastest readings: 0.00 / +2.93 / +12.03 min / median / max
+(-0.54 / +1.35 / +7.17 before the panning candidate and the specks; it replaces the merge on
+four of six pans, +3.29, +8.98, +12.03, +5.81 where the merge had +1.47, +5.29, +1.22, +1.87),
+a capture 1.7-3.3 s on 2 cores (the search is 18-20 fits); seed 11 (9): 0.00 / +3.79
 (-0.91 / +1.30 while a merge that read 95 % still was not searched); seed 23 (18): 0.00 /
 +4.64 / +11.88 (-1.50 / +4.64 / +11.88 before the specks).
 """

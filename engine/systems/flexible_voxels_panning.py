@@ -97,8 +97,12 @@ def candidate(
         total,
         SEARCH_ITERATIONS,
     )
+    # the verdict judges the fit that would be used: the final penalty at its weight (TV's is
+    # the search's weight). With the TV fit judged, three smooth pans of zoo seeds 100, 11, 23,
+    # 31 and 40 (90 members) that the smooth fit reconstructs better were refused (+5.29,
+    # +8.84, +3.08 dB; judged by their smooth fit +8.98, +9.86, +5.52), every other the same
     verdict_op = panning_operator(op, velocity, verdict_keep)
-    x0, trace = translation.fit(verdict_op, y, weight, start, SEARCH_ITERATIONS)
+    x0, trace = translation.fit(verdict_op, y, final_weight, start, SEARCH_ITERATIONS, penalty)
     total.absorb(trace)
     prediction = panning_operator(op, velocity).forward(x0)
     return {

@@ -40,6 +40,15 @@ def test_a_panning_capture_is_read_as_one_moving_image() -> None:
     assert _gain(c, result) >= 6.0
 
 
+def test_a_smooth_pan_is_judged_by_the_smooth_fit_it_would_use() -> None:
+    # the verdict fits the candidate with the penalty its final fit takes: judged by its TV fit
+    # this pan kept the merge (z +1.06, +4.33 dB); by its smooth fit z -1.48, +7.38 dB
+    c, result = _run(zoo.Member("smooth", "translate", 1.0, 300.0, 0.02, seed=35))
+    pan = result.report.model["panning"]
+    assert pan["used"] and pan["final_penalty"] == "smooth", pan["reason"]
+    assert _gain(c, result) >= 6.0
+
+
 def test_a_crossing_object_keeps_the_refined_merge() -> None:
     _, result = _run(zoo.Member("shapes", "object", 1.0, 45.0, 0.01, seed=32))
     pan = result.report.model["panning"]
