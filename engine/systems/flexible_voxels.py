@@ -20,13 +20,14 @@ of the zoo's moving members. A region read faster than r = 1 but smaller than a 
 read at r = 1 (_without_specks). Then one panning image (flexible_voxels_panning: the whole
 scene one image at one velocity, every pixel a sample of it) replaces the refined merge where
 it travels 2 px or more and predicts a held-out tenth of the pixels better by MARGIN_SE
-standard errors. Given recon.noise_sigma, the pixels read still at full resolution are
-TV-denoised where SURE says it pays (flexible_voxels_still); without it a still capture comes
-back equal to its full-resolution reading. Zoo seed 100 (18 members, F = 1), gain over the
-better of the full-resolution and fastest readings: 0.00 / +2.93 / +12.03 min / median / max
-(-0.54 / +1.35 / +7.17 before the panning candidate and the specks; it replaces the merge on
-four of six pans, +3.29, +8.98, +12.03, +5.81 where the merge had +1.47, +5.29, +1.22, +1.87),
-a capture 1.7-3.3 s on 2 cores (the search is 18-20 fits); seed 11 (9): 0.00 / +3.79
+standard errors (none where its velocity agrees with the fastest interpretation's flow).
+Given recon.noise_sigma, the pixels read still at full resolution are TV-denoised where SURE
+says it pays (flexible_voxels_still); without it a still capture comes back equal to its
+full-resolution reading. Zoo seed 100 (18 members, F = 1), gain over the better of the
+full-resolution and fastest readings: 0.00 / +3.60 / +15.73 min / median / max (-0.54 /
++1.35 / +7.17 before the panning candidate and the specks; it replaces the merge on five of
+six pans, +3.29, +8.98, +15.73, +12.03, +5.81 where the merge had +1.47, +5.29, +0.13, +1.22,
++1.87), a capture 1.7-3.5 s on 2 cores (the search is 18-20 fits); seed 11 (9): 0.00 / +3.79
 (-0.91 / +1.30 while a merge that read 95 % still was not searched); seed 23 (18): 0.00 /
 +4.64 / +11.88 (-1.50 / +4.64 / +11.88 before the specks).
 """
@@ -254,10 +255,11 @@ def panning_verdict(
     if progress is not None:
         progress(0.5)
     refined, _, _ = refine(op, np.asarray(y), merged, choice, None, keep)
-    return translation_verdict(
-        pan, op.forward(jnp.asarray(refined, op.dtype)), "the refined merge", y, split,
-        panning.MARGIN_SE,
-    )  # fmt: skip
+    margin, margin_reason = panning.verdict_margin(pan)
+    verdict = translation_verdict(
+        pan, op.forward(jnp.asarray(refined, op.dtype)), "the refined merge", y, split, margin
+    )
+    return {**verdict, "margin_se": margin, "margin_reason": margin_reason}
 
 
 NO_STILL_PIXELS_WHEN_PANNING = "one panning image replaced the merge: no pixel is read still"

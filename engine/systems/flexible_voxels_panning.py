@@ -50,6 +50,14 @@ SEARCH_ITERATIONS = 50
 # better at z -0.69 and lost 2.4 dB; the panning members of zoo seeds 100, 11 and the
 # translate-only sample of seed 5 that gained were at z -1.5 or lower but one (-0.06, +0.3 dB)
 MARGIN_SE = 1.0
+# unless the velocity found and the fastest interpretation's flow (the search's first guess,
+# from no fit) agree to AGREE_PX a sub-frame: then no margin. A pan of zoo seed 100 found
+# within 0.01 px of its flow kept the merge at z -0.91 (+0.13 dB; as a pan +15.7); the
+# crossing objects of zoo seeds 100, 11, 23, 31 and 40-44 ended 0.28-2.2 px off their flow
+# but one (0.03, z +3.1), the pans 0.01-0.72. Checked on seeds 41-44 (72 members): two pans
+# at z -0.05 and -0.87 within 0.01 / 0.08 px, +5.17 / +3.17 -> +6.62 / +13.74 dB, no other
+# member changed
+AGREE_PX = 0.1
 
 
 PENALTY_NAMES = {"tv": "TV", "smooth": "quadratic-smoothness"}
@@ -116,6 +124,20 @@ def candidate(
         "final_penalty": penalty,
         "final_weight": float(final_weight),
     }
+
+
+def verdict_margin(pan: dict) -> tuple[float, str]:
+    """The margin, in standard errors, the verdict asks of this candidate, and why."""
+    gap = float(np.hypot(*np.subtract(pan["velocity_px"], pan["flow_guess_px"])))
+    if gap <= AGREE_PX:
+        return 0.0, (
+            f"no margin: the velocity found is within {gap:.2f} px a sub-frame of the fastest "
+            f"interpretation's flow (up to {AGREE_PX:g} asks none)"
+        )
+    return MARGIN_SE, (
+        f"{MARGIN_SE:g} standard errors: the velocity found is {gap:.2f} px a sub-frame off the "
+        f"fastest interpretation's flow (over {AGREE_PX:g})"
+    )
 
 
 def hardly_moves(pan: dict) -> bool:

@@ -104,3 +104,23 @@ def test_the_verdict_asks_its_margin_in_standard_errors() -> None:
     assert -MARGIN_SE < kept["z"] < 0, kept["z"]
     assert kept["used"] and not refused["used"], refused["reason"]
     assert f"{-MARGIN_SE:+g} asked" in refused["reason"]
+
+
+@pytest.mark.parametrize("guess, margin", [([0.05, 1.95], 0.0), ([0.3, 1.6], 1.0)])
+def test_a_velocity_its_flow_agrees_with_asks_no_margin(guess, margin) -> None:
+    from engine.systems.flexible_voxels_panning import AGREE_PX, MARGIN_SE, verdict_margin
+
+    pan = {"velocity_px": [0.0, 2.0], "flow_guess_px": guess}
+    asked, reason = verdict_margin(pan)
+    assert asked == margin * MARGIN_SE
+    assert (f"up to {AGREE_PX:g}" in reason) is (margin == 0.0), reason
+
+
+def test_a_pan_that_agrees_with_its_flow_wins_at_under_one_standard_error() -> None:
+    # zoo seed 44 (a sample the agreement was checked on, not picked on): kept the merge at
+    # z -0.87 (+3.17 dB) with the margin asked; found within 0.08 px of its flow, +13.74
+    member = zoo.sample(18, seed=44)[9]
+    c, result = _run(member)
+    pan = result.report.model["panning"]
+    assert pan["used"] and pan["margin_se"] == 0.0, (pan["reason"], pan["margin_reason"])
+    assert _gain(c, result) >= 10.0
