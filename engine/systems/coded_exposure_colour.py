@@ -15,8 +15,11 @@ from engine.operators import CodedExposure
 from engine.solvers import gap_denoise
 from engine.solvers.common import operator_misfit
 from engine.solvers.driver import ProgressCallback
-from engine.systems.coded_exposure_colour_still import denoise_mosaic_reading, mosaic_noise_sigma
-from engine.systems.coded_exposure_still import still_test
+from engine.systems.coded_exposure_colour_still import (
+    denoise_mosaic_reading,
+    mosaic_noise_sigma,
+    mosaic_still_test,
+)
 from engine.systems.common import SystemOutcome
 
 # Fitted on colour scenes seeds 0-5 (scenes.colour, 64 x 64, 0.5-2 px per sub-frame, all four
@@ -43,7 +46,8 @@ class Prepared:
 
 def _still_colour(spec: JobSpec, prepared: Prepared, weight: float, progress):
     """One snapshot under recon.prior auto that shows no motion (coded_exposure_still's
-    test on the mosaic's reading, run before any reconstruction): one still colour image,
+    test on each phase of the mosaic, pooled: mosaic_still_test, run before any
+    reconstruction): one still colour image,
     whose mask is the code sum, by GAP with the same colour TV (each pixel's own colour is
     then its reading; the prior gives the other two), held for every sub-frame; the reading
     first denoised where its own noise estimate finds noise (coded_exposure_colour_still).
@@ -58,7 +62,9 @@ def _still_colour(spec: JobSpec, prepared: Prepared, weight: float, progress):
         if prepared.terms is None
         else np.asarray(prepared.terms)
     )
-    still, report, parts = still_test(np.asarray(prepared.y), np.asarray(prepared.mask), terms)
+    still, report, parts = mosaic_still_test(
+        np.asarray(prepared.y), np.asarray(prepared.mask), terms
+    )
     if not still:
         return None, None, report
     y, report = _denoised(prepared.y, parts, report)

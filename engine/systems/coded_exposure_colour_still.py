@@ -1,4 +1,12 @@
-"""A still colour snapshot's reading, denoised before it is demosaicked.
+"""A colour snapshot's still test, and a still one's reading denoised before it is demosaicked.
+
+The still test (coded_exposure_still.still_test) asks whether the reading's detail and level
+follow the code's timing; on the whole mosaic neighbouring pixels are other colours, and that
+detail hid the motion: colour seeds 10-29 (64 x 64, moving at 0.5-2 px a sub-frame) read as
+still on 9 of 20, 0.5-1.9 dB below their video reconstruction. So each phase takes the test
+on its own (one colour, a grey quarter-resolution snapshot) and their z-scores are pooled, sum
+over the four / 2 (each a standard score under a still scene): the moving seeds then scored
++3.2 to +41, the still ones (seeds 10-17, 64 and 128 px, 0-2 % noise) -1.1 to +1.4.
 
 A still Bayer snapshot read as one colour image keeps every pixel's own colour at its reading
 (GAP's exact projection), noise included. Each of the mosaic's four 2 x 2 phases is one colour
@@ -13,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.systems.coded_exposure_still import denoise_reading, still_noise_sigma
+from engine.systems import coded_exposure_still as mono
+from engine.systems.coded_exposure_still import denoise_reading, still_noise_sigma, still_test
 
 PHASES = ((0, 0), (0, 1), (1, 0), (1, 1))
 
@@ -30,6 +39,42 @@ def _side_by_side(planes: list[np.ndarray], fill) -> np.ndarray:
 def _phases(a: np.ndarray) -> list[np.ndarray]:
     h, w = (a.shape[0] // 2) * 2, (a.shape[1] // 2) * 2
     return [a[i:h:2, j:w:2] for i, j in PHASES]
+
+
+def mosaic_still_test(
+    y: np.ndarray, mask: np.ndarray, terms: np.ndarray
+) -> tuple[bool, dict, dict]:
+    """still_test for a snapshot y (1, H, W) of a Bayer mosaic: each 2 x 2 phase tested alone,
+    their z-scores pooled per kind (sum / 2); the parts are those of the whole mosaic."""
+    parts, why = mono.reading_parts(y, mask, terms)
+    if not parts:
+        return False, {"used": False, "reason": f"not tested: {why}"}, {}
+    phases = []
+    for i, j in PHASES:
+        _, phase, _ = still_test(y[:, i::2, j::2], mask[:, i::2, j::2], terms[:, i::2, j::2])
+        if "motion_z" not in phase:
+            return False, {"used": False, "reason": "not tested: " + phase["reason"]}, parts
+        phases.append(phase["motion_z"])
+    pooled = {kind: sum(z[kind] for z in phases) / 2.0 for kind in phases[0]}
+    shown = ", ".join(f"{name} {z:+.2f}" for name, z in pooled.items())
+    report = {
+        "motion_z": pooled,
+        "motion_z_threshold": mono.MOTION_Z,
+        "motion_z_by_phase": {f"{i}{j}": z for (i, j), z in zip(PHASES, phases, strict=True)},
+    }
+    if max(pooled.values()) >= mono.MOTION_Z:
+        reason = (
+            f"each 2 x 2 phase's reading follows the code's timing beyond shifted codes' "
+            f"(pooled over the four: {shown} standard deviations; {mono.MOTION_Z:g} or more is "
+            "motion): the scene moved; the reconstruction is kept"
+        )
+        return False, {**report, "used": False, "reason": reason}, parts
+    reason = (
+        f"each 2 x 2 phase's reading follows the code's timing no further than shifted "
+        f"codes' do (pooled over the four: {shown} standard deviations, under {mono.MOTION_Z:g}): "
+        "read as a still scene"
+    )
+    return True, {**report, "used": True, "reason": reason}, parts
 
 
 def mosaic_noise_sigma(

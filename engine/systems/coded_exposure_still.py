@@ -360,19 +360,18 @@ def still_noise_sigma(
     return sigma, {"sigma": sigma, **report, "reason": reason}
 
 
-def still_test(y: np.ndarray, mask: np.ndarray, terms: np.ndarray) -> tuple[bool, dict, dict]:
-    """Whether one snapshot y (1, H, W) under mask (T, H, W) shows no motion (terms: each
-    measurement's data term, engine.measurement_validity): (still, report, parts), parts
-    the reading (H, W), its valid, observed and clipped pixels and the code sum."""
+def reading_parts(y: np.ndarray, mask: np.ndarray, terms: np.ndarray) -> tuple[dict, str]:
+    """One snapshot y (1, H, W) under mask (T, H, W) read as still (terms: each measurement's
+    data term, engine.measurement_validity): the reading (H, W), its valid and clipped pixels
+    and the code sum; empty, with why, where the snapshot is too small to take still_test."""
     h, w = mask.shape[1:]
     if min(h, w) < 2 * BLOCK:
-        why = f"a frame under {2 * BLOCK} px a side has too few blocks"
-        return False, {"used": False, "reason": f"not tested: {why}"}, {}
+        return {}, f"a frame under {2 * BLOCK} px a side has too few blocks"
     code_sum = mask.sum(axis=0)
     observed = code_sum > 0
     valid = observed & (terms[0] == 1)
     if valid.sum() < BLOCK * BLOCK:
-        return False, {"used": False, "reason": "not tested: too few observed linear pixels"}, {}
+        return {}, "too few observed linear pixels"
     reading = np.where(observed, y[0] / np.where(observed, code_sum, 1), 0.0)
     parts = {
         "reading": reading,
@@ -380,6 +379,17 @@ def still_test(y: np.ndarray, mask: np.ndarray, terms: np.ndarray) -> tuple[bool
         "clipped": observed & (terms[0] == -1),
         "code_sum": code_sum,
     }
+    return parts, ""
+
+
+def still_test(y: np.ndarray, mask: np.ndarray, terms: np.ndarray) -> tuple[bool, dict, dict]:
+    """Whether one snapshot y (1, H, W) under mask (T, H, W) shows no motion (terms: each
+    measurement's data term, engine.measurement_validity): (still, report, parts), parts
+    those of reading_parts."""
+    parts, why = reading_parts(y, mask, terms)
+    if not parts:
+        return False, {"used": False, "reason": f"not tested: {why}"}, {}
+    reading, valid = parts["reading"], parts["valid"]
     scores = motion_scores(np.where(valid, reading, 0.0), mask, valid)
     if scores is None:
         why = "the code's timing repeats itself too closely for a shifted code to differ from it"

@@ -232,11 +232,11 @@ def test_a_noise_free_texture_reads_no_noise() -> None:
 
 @pytest.mark.parametrize("seed", [13])
 def test_a_still_colour_snapshot_is_one_colour_image(seed: int) -> None:
-    """model.bayer: the same test on the mosaic's reading; a still scene becomes one colour
-    image whose mask is the code sum (its own colour at each pixel exact, the colour TV giving
-    the other two). Measured on colour seeds 10-13 (64 x 64, RGGB, 0 and 1 % noise): +1.3 to
-    +7.3 dB over the reconstruction that reads it as a video; pans at 1 px read as moving (the
-    test: seed 13)."""
+    """model.bayer: the same test on each phase of the mosaic, pooled; a still scene becomes
+    one colour image whose mask is the code sum (its own colour at each pixel exact, the
+    colour TV giving the other two). Measured on colour seeds 10-13 (64 x 64, RGGB, 0 and 1 %
+    noise): +1.3 to +7.3 dB over the reconstruction that reads it as a video; pans at 1 px
+    read as moving (the test: seed 13)."""
     from unittest import mock
 
     from scenes.colour import colour_video, mosaic_capture

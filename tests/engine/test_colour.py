@@ -116,3 +116,20 @@ def test_colour_p2c2_at_least_matches_the_per_plane_pipeline_and_adds_where_colo
         baseline = per_plane_p2c2_baseline(capture, pattern, 2)
         gains[seed] = psnr(result.array, truth) - psnr(baseline, truth)
     assert min(gains.values()) >= 0.0 and np.mean(list(gains.values())) >= 0.3, gains
+
+
+def test_a_moving_colour_snapshot_is_not_read_as_still() -> None:
+    # colour seeds 20, 22, 27 (moving 2, 1 and 0.5 px a sub-frame) passed the still test when
+    # it was taken on the whole mosaic (+0.70, +0.13, +2.97 dB over per-plane GAP-TV); each
+    # phase tested alone and pooled, they read as moving: +2.57, +1.32, +3.87
+    for seed in (20, 22, 27):
+        pattern = ORDER[seed % 4]
+        video = colour_video(seed, 8, 64, speed=[0.5, 1, 2][seed % 3], direction_deg=40 * seed)
+        capture = mosaic_capture(video * 255, pattern, seed, noise=[0.0, 0.01, 0.02][seed % 3])
+        spec = parse_spec({"model": {"system": "coded_exposure", "bayer": pattern}})
+        result = engine.reconstruct(spec, capture)
+        still = result.report.model["still_scene"]
+        assert not still["used"] and len(still["motion_z_by_phase"]) == 4, still["reason"]
+        truth = capture["ground_truth"]
+        gain = psnr(result.array, truth) - psnr(per_plane_baseline(capture, pattern), truth)
+        assert gain >= 1.0, (seed, gain)
