@@ -56,25 +56,9 @@ def mosaic_still_test(
             return False, {"used": False, "reason": "not tested: " + phase["reason"]}, parts
         phases.append(phase["motion_z"])
     pooled = {kind: sum(z[kind] for z in phases) / 2.0 for kind in phases[0]}
-    shown = ", ".join(f"{name} {z:+.2f}" for name, z in pooled.items())
-    report = {
-        "motion_z": pooled,
-        "motion_z_threshold": mono.MOTION_Z,
-        "motion_z_by_phase": {f"{i}{j}": z for (i, j), z in zip(PHASES, phases, strict=True)},
-    }
-    if max(pooled.values()) >= mono.MOTION_Z:
-        reason = (
-            f"each 2 x 2 phase's reading follows the code's timing beyond shifted codes' "
-            f"(pooled over the four: {shown} standard deviations; {mono.MOTION_Z:g} or more is "
-            "motion): the scene moved; the reconstruction is kept"
-        )
-        return False, {**report, "used": False, "reason": reason}, parts
-    reason = (
-        f"each 2 x 2 phase's reading follows the code's timing no further than shifted "
-        f"codes' do (pooled over the four: {shown} standard deviations, under {mono.MOTION_Z:g}): "
-        "read as a still scene"
-    )
-    return True, {**report, "used": True, "reason": reason}, parts
+    by_phase = {f"{i}{j}": z for (i, j), z in zip(PHASES, phases, strict=True)}
+    whose = "each 2 x 2 phase's reading (z pooled over the four)"
+    return mono.motion_verdict(pooled, parts, whose, {"motion_z_by_phase": by_phase})
 
 
 def mosaic_noise_sigma(

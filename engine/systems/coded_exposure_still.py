@@ -394,17 +394,25 @@ def still_test(y: np.ndarray, mask: np.ndarray, terms: np.ndarray) -> tuple[bool
     if scores is None:
         why = "the code's timing repeats itself too closely for a shifted code to differ from it"
         return False, {"used": False, "reason": f"not tested: {why}"}, parts
-    report = {"motion_z": scores, "motion_z_threshold": MOTION_Z}
+    return motion_verdict(scores, parts)
+
+
+def motion_verdict(
+    scores: dict[str, float], parts: dict, whose: str = "the reading", report: dict | None = None
+) -> tuple[bool, dict, dict]:
+    """still_test's answer from its motion z-scores (`whose` reading they are): still where
+    every one is under MOTION_Z; `report` adds fields of the caller's."""
+    report = {"motion_z": scores, "motion_z_threshold": MOTION_Z, **(report or {})}
     shown = ", ".join(f"{name} {z:+.2f}" for name, z in scores.items())
     if max(scores.values()) >= MOTION_Z:
         reason = (
-            f"the reading follows the code's timing beyond shifted codes' ({shown} standard "
+            f"{whose} follows the code's timing beyond shifted codes' ({shown} standard "
             f"deviations; {MOTION_Z:g} or more is motion): the scene moved; the "
             "reconstruction is kept"
         )
         return False, {**report, "used": False, "reason": reason}, parts
     reason = (
-        f"the reading follows the code's timing no further than shifted codes' do ({shown} "
+        f"{whose} follows the code's timing no further than shifted codes' do ({shown} "
         f"standard deviations, under {MOTION_Z:g}): read as a still scene"
     )
     return True, {**report, "used": True, "reason": reason}, parts
