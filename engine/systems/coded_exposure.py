@@ -10,7 +10,9 @@ Two recipes:
   GAP-TV or GAP with 3-D TV, whichever predicts held-out measurements better
   (coded_exposure_start), then GAP rounds whose denoiser is DeSCI's non-local low-rank prior
   (block matching and weighted singular-value shrinkage of patch groups) at a falling noise
-  level.
+  level. Under `prior: auto`, one snapshot whose first pass shows motion is also tried as one
+  image panning at one velocity (coded_exposure_panning), kept where it predicts the held-out
+  measurements better than the start and than the quality mode.
 `solver: auto` takes PDHG when a positive noise_sigma is given, else GAP.
 """
 
@@ -33,6 +35,7 @@ from engine.solvers import gap_denoise, pdhg
 from engine.solvers.common import operator_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
+from engine.systems import coded_exposure_panning as panning
 from engine.systems.coded_exposure_colour import Prepared, solve_colour
 from engine.systems.coded_exposure_quality import choose_plan, remember_round
 from engine.systems.coded_exposure_start import Start, central_window, choose_start, fit_start
@@ -205,12 +208,15 @@ def _gap(
         weight_reason = "given by recon.weight"
     else:
         weight_reason = f"{origin}: {default_weight} on the internal [0, 1] scale"
+    pan = quality_report.get("global_translation", {})
+    if pan.get("used"):
+        prior = f"one image moving at a constant velocity, {panning_penalty(pan)} on it"
+    elif quality_report.get("quality_mode"):
+        prior = f"gap_{quality_report['start']}+nonlocal_lowrank"
+    else:
+        prior = denoiser
     model = {
-        "prior": (
-            f"gap_{quality_report['start']}+nonlocal_lowrank"
-            if quality_report.get("quality_mode")
-            else denoiser
-        ),
+        "prior": prior,
         "prior_reason": prior_reason,
         "solver": "gap_accelerated",
         "solver_reason": solver_reason,
@@ -257,6 +263,47 @@ def _motion_rounds(op, y, x, trace: Trace, weight: float, inner: int, recon, dat
     return x, trace, report
 
 
+def panning_penalty(pan: dict) -> str:
+    return "TV" if pan["final_penalty"] == "tv" else "a quadratic smoothness penalty"
+
+
+def _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_sigma, trace):
+    """coded_exposure_panning's candidate on the start choice's window and split, judged
+    against the chosen start and then against the quality mode's own hold-out fit (its
+    non-local rounds from that start, on the kept measurements); the report of it."""
+    if y.shape[0] > 1:
+        return panning.not_tried(f"{y.shape[0]} snapshots (the candidate reads one)")
+    if recon.prior != "auto" or recon.weight is not None:
+        return panning.not_tried("recon.prior or recon.weight given: they are GAP's")
+    if recon.time_budget_s is not None:
+        return panning.not_tried("a time budget: the quality mode's plan spends it")
+    if static is not None:
+        return panning.not_tried("pixels read static across snapshots")
+    t0 = time.perf_counter()
+    window_mask, window_y = op.mask[(slice(None), *window)], y[(slice(None), *window)]
+    split = choice.split
+    pan = panning.candidate(window_mask, window_y, split, x[(slice(None), *window)], trace)
+    pan = panning.against_start(pan, choice.squared, window_y, split, choice.chosen)
+    if pan["used"]:
+        window_op = CodedExposure(window_mask, snapshots=1)
+        refined, _ = gap_nonlocal_lowrank(
+            window_op,
+            window_y,
+            choice.video,
+            plan.sigma_start,
+            plan.sigma_end,
+            rounds=plan.rounds,
+            iterations_per_round=plan.iterations_per_round,
+            config=plan.config,
+            terms=split.fit_terms,
+            noise_sigma=noise_sigma,
+        )
+        pan = panning.against_quality(pan, window_op.forward(refined), window_y, split)
+    pan.pop("squared", None)
+    trace.solve_s += time.perf_counter() - t0
+    return pan
+
+
 def _nonlocal_rounds(
     op, y, x, trace: Trace, recon, static, starts, progress, data_terms=None, noise_sigma=None
 ):
@@ -276,16 +323,36 @@ def _nonlocal_rounds(
         return x, trace, {"auto_reason": reason, "quality_mode": False, "quality": "fast"}
     max_iter = recon.max_iter or GAP_ITERATIONS
     window = central_window(y.shape)
-    chosen, start_report, seconds = choose_start(
-        CodedExposure(op.mask[(slice(None), *window)], snapshots=y.shape[0]),
-        y[(slice(None), *window)],
+    window_mask, window_y = op.mask[(slice(None), *window)], y[(slice(None), *window)]
+    choice = choose_start(
+        CodedExposure(window_mask, snapshots=y.shape[0]),
+        window_y,
         starts,
         max_iter,
         None if data_terms is None else data_terms[(slice(None), *window)],
         () if static is None else tuple(a[window] for a in static),
         challengers=("tv_3d_time",),
     )
-    trace.solve_s += seconds
+    chosen, start_report = choice.chosen, choice.report
+    trace.solve_s += choice.seconds
+    pan = _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_sigma, trace)
+    start_report["global_translation"] = pan
+    if pan["used"]:
+        t0 = time.perf_counter()
+        video, fit_trace = panning.reconstruct(op.mask, y, pan, data_terms)
+        fit_trace.solve_s = time.perf_counter() - t0 + trace.solve_s
+        fit_trace.compile_s += trace.compile_s
+        fit_trace.stop_reason = (
+            f"one image panning at {pan['velocity_px']} px a sub-frame, "
+            f"{panning_penalty(pan)} on it, FISTA, {fit_trace.iterations} iterations"
+        )
+        reason = "auto: one image panning at one velocity replaced the quality mode"
+        return video, fit_trace, {
+            "auto_reason": f"{reason} (global_translation)",
+            "quality_mode": False,
+            "quality": plan.level,
+            **start_report,
+        }  # fmt: skip
     if chosen != next(iter(starts)):  # x is the first start's: the other is run in full
         x, restarted = fit_start(
             op,

@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engine.auto.holdout import HELD_OUT_FRACTION, held_out_split, paired_z
+from engine.auto.holdout import HELD_OUT_FRACTION, HeldOut, held_out_split, paired_z
 from engine.solvers.common import relative_misfit
 from engine.solvers.gap import gap_denoise
 
@@ -74,6 +74,15 @@ def fit_start(op, y, start: Start, max_iter: int, terms=None, extra=(), **stops)
 CHALLENGER_SE = 1.0
 
 
+class StartChoice(NamedTuple):
+    chosen: str
+    report: dict  # scores, how
+    seconds: float  # the hold-out fits'
+    split: HeldOut
+    squared: np.ndarray  # the chosen start's squared errors on the held-out measurements
+    video: object  # the chosen start's fit to the kept measurements
+
+
 def choose_start(
     op,
     y,
@@ -82,16 +91,17 @@ def choose_start(
     data_terms=None,
     extra=(),
     challengers: tuple[str, ...] = (),
-) -> tuple[str, dict, float]:
+) -> StartChoice:
     """The name of the candidate whose GAP run on the kept measurements best predicts the
-    held-out ones; the report (scores, how); the seconds the hold-out fits took. A challenger
-    replaces the best of the others only where it predicts better beyond CHALLENGER_SE standard
-    errors of the paired difference in squared error."""
+    held-out ones, and what was scored. A challenger replaces the best of the others only where
+    it predicts better beyond CHALLENGER_SE standard errors of the paired difference in squared
+    error."""
     split = held_out_split(y, data_terms)
-    scores, squared, seconds = {}, {}, 0.0
+    scores, squared, videos, seconds = {}, {}, {}, 0.0
     for name, start in candidates.items():
         t0 = time.perf_counter()
         x, _ = fit_start(op, y, start, max_iter, split.fit_terms, extra)
+        videos[name] = x
         predicted = np.asarray(op.forward(x), np.float64)
         squared[name] = (predicted[split.held] - np.asarray(y, np.float64)[split.held]) ** 2
         scores[name] = float(relative_misfit(op.forward(x), y, split.weights))
@@ -121,4 +131,4 @@ def choose_start(
             f"({HELD_OUT_FRACTION:.0%}) predicts them best (relative misfit){challenge}"
         ),
     }
-    return chosen, report, seconds
+    return StartChoice(chosen, report, seconds, split, squared[chosen], videos[chosen])

@@ -22,7 +22,7 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
-from engine.auto.holdout import HELD_OUT_FRACTION, HELD_OUT_SEED, HeldOut
+from engine.auto.holdout import HeldOut
 from engine.operators.flexible_voxels import FlexibleVoxelSampling
 from engine.operators.p2c2 import GlobalTranslation
 from engine.solvers.driver import Trace
@@ -39,7 +39,6 @@ FLOW_ALPHA = 0.2  # the flow's smoothness on the [0, 1] scale: p2c2's, not fitte
 # the merge read at r = 1 (0.95: stills read 0.99 or more) kept zoo seed 11's slow noisy pan
 # (0.98) from the search, -0.91 dB, +4.47 searched
 MIN_TRAVEL_PX = 2.0
-SEARCH_SPLIT_SEED = HELD_OUT_SEED + 1
 # FISTA iterations of each search fit and of the verdict's: every sample pixel sees one
 # sub-frame of one image (P2C2's sampling at factor 1), so the fit settles far sooner than
 # P2C2's at factor 2 (whose pans lost 1.5-8 dB of their verdicts at 50): 50 instead of 150
@@ -89,41 +88,18 @@ def candidate(
     reads a pan at 0 to 1/10 of its speed on half of the panning members of the zoo samples;
     the fastest interpretation's, within 0.4 px on all but two of 22."""
     guess = translation.flow_velocity(jnp.asarray(fastest, y.dtype), FLOW_ALPHA)
-    # The search scores its fits on a second held-out tenth, the verdict's pixels left out
-    # of them too, so that the velocity is not picked on the pixels that judge it
-    verdict_keep = jnp.asarray(~split.held, y.dtype)
-    rng = np.random.default_rng(SEARCH_SPLIT_SEED)
-    search_held = (rng.random(y.shape) < HELD_OUT_FRACTION) & ~split.held
-    start = float(jnp.mean(y))
-    velocity, weight, _, curve, (final_weight, penalty) = translation.search_velocity(
-        lambda v, keep: panning_operator(op, v, verdict_keep if keep is None else keep),
+    pan = translation.searched_candidate(
+        lambda v, keep: panning_operator(op, v, keep),
         y,
-        search_held,
-        translation.TRANSLATION_WEIGHT,
-        start,
+        split.held,
+        np.ones(y.shape, bool),
+        float(jnp.mean(y)),
         guess,
         total,
         SEARCH_ITERATIONS,
     )
-    # the verdict judges the fit that would be used: the final penalty at its weight (TV's is
-    # the search's weight). With the TV fit judged, three smooth pans of zoo seeds 100, 11, 23,
-    # 31 and 40 (90 members) that the smooth fit reconstructs better were refused (+5.29,
-    # +8.84, +3.08 dB; judged by their smooth fit +8.98, +9.86, +5.52), every other the same
-    verdict_op = panning_operator(op, velocity, verdict_keep)
-    x0, trace = translation.fit(verdict_op, y, final_weight, start, SEARCH_ITERATIONS, penalty)
-    total.absorb(trace)
-    prediction = panning_operator(op, velocity).forward(x0)
-    return {
-        "tried": True,
-        "prediction": prediction,
-        "travel_px": float(np.hypot(*velocity)) * (op.frames * op.k - 1),
-        "velocity_px": [float(v) for v in velocity],
-        "flow_guess_px": [float(v) for v in guess],
-        "search": curve,
-        "weight": float(weight),
-        "final_penalty": penalty,
-        "final_weight": float(final_weight),
-    }
+    velocity = np.asarray(pan["velocity_px"])
+    return {**pan, "travel_px": float(np.hypot(*velocity)) * (op.frames * op.k - 1)}
 
 
 def verdict_margin(pan: dict) -> tuple[float, str]:

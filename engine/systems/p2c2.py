@@ -394,16 +394,8 @@ def translation_candidate(
             total,
         )
     )
-    return {
-        "tried": True,
-        "prediction": prediction,
-        "velocity_px": [float(v) for v in velocity],
-        "flow_guess_px": [float(v) for v in guess],
-        "search": curve,
-        "weight": float(chosen_weight),
-        "final_penalty": penalty,
-        "final_weight": float(final_weight),
-    }
+    final = (final_weight, penalty)
+    return translation.candidate_report(velocity, guess, curve, chosen_weight, final, prediction)
 
 
 def reconstruct_translation(spec: JobSpec, capture: Capture, choice: dict) -> SystemOutcome:

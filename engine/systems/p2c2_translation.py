@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from engine.auto.holdout import held_out_squared, paired_z
+from engine.auto.holdout import HELD_OUT_FRACTION, HELD_OUT_SEED, held_out_squared, paired_z
 from engine.flow import consistent_flow
 from engine.operators.p2c2 import GlobalTranslation
 from engine.priors.smoothness import gradient_energy, gradient_energy_gradient
@@ -281,6 +281,58 @@ def search_velocity(
         if kind == "tv"
     ]
     return np.asarray(best), chosen, tried_at(best, chosen)[2], curve, final
+
+
+def candidate_report(velocity, guess, curve, weight, final, prediction) -> dict:
+    """What a tried panning candidate reports, its prediction of every measurement with it
+    (popped by the verdict)."""
+    final_weight, penalty = final
+    return {
+        "tried": True,
+        "prediction": prediction,
+        "velocity_px": [float(v) for v in velocity],
+        "flow_guess_px": [float(v) for v in guess],
+        "search": curve,
+        "weight": float(weight),
+        "final_penalty": penalty,
+        "final_weight": float(final_weight),
+    }
+
+
+SEARCH_SPLIT_SEED = HELD_OUT_SEED + 1
+
+
+def searched_candidate(
+    make_op, y, verdict_held: np.ndarray, fitted: np.ndarray, start: float, guess, total: Trace,
+    iterations: int,
+) -> dict:  # fmt: skip
+    """The panning candidate that a verdict on `verdict_held` judges: its velocity searched
+    (search_velocity) on a second held-out tenth of the `fitted` measurements outside it, so
+    that the velocity is not picked on the measurements that judge it; then fitted, with the
+    penalty and weight the search chose, to all the fitted ones outside verdict_held.
+    make_op(velocity, keep) builds the operator; candidate_report's fields."""
+    kept = np.asarray(fitted, bool) & ~np.asarray(verdict_held, bool)
+    verdict_keep = jnp.asarray(kept, y.dtype)
+    rng = np.random.default_rng(SEARCH_SPLIT_SEED)
+    search_held = (rng.random(y.shape) < HELD_OUT_FRACTION) & kept
+    velocity, weight, _, curve, final = search_velocity(
+        lambda v, keep: make_op(v, verdict_keep if keep is None else keep),
+        y,
+        search_held,
+        TRANSLATION_WEIGHT,
+        start,
+        guess,
+        total,
+        iterations,
+    )
+    # the verdict judges the fit that would be used: the final penalty at its weight (TV's is
+    # the search's weight). With the TV fit judged, three smooth pans of flexible_voxels' zoo
+    # seeds 100, 11, 23, 31 and 40 (90 members) that the smooth fit reconstructs better were
+    # refused (+5.29, +8.84, +3.08 dB; judged by their smooth fit +8.98, +9.86, +5.52)
+    x0, trace = fit(make_op(velocity, verdict_keep), y, final[0], start, iterations, final[1])
+    total.absorb(trace)
+    prediction = make_op(velocity, jnp.ones(y.shape, y.dtype)).forward(x0)
+    return candidate_report(velocity, guess, curve, weight, final, prediction)
 
 
 def translation_verdict(

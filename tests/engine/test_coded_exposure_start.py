@@ -24,8 +24,8 @@ REAL_CHOOSE_START = coded_exposure.choose_start
 
 
 def _per_frame_only(*args, **kwargs):
-    _, report, seconds = REAL_CHOOSE_START(*args, **kwargs)
-    return "tv", {**report, "start": "tv"}, seconds
+    choice = REAL_CHOOSE_START(*args, **kwargs)
+    return choice._replace(chosen="tv", report={**choice.report, "start": "tv"})
 
 
 def _psnr(c) -> tuple[float, dict]:
@@ -37,6 +37,9 @@ def test_the_held_out_start_beats_always_starting_from_per_frame_tv(monkeypatch)
     # the start's own effect: a still member's result is otherwise its reading whatever the
     # start (engine.systems.coded_exposure_still)
     monkeypatch.setattr(coded_exposure_still, "MOTION_Z", -np.inf)
+    # and the panning candidate's (tests/engine/test_coded_exposure_panning.py): it replaces
+    # the quality mode, whatever the start, on the sample's pans
+    monkeypatch.setattr(coded_exposure, "_panning", lambda *a: {"used": False, "tried": False})
     chosen, per_frame, picks = [], [], []
     for member in SAMPLE:
         c = case("coded_exposure", member)
@@ -99,8 +102,8 @@ def test_a_challenger_within_a_standard_error_leaves_the_best_start() -> None:
         "tv_3d_time": Start("tv_3d_time", coded_exposure.TIME_TV_WEIGHT, 10),
     }
     y = y[(slice(None), *window)]
-    plain, report, _ = choose_start(op, y, starts, 40)
+    plain, report, *_ = choose_start(op, y, starts, 40)
     assert plain == "tv_3d_time"  # the lowest score
-    chosen, report, _ = choose_start(op, y, starts, 40, challengers=("tv_3d_time",))
+    chosen, report, *_ = choose_start(op, y, starts, 40, challengers=("tv_3d_time",))
     assert chosen == "tv"
     assert "standard error" in report["start_reason"]

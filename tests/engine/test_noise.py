@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import engine
+import engine.systems.coded_exposure as coded_exposure
 from api_schemas import InputProblem, parse_spec
 from engine.noise_estimate import estimate_coded_noise
 from scenes import zoo
@@ -50,7 +51,7 @@ def _psnr(arrays: dict, truth: np.ndarray, **recon) -> float:
     return psnr(engine.reconstruct(spec, arrays).array, truth)
 
 
-def test_the_quality_mode_aware_of_the_noise_beats_fitting_it() -> None:
+def test_the_quality_mode_aware_of_the_noise_beats_fitting_it(monkeypatch) -> None:
     """3 % noise: the noise-aware quality mode (the level estimated) against the noise-blind one
     on every member. Measured at 48 x 48: -0.08 to +4.97 dB (median +0.80), both runs reading
     the crossing photograph still (engine.systems.coded_exposure_still) and denoising that
@@ -59,6 +60,9 @@ def test_the_quality_mode_aware_of_the_noise_beats_fitting_it() -> None:
     photograph from 20.5 to 28.8 dB blind and from 20.8 to 26.0 aware: there the estimate, an
     upper bound on a photograph's texture, now costs the most. Against PDHG-TV (what auto ran
     before; 20 solves a capture) in the bench: python -m bench real_captures."""
+    # the quality mode's own: the panning candidate (coded_exposure_panning), which takes no
+    # noise level, replaces it on this sample's three pans in both runs alike
+    monkeypatch.setattr(coded_exposure, "_panning", lambda *a: {"used": False, "tried": False})
     gains = []
     for member in zoo.sample(6, seed=61, noises=(0.03,)):
         truth, mask, meas, _ = _capture(member, 48)

@@ -1,0 +1,138 @@
+"""coded_exposure's panning candidate: the whole scene one image moving at one velocity (a
+camera panning over a still scene), tried in the quality mode on one snapshot.
+
+Then sub-frame t is one image x0 shifted by v (t - (T - 1) / 2) px, and the unknowns are x0
+alone (its canvas padded by the largest travel): the snapshot's H W measurements determine
+H W + a margin unknowns instead of T H W. It is P2C2's global-translation model at spatial
+factor 1 (engine.operators.p2c2.GlobalTranslation), and p2c2_translation finds its velocity:
+from the flow of the quality mode's first GAP-TV video, each velocity tried fitted to the
+measurements that neither hold-out keeps back and scored on a second held-out tenth, then the
+penalty (TV or quadratic smoothness) and its weight the same way. At the velocity found it is
+fitted without the start choice's held-out tenth (coded_exposure_start) and judged twice:
+1. against the chosen GAP start's prediction of that tenth, by SIGNIFICANCE_SE standard
+   errors (the start is the quality mode before its non-local rounds, which improve on it);
+2. only then, against the quality mode itself (the non-local rounds run from that start on the
+   kept measurements), where it must predict the tenth better (no margin: it is the simpler
+   model). Without it a noise-free smooth pan of zoo seed 11 lost 9.8 dB (+34.41 -> +24.61
+   over the held reading; the quality mode's prediction was 5.4 standard errors better).
+On zoo seeds 100, 11, 23, 77 and 31 (18 members each, 48 x 48) it replaced the quality mode on
+20 of the 30 pans, +1.3 to +14.1 dB each (+6.04 -> +11.23, +5.20 -> +19.28, +1.98 -> +9.83,
++0.37 -> +4.65, ...), no member lower; none of the crossing objects, and none of the SCI
+scenes (Drop reached the second verdict and lost it at z +8.4). It costs 20-25 FISTA fits on
+the hold-out's window (about 5 s a 256 x 256 snapshot here, 1-2 s at 48 x 48).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from engine.auto.holdout import SIGNIFICANCE_SE, HeldOut, held_out_squared, paired_z
+from engine.operators.p2c2 import GlobalTranslation
+from engine.solvers.driver import Trace
+from engine.systems import p2c2_translation as translation
+
+FLOW_ALPHA = 0.2  # the flow's smoothness on the [0, 1] scale: p2c2's, not fitted here
+# p2c2's count for the search's fits and the verdict's: at 50 two pans of zoo seed 100 ended
+# 0.25-0.5 px off and lost 2.6-2.8 dB of their gain
+FIT_ITERATIONS = translation.SEARCH_ITERATIONS
+
+
+def panning_operator(mask, keep, velocity) -> GlobalTranslation:
+    """One image moving at `velocity` through one snapshot's code; `keep` (1, H, W) says
+    which measurements it fits."""
+    return GlobalTranslation(
+        mask, keep, velocity, snapshots=1, factor=1, pad=translation.canvas_pad(mask.shape[0])
+    )
+
+
+def _start_level(mask, y, keep) -> float:
+    """A flat canvas at the mean reading (measurement / code sum) of the kept measurements."""
+    kept = np.asarray(keep, bool)[0]
+    if not kept.any():
+        return 0.0
+    code_sum = float(np.mean(np.asarray(jnp.sum(mask, axis=0))[kept]))
+    return float(np.mean(np.asarray(y)[0][kept])) / max(code_sum, 1e-12)
+
+
+def not_tried(reason: str) -> dict:
+    return {"used": False, "tried": False, "reason": f"not tried: {reason}"}
+
+
+def candidate(mask, y, split: HeldOut, first: jnp.ndarray, total: Trace) -> dict:
+    """The panning candidate on the start choice's split (mask (T, H, W) and y (1, H, W) on
+    the hold-out's window; first: GAP-TV's video there, whose flow is the search's first
+    guess): its velocity, penalty and prediction of every measurement, and what the report
+    says of it."""
+    _, h, w = mask.shape
+    guess = translation.flow_velocity(jnp.reshape(first, (-1, h, w)), FLOW_ALPHA)
+    read = float(np.hypot(*guess))
+    if read < translation.MIN_FLOW_PX:
+        return {
+            **not_tried(
+                f"the first pass's median flow is {read:.3f} px a sub-frame, below "
+                f"{translation.MIN_FLOW_PX:g} (no panning to read)"
+            ),
+            "flow_guess_px": [float(v) for v in guess],
+        }
+    fitted = np.asarray(split.fit_terms) == 1
+    return translation.searched_candidate(
+        lambda v, keep: panning_operator(mask, keep, v),
+        y,
+        split.held,
+        fitted,
+        _start_level(mask, y, fitted),
+        guess,
+        total,
+        FIT_ITERATIONS,
+    )
+
+
+def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start: str) -> dict:
+    """The first verdict: the candidate's held-out squared errors against the chosen start's,
+    below -SIGNIFICANCE_SE standard errors, and not against the first pass's flow."""
+    if not pan["tried"]:
+        return pan
+    squared = held_out_squared(pan.pop("prediction"), y, split)
+    z = paired_z(squared, start_squared)
+    better = z < -SIGNIFICANCE_SE
+    said = "predicts" if better else "does not predict"
+    reason = (
+        f"one image panning at {pan['velocity_px']} px a sub-frame {said} the held-out "
+        f"measurements better than the {start} start by {SIGNIFICANCE_SE:g} standard errors "
+        f"({z:+.2f})"
+    )
+    # as p2c2_translation.translation_verdict: a search led by noise can end anywhere
+    against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
+    if against and better:
+        reason += ", but it points against the first pass's flow, so the quality mode is kept"
+    used = bool(better and not against)
+    return {**pan, "used": used, "z": float(z), "reason": reason, "squared": squared}
+
+
+def against_quality(pan: dict, quality_prediction, y, split: HeldOut) -> dict:
+    """The second verdict: against the quality mode's own hold-out fit, no margin."""
+    squared = held_out_squared(quality_prediction, y, split)
+    z = paired_z(pan.pop("squared"), squared)
+    better = z < 0
+    said = "and" if better else "but not"
+    reason = (
+        f"{pan['reason']}, {said} than the quality mode itself (its non-local rounds on the "
+        f"same measurements: {z:+.2f})"
+    )
+    return {**pan, "used": bool(better), "z_against_quality": float(z), "reason": reason}
+
+
+def reconstruct(mask, y, pan: dict, data_terms=None) -> tuple[jnp.ndarray, Trace]:
+    """The panning image fitted to every linear measurement: its video (T, H, W)."""
+    linear = np.ones(y.shape, bool) if data_terms is None else np.asarray(data_terms) == 1
+    op = panning_operator(mask, jnp.asarray(linear, y.dtype), np.asarray(pan["velocity_px"]))
+    x0, trace = translation.fit(
+        op,
+        y,
+        pan["final_weight"],
+        _start_level(mask, y, linear),
+        translation.FISTA_ITERATIONS,
+        pan["final_penalty"],
+    )
+    return op.video(x0).reshape(mask.shape), trace
