@@ -282,7 +282,8 @@ def _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_si
     t0 = time.perf_counter()
     window_mask, window_y = op.mask[(slice(None), *window)], y[(slice(None), *window)]
     split = choice.split
-    pan = panning.candidate(window_mask, window_y, split, x[(slice(None), *window)], trace)
+    first = x[(slice(None), *window)]
+    pan = panning.candidate(window_mask, window_y, split, first, choice.squared, trace)
     pan = panning.against_start(pan, choice.squared, window_y, split, choice.chosen)
     if pan["used"]:
         window_op = CodedExposure(window_mask, snapshots=1)

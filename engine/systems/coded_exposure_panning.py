@@ -36,6 +36,14 @@ FLOW_ALPHA = 0.2  # the flow's smoothness on the [0, 1] scale: p2c2's, not fitte
 # p2c2's count for the search's fits and the verdict's: at 50 two pans of zoo seed 100 ended
 # 0.25-0.5 px off and lost 2.6-2.8 dB of their gain
 FIT_ITERATIONS = translation.SEARCH_ITERATIONS
+# The search's ray (zero and six speeds along the first pass's flow) takes 7 of its 25-30
+# fits; where at its best velocity a pan predicts the verdict's tenth worse than the start by
+# GATE_Z standard errors, it is searched no further. A cost gate: on the SCI scenes (256 x
+# 256, fits on the central 128 x 128), none a pan, the full search cost 8-12 s a snapshot
+# against the quality mode's 9; their ray points scored z +2.2 (Drop, searched on), +4.6 and
+# +7.6; the 22 pans of zoo seeds 100, 11, 23, 77 and 31 that the candidate wins -6.8 to +2.5
+# (at 0, six of them lost their gain of +1.3 to +14)
+GATE_Z = 3.0
 
 
 def panning_operator(mask, keep, velocity) -> GlobalTranslation:
@@ -59,7 +67,9 @@ def not_tried(reason: str) -> dict:
     return {"used": False, "tried": False, "reason": f"not tried: {reason}"}
 
 
-def candidate(mask, y, split: HeldOut, first: jnp.ndarray, total: Trace) -> dict:
+def candidate(
+    mask, y, split: HeldOut, first: jnp.ndarray, start_squared: np.ndarray, total: Trace
+) -> dict:
     """The panning candidate on the start choice's split (mask (T, H, W) and y (1, H, W) on
     the hold-out's window; first: GAP-TV's video there, whose flow is the search's first
     guess): its velocity, penalty and prediction of every measurement, and what the report
@@ -76,16 +86,34 @@ def candidate(mask, y, split: HeldOut, first: jnp.ndarray, total: Trace) -> dict
             "flow_guess_px": [float(v) for v in guess],
         }
     fitted = np.asarray(split.fit_terms) == 1
-    return translation.searched_candidate(
+    start = _start_level(mask, y, fitted)
+    gated = {}
+
+    def promising(velocity, keep) -> bool:
+        # the ray's best velocity fitted as the verdict's fit is: a pan that does not predict
+        # the verdict's tenth better than the start even there is not searched further
+        x0, trace = translation.fit(
+            panning_operator(mask, keep, velocity), y, translation.TRANSLATION_WEIGHT, start,
+            FIT_ITERATIONS,
+        )  # fmt: skip
+        total.absorb(trace)
+        ones = jnp.ones(y.shape, y.dtype)
+        prediction = panning_operator(mask, ones, velocity).forward(x0)
+        gated["z"] = paired_z(held_out_squared(prediction, y, split), start_squared)
+        return gated["z"] < GATE_Z
+
+    pan = translation.searched_candidate(
         lambda v, keep: panning_operator(mask, keep, v),
         y,
         split.held,
         fitted,
-        _start_level(mask, y, fitted),
+        start,
         guess,
         total,
         FIT_ITERATIONS,
+        promising,
     )
+    return {**pan, "gate_z": float(gated["z"])}
 
 
 def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start: str) -> dict:
@@ -93,6 +121,13 @@ def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start
     below -SIGNIFICANCE_SE standard errors, and not against the first pass's flow."""
     if not pan["tried"]:
         return pan
+    if pan.get("gated"):
+        reason = (
+            f"the search stopped after its ray: at {pan['velocity_px']} px a sub-frame one "
+            f"panning image predicted the held-out measurements no better than the {start} "
+            f"start ({pan['gate_z']:+.2f} standard errors)"
+        )
+        return {**pan, "used": False, "reason": reason}
     squared = held_out_squared(pan.pop("prediction"), y, split)
     z = paired_z(squared, start_squared)
     better = z < -SIGNIFICANCE_SE

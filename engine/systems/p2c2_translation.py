@@ -210,6 +210,7 @@ def search_velocity(
     guess: np.ndarray,
     total: Trace,
     iterations: int = SEARCH_ITERATIONS,
+    gate=None,
 ) -> tuple[np.ndarray, float, jax.Array, list[list[float]]]:
     """The velocity of one image panning, each tried fitted to the kept measurements only and
     scored by its fit's prediction of the held-out ones: ray_search from the guess's direction,
@@ -220,7 +221,9 @@ def search_velocity(
     times ||A||^2, whichever predicts better. make_op(velocity, keep) builds the operator;
     each fit runs `iterations` FISTA iterations. Returns the velocity, the TV weight, its
     fit's prediction of every measurement, [vy, vx, TV weight, held-out miss, objective] of
-    each TV fit, and the final fit's (weight, penalty)."""
+    each TV fit, and the final fit's (weight, penalty). gate(velocity), if given, is asked
+    after the ray search whether to go on; where it says no, the ray's best velocity returns
+    with no prediction and final None."""
     keep = jnp.asarray(~held, y.dtype) * make_op(np.zeros(2), None).keep
     held_y = np.asarray(y, np.float64)[held]
     tried: dict[tuple, tuple[float, float, jax.Array]] = {}
@@ -247,7 +250,10 @@ def search_velocity(
     def objective_at(velocity) -> float:
         return tried_at(velocity)[1]
 
-    best = compass_search(ray_search(guess, key, held_miss), key, held_miss)
+    best = ray_search(guess, key, held_miss)
+    if gate is not None and not gate(best):
+        return np.asarray(best), weight, None, _curve(tried), None
+    best = compass_search(best, key, held_miss)
     # the objective is smooth near the truth where the held-out misses are noisy: the vertex
     # of its parabola on each axis through the last stencil, kept if it predicts the held-out
     # measurements better
@@ -275,12 +281,16 @@ def search_velocity(
     data_curvature = make_op(best, keep).norm_squared(POWER_ITERATIONS)
     options = [(chosen, "tv")] + [(round(f * data_curvature, 4), "smooth") for f in SMOOTH_FACTORS]
     final = min(options, key=lambda option: tried_at(best, *option)[0])
-    curve = [
+    return np.asarray(best), chosen, tried_at(best, chosen)[2], _curve(tried), final
+
+
+def _curve(tried: dict) -> list[list[float]]:
+    """[vy, vx, TV weight, held-out miss, objective] of each TV fit tried."""
+    return [
         [vy, vx, tv, miss, value]
         for ((vy, vx), tv, kind), (miss, value, _) in tried.items()
         if kind == "tv"
     ]
-    return np.asarray(best), chosen, tried_at(best, chosen)[2], curve, final
 
 
 def candidate_report(velocity, guess, curve, weight, final, prediction) -> dict:
@@ -304,13 +314,15 @@ SEARCH_SPLIT_SEED = HELD_OUT_SEED + 1
 
 def searched_candidate(
     make_op, y, verdict_held: np.ndarray, fitted: np.ndarray, start: float, guess, total: Trace,
-    iterations: int,
+    iterations: int, gate=None,
 ) -> dict:  # fmt: skip
     """The panning candidate that a verdict on `verdict_held` judges: its velocity searched
     (search_velocity) on a second held-out tenth of the `fitted` measurements outside it, so
     that the velocity is not picked on the measurements that judge it; then fitted, with the
     penalty and weight the search chose, to all the fitted ones outside verdict_held.
-    make_op(velocity, keep) builds the operator; candidate_report's fields."""
+    make_op(velocity, keep) builds the operator; candidate_report's fields. gate(velocity,
+    verdict_keep), if given, may stop the search after its ray (search_velocity): then the
+    report says "gated" and has no prediction."""
     kept = np.asarray(fitted, bool) & ~np.asarray(verdict_held, bool)
     verdict_keep = jnp.asarray(kept, y.dtype)
     rng = np.random.default_rng(SEARCH_SPLIT_SEED)
@@ -324,7 +336,11 @@ def searched_candidate(
         guess,
         total,
         iterations,
+        None if gate is None else lambda v: gate(v, verdict_keep),
     )
+    if final is None:
+        return {"tried": True, "gated": True, "velocity_px": [float(v) for v in velocity],
+                "flow_guess_px": [float(v) for v in guess], "search": curve}  # fmt: skip
     # the verdict judges the fit that would be used: the final penalty at its weight (TV's is
     # the search's weight). With the TV fit judged, three smooth pans of flexible_voxels' zoo
     # seeds 100, 11, 23, 31 and 40 (90 members) that the smooth fit reconstructs better were
