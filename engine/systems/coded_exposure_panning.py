@@ -12,14 +12,17 @@ fitted without the start choice's held-out tenth (coded_exposure_start) and judg
 1. against the chosen GAP start's prediction of that tenth, by SIGNIFICANCE_SE standard
    errors (the start is the quality mode before its non-local rounds, which improve on it);
 2. only then, against the quality mode itself (the non-local rounds run from that start on the
-   kept measurements), where it must predict the tenth better (no margin: it is the simpler
-   model). Without it a noise-free smooth pan of zoo seed 11 lost 9.8 dB (+34.41 -> +24.61
-   over the held reading; the quality mode's prediction was 5.4 standard errors better).
+   kept measurements), by SIGNIFICANCE_SE too. Without it a noise-free smooth pan of zoo seed
+   11 lost 9.8 dB (+34.41 -> +24.61 over the held reading; the quality mode predicted better
+   by 5.4 standard errors); with no margin there, SCI Traffic's last two snapshots (cars
+   crossing a still road, read as a pan at z -1.04 and -0.46) lost 5.2 and 5.3 dB.
 On zoo seeds 100, 11, 23, 77 and 31 (18 members each, 48 x 48) it replaced the quality mode on
-20 of the 30 pans, +1.3 to +14.1 dB each (+6.04 -> +11.23, +5.20 -> +19.28, +1.98 -> +9.83,
-+0.37 -> +4.65, ...), no member lower; none of the crossing objects, and none of the SCI
-scenes (Drop reached the second verdict and lost it at z +8.4). It costs 20-25 FISTA fits on
-the hold-out's window (about 5 s a 256 x 256 snapshot here, 1-2 s at 48 x 48).
+14 of the 30 pans, +1.3 to +14.1 dB each (+5.20 -> +19.28, +1.98 -> +9.83, +0.37 -> +4.65,
+...; with no margin on the second verdict, 20, and the six more gained +1.9 to +5.2), no
+member lower; none of the crossing objects or of the SCI scenes under their first mask (Drop
+reached the second verdict and lost it at z +8.4). It costs 8 FISTA fits on the hold-out's
+window where the ray's gate stops it, 25-30 and a non-local run where it does not (SCI, 256 x
+256: +3 to +11 s a snapshot over the quality mode's 9 s here; 48 x 48: 1-2 s).
 """
 
 from __future__ import annotations
@@ -146,14 +149,15 @@ def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start
 
 
 def against_quality(pan: dict, quality_prediction, y, split: HeldOut) -> dict:
-    """The second verdict: against the quality mode's own hold-out fit, no margin."""
+    """The second verdict: against the quality mode's own hold-out fit, by SIGNIFICANCE_SE
+    standard errors too."""
     squared = held_out_squared(quality_prediction, y, split)
     z = paired_z(pan.pop("squared"), squared)
-    better = z < 0
+    better = z < -SIGNIFICANCE_SE
     said = "and" if better else "but not"
     reason = (
-        f"{pan['reason']}, {said} than the quality mode itself (its non-local rounds on the "
-        f"same measurements: {z:+.2f})"
+        f"{pan['reason']}, {said} than the quality mode itself by as many (its non-local "
+        f"rounds on the same measurements: {z:+.2f})"
     )
     return {**pan, "used": bool(better), "z_against_quality": float(z), "reason": reason}
 
