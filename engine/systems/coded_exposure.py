@@ -280,10 +280,11 @@ def _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_si
     if static is not None:
         return panning.not_tried("pixels read static across snapshots")
     t0 = time.perf_counter()
+    search = Trace(solver="panning_search")  # its fits' times, not their histories
     window_mask, window_y = op.mask[(slice(None), *window)], y[(slice(None), *window)]
     split = choice.split
     first = x[(slice(None), *window)]
-    pan = panning.candidate(window_mask, window_y, split, first, choice.squared, trace)
+    pan = panning.candidate(window_mask, window_y, split, first, choice.squared, search)
     pan = panning.against_start(pan, choice.squared, window_y, split, choice.chosen)
     if pan["used"]:
         window_op = CodedExposure(window_mask, snapshots=1)
@@ -301,7 +302,8 @@ def _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_si
         )
         pan = panning.against_quality(pan, window_op.forward(refined), window_y, split)
     pan.pop("squared", None)
-    trace.solve_s += time.perf_counter() - t0
+    trace.compile_s += search.compile_s
+    trace.solve_s += time.perf_counter() - t0 - search.compile_s
     return pan
 
 
