@@ -23,6 +23,7 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from engine.auto.holdout import HELD_OUT_FRACTION, HeldOut, held_out_split, paired_z
@@ -80,7 +81,7 @@ class StartChoice(NamedTuple):
     seconds: float  # the hold-out fits'
     split: HeldOut
     squared: np.ndarray  # the chosen start's squared errors on the held-out measurements
-    video: object  # the chosen start's fit to the kept measurements
+    video: jax.Array  # the chosen start's fit to the kept measurements
 
 
 def choose_start(

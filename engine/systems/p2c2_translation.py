@@ -211,7 +211,7 @@ def search_velocity(
     total: Trace,
     iterations: int = SEARCH_ITERATIONS,
     gate=None,
-) -> tuple[np.ndarray, float, jax.Array, list[list[float]]]:
+) -> tuple[np.ndarray, float, jax.Array | None, list[list[float]], tuple[float, str] | None]:
     """The velocity of one image panning, each tried fitted to the kept measurements only and
     scored by its fit's prediction of the held-out ones: ray_search from the guess's direction,
     compass_search from there, then the vertex of the objectives' (objective()) parabola on
