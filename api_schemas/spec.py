@@ -173,20 +173,21 @@ class JobSpec(_Strict):
             "multi_exposure": "'fast' (the joint TV or l2 deconvolution) or 'balanced' (TV "
             "refined by the non-local prior where leaving each frame out says it predicts "
             "better, as auto)",
+            "a Bayer coded_exposure capture": "'fast' (the colour GAP alone) or 'balanced' "
+            "(one snapshot's panning candidate tried too, as auto)",
         }
-        if self.system in two_levels:
+        colour = self.system == "coded_exposure" and getattr(self.model, "bayer", None)
+        name = "a Bayer coded_exposure capture" if colour else self.system
+        if name in two_levels:
             if quality == "best":
                 raise ValueError(
-                    f"recon.quality for {self.system} is {two_levels[self.system]}; it has "
-                    "no 'best'"
+                    f"recon.quality for {name} is {two_levels[name]}; it has no 'best'"
                 )
             return
-        if self.system != "coded_exposure" or getattr(self.model, "bayer", None) is not None:
-            what = "a Bayer capture" if self.system == "coded_exposure" else repr(self.system)
+        if self.system != "coded_exposure":
             raise ValueError(
-                "recon.quality is for monochrome coded_exposure, flexible_voxels and "
-                "multi_exposure; "
-                f"{what} has one reconstruction, so leave recon.quality at auto"
+                "recon.quality is for coded_exposure, flexible_voxels and multi_exposure; "
+                f"{self.system!r} has one reconstruction, so leave recon.quality at auto"
             )
         allowed = ("auto", "tv") if quality == "fast" else ("auto", "nonlocal_lowrank")
         if recon.prior not in allowed or recon.solver == "pdhg":

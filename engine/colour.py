@@ -32,6 +32,13 @@ OPPONENT = np.array(
 CHROMA_WEIGHT_FACTOR = 2.0  # chroma TV weight / luminance TV weight (see coded_exposure_colour)
 
 
+def scaled_opponent(chroma_factor: float = CHROMA_WEIGHT_FACTOR) -> np.ndarray:
+    """The basis (rows the coordinates, RGB = basis^T u) whose coordinates are luminance and
+    chroma_factor times each chroma: one weight on each coordinate alone is then the opponent
+    penalty with the chroma weighted chroma_factor times (as tv_colour_3d weighs it)."""
+    return np.diag([1.0, 1.0 / chroma_factor, 1.0 / chroma_factor]) @ OPPONENT
+
+
 def colour_of_pixels(pattern: str, height: int, width: int, block: int = 1) -> np.ndarray:
     """(H, W) int: the filter colour each pixel is seen through. block > 1: a coarse sensor
     (p2c2) whose every pixel sums a block x block patch, so its filter colours the whole patch."""

@@ -43,6 +43,32 @@ def colour_video(
     return np.clip(out, 0.0, 1.0)
 
 
+def colour_object_video(
+    seed: int, frames: int = 8, size: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
+    """(frames, size, size, 3) in [0, 1]: a still crop of one photograph (colour_video at speed
+    0) crossed by a size/3 square cut from another, moving at 0.5, 1 or 2 px per sub-frame in a
+    random direction (sub-pixel by bilinear interpolation); and that velocity (vy, vx)."""
+    from scipy.ndimage import shift
+
+    rng = np.random.default_rng([seed, 3])
+    out = colour_video(seed, frames, size, speed=0.0)
+    photo = _photo(COLOUR_IMAGES[rng.choice(len(COLOUR_IMAGES), 2, replace=False)[1]])
+    side = size // 3
+    top, left = rng.integers(0, photo.shape[0] - side), rng.integers(0, photo.shape[1] - side)
+    patch = np.pad(photo[top : top + side, left : left + side], ((1, 1), (1, 1), (0, 0)), "edge")
+    speed, angle = [1.0, 2.0, 0.5][seed % 3], rng.uniform(0, 2 * np.pi)
+    velocity = speed * np.array([np.sin(angle), np.cos(angle)])
+    first = np.full(2, size / 2 - side / 2) - velocity * frames / 2
+    for t in range(frames):
+        at = first + velocity * t
+        row, col = int(np.floor(at[0])), int(np.floor(at[1]))
+        moved = shift(patch, (at[0] - row, at[1] - col, 0), order=1, mode="nearest")
+        rows, cols = min(side + 2, size - row), min(side + 2, size - col)
+        out[t, row : row + rows, col : col + cols] = moved[:rows, :cols]
+    return np.clip(out, 0.0, 1.0), velocity
+
+
 def mosaic_capture(
     video: np.ndarray, pattern: str, seed: int, noise: float = 0.0, factor: int = 1
 ) -> dict[str, np.ndarray]:

@@ -151,9 +151,60 @@ class GlobalTranslation(LinearOperator):
         return jax.lax.fori_loop(0, frames.shape[0], add_window, zeros)
 
 
+@array_pytree("channels", "basis")
+class ColourTranslation(LinearOperator):
+    """A Bayer sensor's GlobalTranslation: one colour image moving at `velocity` -> y (1, H, W),
+    each pixel coding the colour its filter passes (colours (H, W): 0 R, 1 G, 2 B); the sum
+    over colours of GlobalTranslation at factor 1 under the code masked to that colour's
+    pixels. Its unknown x0 (3, H + 2 pad, W + 2 pad) is the image on `basis` (3 x 3, rows the
+    coordinates: RGB = basis^T x0), so that a penalty on each of x0's channels alone can
+    couple the colours (engine.colour.scaled_opponent)."""
+
+    def __init__(self, mask, colours, keep, velocity, pad: int, basis) -> None:
+        dtype = jnp.asarray(mask).dtype
+        planes = [jnp.asarray(np.asarray(colours) == c, dtype) for c in range(3)]
+        self.channels = [
+            GlobalTranslation(jnp.asarray(mask) * plane, keep, velocity, 1, 1, pad)
+            for plane in planes
+        ]
+        self.basis = jnp.asarray(basis, dtype)
+        first = self.channels[0]
+        self.in_shape = (3, *first.in_shape)
+        self.out_shape, self.dtype = first.out_shape, first.dtype
+
+    @property
+    def keep(self) -> jax.Array:
+        return self.channels[0].keep
+
+    def _rgb(self, x0: jax.Array) -> jax.Array:
+        return jnp.einsum("oc,ohw->chw", self.basis, x0)
+
+    def video(self, x0: jax.Array) -> jax.Array:
+        """(1, T, H, W, 3): the RGB sub-frames x0 moving at the velocity gives."""
+        rgb = self._rgb(x0)
+        return jnp.stack([op.video(rgb[c]) for c, op in enumerate(self.channels)], axis=-1)
+
+    def forward(self, x0):
+        rgb = self._rgb(x0)
+        return sum(op.forward(rgb[c]) for c, op in enumerate(self.channels))
+
+    def adjoint(self, y):
+        rgb = jnp.stack([op.adjoint(y) for op in self.channels])
+        return jnp.einsum("oc,chw->ohw", self.basis, rgb)
+
+
 @register_operator("p2c2")
 def _sample_p2c2(rng, dtype):
     return P2C2(rng.random((3, 4, 6)).astype(dtype), snapshots=2, factor=2)
+
+
+@register_operator("colour_translation")
+def _sample_colour_translation(rng, dtype):
+    mask = rng.random((3, 4, 6)).astype(dtype)
+    keep = (rng.random((1, 4, 6)) > 0.2).astype(dtype)
+    colours = np.tile(np.array([[0, 1], [1, 2]]), (2, 3))
+    basis = rng.standard_normal((3, 3)).astype(dtype)
+    return ColourTranslation(mask, colours, keep, np.array([0.4, -0.7]), 3, basis)
 
 
 @register_operator("brightness_constancy")

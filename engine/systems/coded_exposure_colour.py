@@ -3,23 +3,26 @@ reconstructed at full resolution by GAP with colour-coupled TV (engine.colour)."
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
-from engine.colour import CHROMA_WEIGHT_FACTOR, colour_mask
+from engine.colour import CHROMA_WEIGHT_FACTOR, colour_mask, colour_of_pixels
 from engine.measurement_validity import excluded_warnings
 from engine.operators import CodedExposure
 from engine.solvers import gap_denoise
 from engine.solvers.common import operator_misfit
-from engine.solvers.driver import ProgressCallback
+from engine.solvers.driver import ProgressCallback, Trace
+from engine.systems import coded_exposure_colour_panning as colour_panning
 from engine.systems.coded_exposure_colour_still import (
     denoise_mosaic_reading,
     mosaic_noise_sigma,
     mosaic_still_test,
 )
+from engine.systems.coded_exposure_panning import not_tried
 from engine.systems.common import SystemOutcome
 
 # Fitted on colour scenes seeds 0-5 (scenes.colour, 64 x 64, 0.5-2 px per sub-frame, all four
@@ -104,6 +107,44 @@ def _denoised(y, parts: dict, report: dict) -> tuple[jnp.ndarray, dict]:
     return jnp.asarray(cleaned, y.dtype), report
 
 
+def _panning(spec: JobSpec, prepared: Prepared, weight: float):
+    """coded_exposure_colour_panning's candidate on one moving snapshot: (x (3T, H, W) laid out
+    as the colour GAP's, its trace, the report) where it wins its verdict; (None, None, the
+    report, with the candidate's seconds for the GAP's trace to add) where it does not."""
+    recon, k = spec.recon, prepared.meas.shape[0]
+    if recon.quality == "fast":
+        return None, None, not_tried("recon.quality fast is the colour GAP alone")
+    if k > 1:
+        return None, None, not_tried(f"{k} snapshots (the candidate reads one)")
+    if recon.prior != "auto" or recon.weight is not None:
+        return None, None, not_tried("recon.prior or recon.weight given: they are GAP's")
+    if recon.time_budget_s is not None:
+        return None, None, not_tried("a time budget: the colour GAP spends it")
+    frames, h, w = prepared.mask.shape
+    colours = colour_of_pixels(spec.model.bayer, h, w)
+    cost = Trace(solver="colour_panning")
+    settings = (DENOISER, TV_INNER, GAP_ITERATIONS)
+    pan = colour_panning.candidate(
+        prepared.mask, colours, spec.model.bayer, prepared.y, prepared.terms, weight, settings,
+        cost,
+    )  # fmt: skip
+    if not pan["used"]:
+        return None, None, {**pan, "seconds": cost.solve_s, "compile_s": cost.compile_s}
+    t0 = time.perf_counter()
+    video, trace = colour_panning.reconstruct(
+        prepared.mask, colours, prepared.y, pan, prepared.terms
+    )
+    trace.solve_s = time.perf_counter() - t0 + cost.solve_s
+    trace.compile_s += cost.compile_s
+    penalty = "TV" if pan["final_penalty"] == "tv" else "a quadratic smoothness penalty"
+    trace.stop_reason = (
+        f"one colour image panning at {pan['velocity_px']} px a sub-frame, {penalty} on its "
+        f"luminance and chroma, FISTA, {trace.iterations} iterations"
+    )
+    x = jnp.asarray(np.transpose(video, (0, 3, 1, 2)).reshape(3 * frames, h, w))
+    return x, trace, pan
+
+
 def solve_colour(
     spec: JobSpec, prepared: Prepared, progress: ProgressCallback | None
 ) -> SystemOutcome:
@@ -113,6 +154,9 @@ def solve_colour(
     op = CodedExposure(jnp.asarray(colour_mask(prepared.mask, pattern)), snapshots=k)
     weight = TV_WEIGHT if recon.weight is None else recon.weight
     x, trace, still = _still_colour(spec, prepared, weight, progress)
+    pan = {"used": False, "tried": False, "reason": "not tried: the capture is read still"}
+    if x is None:
+        x, trace, pan = _panning(spec, prepared, weight)
     if x is None:
         x, trace = gap_denoise(
             op,
@@ -126,6 +170,8 @@ def solve_colour(
             progress=progress,
             terms=prepared.terms,
         )
+        trace.solve_s += pan.pop("seconds", 0.0)
+        trace.compile_s += pan.pop("compile_s", 0.0)
     linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
     residual = float(operator_misfit(op, x, prepared.y, linear))
     video = np.asarray(x).reshape(k * frames, 3, h, w).transpose(0, 2, 3, 1)
@@ -151,6 +197,7 @@ def solve_colour(
         "data_scale": prepared.scale,
         "data_scale_reason": prepared.scale_reason,
         "still_scene": still,
+        "global_translation": pan,
         **prepared.model,
     }
     return SystemOutcome(

@@ -121,7 +121,7 @@ def fit(
     penalty's own part), from a flat canvas at `start`: (x0, trace)."""
     if penalty not in PENALTIES:
         raise ValueError(f"unknown penalty {penalty!r}; known: {', '.join(PENALTIES)}")
-    x0 = jnp.full(op.in_shape, start, op.dtype)
+    x0 = jnp.broadcast_to(jnp.asarray(start, op.dtype), op.in_shape)
     lipschitz = op.norm_squared(POWER_ITERATIONS) * NORM_SAFETY
     if penalty == "smooth":
         lipschitz += 8.0 * weight

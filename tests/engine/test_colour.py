@@ -19,6 +19,7 @@ from engine.colour import (
     colour_of_pixels,
 )
 from scenes.colour import (
+    colour_object_video,
     colour_video,
     mosaic_capture,
     per_plane_baseline,
@@ -36,18 +37,61 @@ def _member(seed: int):
     return pattern, mosaic_capture(video * 255, pattern, seed, noise=[0.0, 0.01][seed % 2])
 
 
+def _colour(pattern: str, quality: str = "auto"):
+    return parse_spec(
+        {"model": {"system": "coded_exposure", "bayer": pattern}, "recon": {"quality": quality}}
+    )
+
+
 def test_full_resolution_colour_beats_per_plane_gap_tv_and_demosaicking() -> None:
+    # the colour GAP alone (recon.quality fast: no panning candidate)
     gains = {}
     for seed in SEEDS:
         pattern, capture = _member(seed)
-        spec = parse_spec({"model": {"system": "coded_exposure", "bayer": pattern}})
-        result = engine.reconstruct(spec, capture)
+        result = engine.reconstruct(_colour(pattern, "fast"), capture)
         assert result.array.shape == (8, 64, 64, 3)
         truth = capture["ground_truth"]
         gains[seed] = psnr(result.array, truth) - psnr(per_plane_baseline(capture, pattern), truth)
         assert result.report.metrics.ssim is not None  # scored per frame and channel
     # measured: +1.0 to +2.0 dB, median +1.42 (seed 15, the bench's sixth: +4.9)
     assert min(gains.values()) >= 0.5 and np.median(list(gains.values())) >= 1.0, gains
+
+
+def test_a_panning_colour_snapshot_is_reconstructed_as_one_moving_image() -> None:
+    # coded_exposure_colour_panning on the same members (its constants are p2c2_translation's
+    # and coded_exposure_panning's, fitted on monochrome zoo seeds; the chroma factor the
+    # colour GAP's): measured +5.0 / +10.4 / +5.5 / +7.3 dB over the colour GAP alone on
+    # seeds 10, 11, 13, 14; seed 12's GAP reads a flow of 0.05 px, under the search's gate
+    gains, used = {}, {}
+    for seed in SEEDS:
+        pattern, capture = _member(seed)
+        truth = capture["ground_truth"]
+        fast = engine.reconstruct(_colour(pattern, "fast"), capture)
+        auto = engine.reconstruct(_colour(pattern), capture)
+        pan = auto.report.model["global_translation"]
+        used[seed] = pan["used"]
+        gains[seed] = psnr(auto.array, truth) - psnr(fast.array, truth)
+        assert fast.report.model["global_translation"]["reason"].startswith("not tried")
+        if pan["used"]:
+            assert pan["z"] < -2 and np.all(np.isfinite(auto.array))
+            assert "panning" in auto.report.solver.stop_reason
+    assert sum(used.values()) >= 4, used
+    assert all(gains[s] >= 3.0 for s in SEEDS if used[s]), gains
+    assert all(gains[s] >= -0.01 for s in SEEDS), gains
+
+
+def test_an_object_crossing_a_still_colour_scene_keeps_the_colour_gap() -> None:
+    # colour_object_video seeds 1 and 6: searched (their GAP's flow reads 0.7 and 0.2 px) and
+    # refused at z -1.82 and -1.34; the result is the colour GAP's
+    for seed in (1, 6):
+        pattern = ORDER[seed % 4]
+        video, _ = colour_object_video(seed)
+        capture = mosaic_capture(video * 255, pattern, seed, noise=[0.0, 0.01][seed % 2])
+        auto = engine.reconstruct(_colour(pattern), capture)
+        pan = auto.report.model["global_translation"]
+        assert pan["tried"] and not pan["used"], pan["reason"]
+        fast = engine.reconstruct(_colour(pattern, "fast"), capture)
+        np.testing.assert_allclose(auto.array, fast.array, rtol=1e-5, atol=1e-3)
 
 
 @pytest.mark.parametrize("pattern", sorted(PATTERNS))
@@ -73,6 +117,8 @@ def test_colour_options_are_refused_where_not_modelled() -> None:
         parse_spec({"model": {"system": "p2c2", "bayer": "RGGB"}, "recon": {"prior": "dct_3d"}})
     with pytest.raises(InputProblem, match="Extra inputs are not permitted"):
         parse_spec({"model": {"system": "flexible_voxels", "bayer": "RGGB"}})
+    with pytest.raises(InputProblem, match=r"Bayer coded_exposure capture is 'fast'.* no 'best'"):
+        _colour("RGGB", "best")
     p2c2 = parse_spec({"model": {"system": "p2c2", "bayer": "RGGB", "spatial_factor": 2}})
     odd_sensor = {"measurements": np.ones((1, 3, 4)), "mask": np.ones((2, 6, 8), np.float32)}
     with pytest.raises(InputProblem, match="the sensor's frames 3x4 are not even"):

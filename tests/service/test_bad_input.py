@@ -309,9 +309,8 @@ CASES = {
     "quality on a system without levels": (
         {"spec": json.dumps({**json.loads(STROBING_SPEC), "recon": {"quality": "best"}})},
         [GOOD_MEAS],
-        "spec: recon.quality is for monochrome coded_exposure, flexible_voxels and "
-        "multi_exposure; 'coded_strobing' has one reconstruction, so leave recon.quality at "
-        "auto.",
+        "spec: recon.quality is for coded_exposure, flexible_voxels and multi_exposure; "
+        "'coded_strobing' has one reconstruction, so leave recon.quality at auto.",
         None,
     ),
     "quality against the prior": (
