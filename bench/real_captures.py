@@ -3,7 +3,8 @@
 - noise: at 1 % and 3 % noise, the quality mode blind to it, the quality mode given the level
   (the MAP step against the denoiser's level) and with it estimated, and PDHG-TV with the
   discrepancy-principle weight (what `auto` ran before);
-- colour: full-resolution colour-coupled GAP against per-plane GAP-TV + bilinear demosaicking,
+- colour: full-resolution colour-coupled GAP (alone, and with the panning candidate that auto
+  tries) against per-plane GAP-TV + bilinear demosaicking,
   and colour p2c2 against per-plane p2c2 + block demosaicking.
 
 `python -m bench real_captures` writes bench/results/real_captures.md (--quick: fewer members).
@@ -87,14 +88,17 @@ def colour_rows(members: int, size: int = 64, factor: int = 1) -> list[dict]:
             base, base_s = _timed(
                 lambda c=capture, p=pattern: per_plane_p2c2_baseline(c, p, factor)
             )
-        spec = parse_spec({"model": {**model, "bayer": pattern}})
-        ours, ours_s = _timed(lambda s=spec, c=capture: engine.reconstruct(s, c).array)
-        row = {
-            "seed": seed,
-            "pattern": pattern,
-            baseline_name: (psnr(base, truth), base_s),
-            "full-resolution colour": (psnr(ours, truth), ours_s),
-        }
+        row = {"seed": seed, "pattern": pattern, baseline_name: (psnr(base, truth), base_s)}
+        # coded_exposure: the colour GAP alone (recon.quality fast), then auto (its panning
+        # candidate tried on one moving snapshot)
+        levels = {"fast": "colour GAP (fast)", "auto": "auto: panning candidate"}
+        if factor > 1:
+            levels = {"auto": "full-resolution colour"}
+        for quality, name in levels.items():
+            recon = {"quality": quality} if factor == 1 else {}
+            spec = parse_spec({"model": {**model, "bayer": pattern}, "recon": recon})
+            ours, ours_s = _timed(lambda s=spec, c=capture: engine.reconstruct(s, c).array)
+            row[name] = (psnr(ours, truth), ours_s)
         print(row, flush=True)
         rows.append(row)
     return rows

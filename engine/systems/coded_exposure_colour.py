@@ -1,5 +1,7 @@
 """coded_exposure with `model.bayer`: a colour sensor's raw mosaic -> (K*T, H, W, 3) linear RGB,
-reconstructed at full resolution by GAP with colour-coupled TV (engine.colour)."""
+reconstructed at full resolution by GAP with colour-coupled TV (engine.colour). One snapshot
+that shows no motion is one still colour image; one that moves is also tried as one colour
+image panning at one velocity (coded_exposure_colour_panning), unless recon.quality is fast."""
 
 from __future__ import annotations
 
