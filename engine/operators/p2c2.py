@@ -156,9 +156,9 @@ class ColourTranslation(LinearOperator):
     """A Bayer sensor's GlobalTranslation: one colour image moving at `velocity` -> y (1, H, W),
     each pixel coding the colour its filter passes (colours (H, W): 0 R, 1 G, 2 B); the sum
     over colours of GlobalTranslation at factor 1 under the code masked to that colour's
-    pixels. Its unknown x0 (3, H + 2 pad, W + 2 pad) is the image on `basis` (3 x 3, rows the
-    coordinates: RGB = basis^T x0), so that a penalty on each of x0's channels alone can
-    couple the colours (engine.colour.scaled_opponent)."""
+    pixels. Its unknown x0 (3, H + 2 pad, W + 2 pad) is the image on `basis` (3 x 3,
+    rows the coordinates: RGB = basis^T x0), so that a penalty on each of x0's channels alone
+    can couple the colours (engine.colour.scaled_opponent)."""
 
     def __init__(self, mask, colours, keep, velocity, pad: int, basis) -> None:
         dtype = jnp.asarray(mask).dtype

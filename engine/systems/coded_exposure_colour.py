@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from api_schemas import JobSpec
+from engine.auto.holdout import held_out_split, held_out_squared
 from engine.colour import CHROMA_WEIGHT_FACTOR, colour_mask, colour_of_pixels
 from engine.measurement_validity import excluded_warnings
 from engine.operators import CodedExposure
@@ -110,26 +111,36 @@ def _denoised(y, parts: dict, report: dict) -> tuple[jnp.ndarray, dict]:
 
 
 def _panning(spec: JobSpec, prepared: Prepared, weight: float):
-    """coded_exposure_colour_panning's candidate on one moving snapshot: (x (3T, H, W) laid out
-    as the colour GAP's, its trace, the report) where it wins its verdict; (None, None, the
-    report, with the candidate's seconds for the GAP's trace to add) where it does not."""
+    """coded_exposure_colour_panning's candidate on one moving snapshot, searched and judged on
+    the central window against the colour GAP fitted there without the held-out tenth: (x
+    (3T, H, W) laid out as the colour GAP's, its trace, the report) where it wins its verdict;
+    (None, None, the report, with the candidate's seconds for the GAP's trace to add) where it
+    does not."""
     recon, k = spec.recon, prepared.meas.shape[0]
-    if recon.quality == "fast":
-        return None, None, not_tried("recon.quality fast is the colour GAP alone")
-    if k > 1:
-        return None, None, not_tried(f"{k} snapshots (the candidate reads one)")
-    if recon.prior != "auto" or recon.weight is not None:
-        return None, None, not_tried("recon.prior or recon.weight given: they are GAP's")
-    if recon.time_budget_s is not None:
-        return None, None, not_tried("a time budget: the colour GAP spends it")
+    why = colour_panning.why_not_tried(
+        recon.quality, k, recon.weight is not None, recon.time_budget_s is not None
+    )
+    if why is not None or recon.prior != "auto":
+        return None, None, not_tried(why or f"recon.prior {recon.prior!r}: the GAP's prior")
     frames, h, w = prepared.mask.shape
     colours = colour_of_pixels(spec.model.bayer, h, w)
     cost = Trace(solver="colour_panning")
-    settings = (DENOISER, TV_INNER, GAP_ITERATIONS)
+    t0 = time.perf_counter()
+    window = colour_panning.sensor_window(prepared.y.shape)
+    mask = jnp.asarray(prepared.mask)[(slice(None), *window)]
+    y = prepared.y[(slice(None), *window)]
+    terms = None if prepared.terms is None else jnp.asarray(prepared.terms)[(slice(None), *window)]
+    split = held_out_split(y, terms)
+    op = CodedExposure(jnp.asarray(colour_mask(np.asarray(mask), spec.model.bayer)), snapshots=1)
+    x, _ = gap_denoise(
+        op, y, DENOISER, weight, TV_INNER, max_iter=GAP_ITERATIONS, terms=split.fit_terms
+    )
+    squared = held_out_squared(op.forward(x), y, split)
+    video = jnp.transpose(jnp.reshape(x, (frames, 3, *x.shape[-2:])), (0, 2, 3, 1))
+    cost.solve_s += time.perf_counter() - t0
     pan = colour_panning.candidate(
-        prepared.mask, colours, spec.model.bayer, prepared.y, prepared.terms, weight, settings,
-        cost,
-    )  # fmt: skip
+        mask, colours[window], y, split, squared, video, "colour GAP", cost
+    )
     if not pan["used"]:
         return None, None, {**pan, "seconds": cost.solve_s, "compile_s": cost.compile_s}
     t0 = time.perf_counter()
@@ -138,11 +149,7 @@ def _panning(spec: JobSpec, prepared: Prepared, weight: float):
     )
     trace.solve_s = time.perf_counter() - t0 + cost.solve_s
     trace.compile_s += cost.compile_s
-    penalty = "TV" if pan["final_penalty"] == "tv" else "a quadratic smoothness penalty"
-    trace.stop_reason = (
-        f"one colour image panning at {pan['velocity_px']} px a sub-frame, {penalty} on its "
-        f"luminance and chroma, FISTA, {trace.iterations} iterations"
-    )
+    trace.stop_reason = colour_panning.stop_reason(pan, trace)
     x = jnp.asarray(np.transpose(video, (0, 3, 1, 2)).reshape(3 * frames, h, w))
     return x, trace, pan
 
@@ -202,6 +209,8 @@ def solve_colour(
         "global_translation": pan,
         **prepared.model,
     }
+    if pan["used"]:
+        model |= colour_panning.model_fields(pan)
     return SystemOutcome(
         x=video * np.asarray(prepared.scale, video.dtype),
         trace=trace,

@@ -1,22 +1,21 @@
 """coded_exposure with `model.bayer`: the panning candidate, one colour image moving at one
-velocity (a camera panning over a still scene), tried on one snapshot under recon.prior auto.
+velocity (a camera panning over a still scene), tried on one snapshot.
 
 As coded_exposure_panning for a monochrome sensor: sub-frame t is one image x0 shifted by
-v (t - (T - 1) / 2) px, so the snapshot's H W measurements determine 3 (H W + a margin)
-unknowns instead of 3 T H W; each pixel sees x0 through its own colour filter
-(engine.operators.p2c2.ColourTranslation). x0 lives on engine.colour.scaled_opponent's basis,
-so that p2c2_translation's fits (TV, or a quadratic smoothness penalty, on each coordinate
-alone) weigh luminance and chroma as the colour GAP's 3-D TV does (chroma twice): with the true
-velocity, TV on R, G and B each alone fitted colour seeds 0-5 (scenes.colour, 64 x 64) 3.4 to
-8.3 dB worse than on the opponent basis.
+v (t - (T - 1) / 2) px, so the snapshot determines 3 (H W + a margin) unknowns instead of
+3 T H W; each pixel sees x0 through its own colour filter (engine.operators.p2c2.
+ColourTranslation). x0 lives on engine.colour.scaled_opponent's basis, so that
+p2c2_translation's fits (TV, or a quadratic smoothness penalty, on each coordinate alone) weigh
+luminance and chroma as the colour GAP's 3-D TV does (chroma twice): with the true velocity,
+TV on R, G and B each alone fitted colour seeds 0-5 (scenes.colour, 64 x 64) 3.4 to 8.3 dB worse
+than on the opponent basis.
 
-The velocity is searched from the flow of the colour GAP's luminance (p2c2_translation.
-searched_candidate: each velocity tried fitted without two held-out tenths and scored on one
-of them, then the penalty and weight the same way), and the pan replaces the colour GAP where
-it predicts the other tenth (held_out_split, which neither fit saw) better by SIGNIFICANCE_SE
-standard errors. On a frame larger than the start choice's window (coded_exposure_start.
-central_window) the search and the verdict run on that central window, the pan's final fit on
-the whole frame.
+The velocity is searched from the flow of the colour pipeline's luminance (p2c2_translation.
+searched_candidate: each velocity tried fitted without two held-out tenths and scored on one of
+them, then the penalty and weight the same way), and the pan replaces the pipeline where it
+predicts the other tenth (held_out_split, which neither fit saw) better by SIGNIFICANCE_SE
+standard errors. On a frame larger than WINDOW_PX a side, the search and the verdict run on the
+central window (its corner on a whole Bayer cell), the pan's final fit on the whole frame.
 """
 
 from __future__ import annotations
@@ -26,22 +25,33 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
-from engine.auto.holdout import SIGNIFICANCE_SE, held_out_split, held_out_squared, paired_z
-from engine.colour import colour_mask, scaled_opponent
-from engine.operators import CodedExposure
+from engine.auto.holdout import SIGNIFICANCE_SE, HeldOut, held_out_squared, paired_z
+from engine.colour import scaled_opponent
 from engine.operators.p2c2 import ColourTranslation
-from engine.solvers import gap_denoise
 from engine.solvers.driver import Trace
 from engine.systems import p2c2_translation as translation
 from engine.systems.coded_exposure_panning import FIT_ITERATIONS, FLOW_ALPHA, GATE_Z, not_tried
-from engine.systems.coded_exposure_start import central_window
+from engine.systems.coded_exposure_start import WINDOW_PX
 
 
 def panning_operator(mask, colours, keep, velocity) -> ColourTranslation:
-    """One colour image moving at `velocity` through one snapshot's code and filters; `keep`
-    (1, H, W) says which measurements it fits."""
+    """One colour image moving at `velocity` through one snapshot's code and filters (colours
+    (H, W)); `keep` (1, H, W) says which measurements it fits."""
     pad = translation.canvas_pad(mask.shape[0])
     return ColourTranslation(mask, colours, keep, velocity, pad, scaled_opponent())
+
+
+def sensor_window(shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """The central window of (..., H, W) frames, at most WINDOW_PX a side, its corner on a whole
+    2 x 2 Bayer cell (coded_exposure_start.central_window's could start on an odd pixel and so
+    read the mosaic's colours shifted)."""
+
+    def centred(n: int) -> slice:
+        side = min(n, WINDOW_PX)
+        first = (n - side) // 2 // 2 * 2
+        return slice(first, first + side)
+
+    return centred(shape[-2]), centred(shape[-1])
 
 
 def start_canvas(mask, y, keep) -> np.ndarray:
@@ -50,102 +60,89 @@ def start_canvas(mask, y, keep) -> np.ndarray:
     kept = np.asarray(keep, bool)[0]
     grey = 0.0
     if kept.any():
-        code_sum = float(np.mean(np.asarray(jnp.sum(mask, axis=0))[kept]))
-        grey = float(np.mean(np.asarray(y)[0][kept])) / max(code_sum, 1e-12)
+        code = np.asarray(jnp.sum(mask, axis=0))
+        grey = float(np.mean(np.asarray(y)[0][kept])) / max(float(np.mean(code[kept])), 1e-12)
     # grey in every colour is luminance sqrt(3) grey and no chroma
     return np.array([np.sqrt(3.0) * grey, 0.0, 0.0]).reshape(3, 1, 1)
 
 
-def _luminance(x: jnp.ndarray, frames: int) -> jnp.ndarray:
-    """The colour GAP's x (3T, H, W), laid out (sub-frame, colour) -> its mean over colours."""
-    return jnp.mean(jnp.reshape(x, (frames, 3, *x.shape[-2:])), axis=1)
+def luminance(video: jnp.ndarray) -> jnp.ndarray:
+    """An RGB video (T, H, W, 3) -> its mean over colours (T, H, W)."""
+    return jnp.mean(jnp.asarray(video), axis=-1)
 
 
-def _gap(mask, pattern, y, terms, weight, settings) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """The colour GAP (coded_exposure_colour's settings: denoiser, inner, iterations) fitted
-    to the measurements `terms` keeps: its x and its prediction of every measurement."""
-    op = CodedExposure(jnp.asarray(colour_mask(np.asarray(mask), pattern)), snapshots=1)
-    denoiser, inner, iterations = settings
-    x, _ = gap_denoise(op, y, denoiser, weight, inner, max_iter=iterations, terms=terms)
-    return x, op.forward(x)
-
-
-def candidate(mask, colours, pattern: str, y, terms, weight: float, settings, total: Trace) -> dict:
-    """The panning candidate for one colour snapshot (mask (T, H, W) with the drift applied,
-    colours (H, W) its filters, y (1, H, W) on the internal scale, terms its data terms or
-    None), searched and judged on the central window; the report, and where it is used the
-    velocity and penalty that reconstruct() fits with."""
+def candidate(
+    mask, colours, y, split: HeldOut, pipeline_squared: np.ndarray, first_video, name: str,
+    total: Trace,
+) -> dict:  # fmt: skip
+    """The panning candidate on one snapshot's window (mask (T, H, W), colours (H, W), y
+    (1, H, W), split its held-out tenth; pipeline_squared: the colour pipeline's held-out
+    squared errors, fitted without that tenth; first_video (T, H, W, 3) the pipeline's video,
+    whose luminance's flow is the search's first guess), searched and judged against the
+    pipeline (`name` in the report's sentences); the report, and where it is used the velocity
+    and penalty that reconstruct() fits with. Its times go to `total`."""
     t0 = time.perf_counter()
-    window = central_window(y.shape)
-    w_mask = jnp.asarray(mask)[(slice(None), *window)]
-    w_y = y[(slice(None), *window)]
-    w_colours = np.asarray(colours)[window]
-    w_terms = None if terms is None else jnp.asarray(terms)[(slice(None), *window)]
-    split = held_out_split(w_y, w_terms)
-    gap_x, gap_prediction = _gap(w_mask, pattern, w_y, split.fit_terms, weight, settings)
-    gap_squared = held_out_squared(gap_prediction, w_y, split)
-    guess = translation.flow_velocity(_luminance(gap_x, mask.shape[0]), FLOW_ALPHA)
+    guess = translation.flow_velocity(luminance(first_video), FLOW_ALPHA)
     read = float(np.hypot(*guess))
     if read < translation.MIN_FLOW_PX:
         return {
             **not_tried(
-                f"the colour GAP's median flow is {read:.3f} px a sub-frame, below "
+                f"the {name}'s median flow is {read:.3f} px a sub-frame, below "
                 f"{translation.MIN_FLOW_PX:g} (no panning to read)"
             ),
             "flow_guess_px": [float(v) for v in guess],
         }
     fitted = np.asarray(split.fit_terms) == 1
-    start = start_canvas(w_mask, w_y, fitted)
+    start = start_canvas(mask, y, fitted)
     search = Trace(solver="panning_search")
     gated = {}
 
     def make_op(velocity, keep):
-        return panning_operator(w_mask, w_colours, keep, velocity)
+        return panning_operator(mask, colours, keep, velocity)
 
     def promising(velocity, keep) -> bool:
         # as coded_exposure_panning: the ray's best velocity fitted as the verdict's fit is,
-        # searched no further where it predicts the verdict's tenth worse than the colour GAP
+        # searched no further where it predicts the verdict's tenth worse than the pipeline
         # by GATE_Z standard errors
         x0, trace = translation.fit(
-            make_op(velocity, keep), w_y, translation.TRANSLATION_WEIGHT, start, FIT_ITERATIONS
+            make_op(velocity, keep), y, translation.TRANSLATION_WEIGHT, start, FIT_ITERATIONS
         )
         search.absorb(trace)
-        prediction = make_op(velocity, jnp.ones(w_y.shape, w_y.dtype)).forward(x0)
-        gated["z"] = paired_z(held_out_squared(prediction, w_y, split), gap_squared)
+        prediction = make_op(velocity, jnp.ones(y.shape, y.dtype)).forward(x0)
+        gated["z"] = paired_z(held_out_squared(prediction, y, split), pipeline_squared)
         return gated["z"] < GATE_Z
 
     pan = translation.searched_candidate(
-        make_op, w_y, split.held, fitted, start, guess, search, FIT_ITERATIONS, promising
+        make_op, y, split.held, fitted, start, guess, search, FIT_ITERATIONS, promising
     )
-    pan = {**pan, "gate_z": float(gated["z"])}
-    pan = _verdict(pan, gap_squared, w_y, split)
+    pan = _verdict({**pan, "gate_z": float(gated["z"])}, pipeline_squared, y, split, name)
     total.compile_s += search.compile_s
     total.solve_s += time.perf_counter() - t0 - search.compile_s
     return pan
 
 
-def _verdict(pan: dict, gap_squared: np.ndarray, y, split) -> dict:
-    """Whether the pan's held-out squared errors are below the colour GAP's by
-    SIGNIFICANCE_SE standard errors (and its velocity not against the GAP's flow)."""
+def _verdict(pan: dict, pipeline_squared: np.ndarray, y, split: HeldOut, name: str) -> dict:
+    """Whether the pan's held-out squared errors are below the pipeline's by SIGNIFICANCE_SE
+    standard errors (and its velocity not against the pipeline's flow)."""
     if pan.get("gated"):
         reason = (
             f"the search stopped after its ray: at {pan['velocity_px']} px a sub-frame one "
-            "panning colour image predicted the held-out measurements no better than the "
-            f"colour GAP ({pan['gate_z']:+.2f} standard errors)"
+            f"panning colour image predicted the held-out measurements no better than the "
+            f"{name} ({pan['gate_z']:+.2f} standard errors)"
         )
         return {**pan, "used": False, "reason": reason}
-    z = paired_z(held_out_squared(pan.pop("prediction"), y, split), gap_squared)
+    z = paired_z(held_out_squared(pan.pop("prediction"), y, split), pipeline_squared)
     better = z < -SIGNIFICANCE_SE
     said = "predicts" if better else "does not predict"
     reason = (
         f"one colour image panning at {pan['velocity_px']} px a sub-frame {said} the "
-        f"held-out measurements better than the colour GAP by {SIGNIFICANCE_SE:g} standard "
+        f"held-out measurements better than the {name} by {SIGNIFICANCE_SE:g} standard "
         f"errors ({z:+.2f})"
     )
     # as coded_exposure_panning.against_start: a search led by noise can end anywhere
     against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
     if against and better:
-        reason += ", but it points against the colour GAP's flow, so the colour GAP is kept"
+        reason += f", but it points against the {name}'s flow, so the {name} is kept"
     return {**pan, "used": bool(better and not against), "z": float(z), "reason": reason}
 
 
@@ -153,7 +150,8 @@ def reconstruct(mask, colours, y, pan: dict, terms=None) -> tuple[np.ndarray, Tr
     """The panning colour image fitted to every linear measurement: its video (T, H, W, 3)."""
     linear = np.ones(y.shape, bool) if terms is None else np.asarray(terms) == 1
     keep = jnp.asarray(linear, y.dtype)
-    op = panning_operator(jnp.asarray(mask), colours, keep, np.asarray(pan["velocity_px"]))
+    velocity = np.asarray(pan["velocity_px"])
+    op = panning_operator(jnp.asarray(mask), colours, keep, velocity)
     x0, trace = translation.fit(
         op,
         y,
@@ -163,3 +161,41 @@ def reconstruct(mask, colours, y, pan: dict, terms=None) -> tuple[np.ndarray, Tr
         pan["final_penalty"],
     )
     return np.asarray(op.video(x0))[0], trace
+
+
+def stop_reason(pan: dict, trace: Trace) -> str:
+    penalty = "TV" if pan["final_penalty"] == "tv" else "a quadratic smoothness penalty"
+    return (
+        f"one colour image panning at {pan['velocity_px']} px a sub-frame, {penalty} on its "
+        f"luminance and chroma, FISTA, {trace.iterations} iterations"
+    )
+
+
+def model_fields(pan: dict) -> dict:
+    """The report's prior, solver and weight where the pan replaced the colour pipeline."""
+    penalty = "tv" if pan["final_penalty"] == "tv" else "quadratic smoothness"
+    return {
+        "prior": f"global_translation_colour_{penalty.replace(' ', '_')}",
+        "prior_reason": (
+            "one colour image panning at one velocity predicted the held-out measurements "
+            f"better than the colour pipeline (global_translation); {penalty} on its luminance "
+            "and chroma coordinates (chroma weighted twice)"
+        ),
+        "solver": "fista",
+        "solver_reason": "FISTA on the panning image (step from power iteration)",
+        "weight": pan["final_weight"],
+        "weight_reason": "chosen with the velocity by the search's held-out tenth",
+    }
+
+
+def why_not_tried(quality: str, snapshots: int, given_weight: bool, budget: bool) -> str | None:
+    """Why the candidate is not tried on this job, or None where it is."""
+    if quality == "fast":
+        return "recon.quality fast is the colour pipeline alone"
+    if snapshots > 1:
+        return f"{snapshots} snapshots (the candidate reads one)"
+    if given_weight:
+        return "recon.weight given: it is the colour GAP's"
+    if budget:
+        return "a time budget: the colour pipeline spends it"
+    return None

@@ -18,6 +18,7 @@ from engine.colour import (
     colour_mask,
     colour_of_pixels,
 )
+from engine.systems.coded_exposure_colour_panning import sensor_window
 from scenes.colour import (
     colour_object_video,
     colour_video,
@@ -78,6 +79,15 @@ def test_a_panning_colour_snapshot_is_reconstructed_as_one_moving_image() -> Non
     assert sum(used.values()) >= 4, used
     assert all(gains[s] >= 3.0 for s in SEEDS if used[s]), gains
     assert all(gains[s] >= -0.01 for s in SEEDS), gains
+
+
+@pytest.mark.parametrize("side", [64, 130, 134, 258])
+def test_the_panning_search_window_starts_on_a_whole_bayer_cell(side: int) -> None:
+    # a window from an odd pixel would read the mosaic's colours shifted by one
+    rows, cols = sensor_window((1, side, side + 4))
+    for window, n in ((rows, side), (cols, side + 4)):
+        assert window.start % 2 == 0 and window.stop - window.start == min(n, 128)
+        assert abs((window.start + window.stop) / 2 - n / 2) <= 1
 
 
 def test_an_object_crossing_a_still_colour_scene_keeps_the_colour_gap() -> None:
