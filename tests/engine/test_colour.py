@@ -81,6 +81,20 @@ def test_a_panning_colour_snapshot_is_reconstructed_as_one_moving_image() -> Non
     assert all(gains[s] >= -0.01 for s in SEEDS), gains
 
 
+def test_the_colour_pan_is_found_in_float64_too() -> None:
+    # seed 11 (2 px a sub-frame at 80 degrees, 1 % noise); measured (1.98, 0.28) against
+    # (1.97, 0.35) in float32
+    pattern, capture = _member(11)
+    spec = {"model": {"system": "coded_exposure", "bayer": pattern}}
+    result = engine.reconstruct(parse_spec({**spec, "recon": {"precision": "float64"}}), capture)
+    pan = result.report.model["global_translation"]
+    assert pan["used"], pan["reason"]
+    truth = 2.0 * np.array([np.sin(np.deg2rad(440)), np.cos(np.deg2rad(440))])
+    assert np.linalg.norm(np.asarray(pan["velocity_px"]) - truth) < 0.3, pan["velocity_px"]
+    assert result.array.dtype == np.float64 and np.all(np.isfinite(result.array))
+    assert result.report.model["prior"].startswith("global_translation_colour")
+
+
 @pytest.mark.parametrize("side", [64, 130, 134, 258])
 def test_the_panning_search_window_starts_on_a_whole_bayer_cell(side: int) -> None:
     # a window from an odd pixel would read the mosaic's colours shifted by one
