@@ -26,6 +26,7 @@ import numpy as np
 
 from api_schemas import InputProblem, JobSpec
 from engine.auto import discrepancy_weight
+from engine.auto.holdout import HeldOut
 from engine.flow import consistent_flow
 from engine.mask_drift import resolve_mask_offset
 from engine.measurement_validity import data_terms_of, excluded_warnings
@@ -209,10 +210,12 @@ def _gap(
     else:
         weight_reason = f"{origin}: {default_weight} on the internal [0, 1] scale"
     pan = quality_report.get("global_translation", {})
-    if pan.get("used"):
+    if pan.get("used") and "replaced_snapshots" not in pan:
         prior = f"one image moving at a constant velocity, {panning_penalty(pan)} on it"
     elif quality_report.get("quality_mode"):
         prior = f"gap_{quality_report['start']}+nonlocal_lowrank"
+        if pan.get("used"):
+            prior += f"; snapshots {pan['replaced_snapshots']} one panning image each"
     else:
         prior = denoiser
     model = {
@@ -267,27 +270,40 @@ def panning_penalty(pan: dict) -> str:
     return "TV" if pan["final_penalty"] == "tv" else "a quadratic smoothness penalty"
 
 
+def _snapshot_split(split: HeldOut, k: int) -> HeldOut:
+    """The start choice's held-out tenth restricted to snapshot k (its measurements (1, h, w))."""
+    part = slice(k, k + 1)
+    return HeldOut(split.held[part], split.fit_terms[part], split.weights[part])
+
+
 def _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_sigma, trace):
-    """coded_exposure_panning's candidate on the start choice's window and split, judged
-    against the chosen start and then against the quality mode's own hold-out fit (its
-    non-local rounds from that start, on the kept measurements); the report of it."""
-    if y.shape[0] > 1:
-        return panning.not_tried(f"{y.shape[0]} snapshots (the candidate reads one)")
+    """coded_exposure_panning's candidate on each snapshot alone (one image panning at its own
+    velocity), on the start choice's window and split, judged against the chosen start and
+    then against the quality mode's own hold-out fit (its non-local rounds from that start, on
+    the kept measurements); a report per snapshot."""
+    snapshots = y.shape[0]
     if recon.prior != "auto" or recon.weight is not None:
-        return panning.not_tried("recon.prior or recon.weight given: they are GAP's")
+        return [panning.not_tried("recon.prior or recon.weight given: they are GAP's")]
     if recon.time_budget_s is not None:
-        return panning.not_tried("a time budget: the quality mode's plan spends it")
-    if static is not None:
-        return panning.not_tried("pixels read static across snapshots")
+        return [panning.not_tried("a time budget: the quality mode's plan spends it")]
     t0 = time.perf_counter()
     search = Trace(solver="panning_search")  # its fits' times, not their histories
     window_mask, window_y = op.mask[(slice(None), *window)], y[(slice(None), *window)]
-    split = choice.split
+    frames = op.mask.shape[0]
     first = x[(slice(None), *window)]
-    pan = panning.candidate(window_mask, window_y, split, first, choice.squared, search)
-    pan = panning.against_start(pan, choice.squared, window_y, split, choice.chosen)
-    if pan["used"]:
-        window_op = CodedExposure(window_mask, snapshots=1)
+    # the snapshot of each held-out measurement, in the order of the start's squared errors
+    of_snapshot = np.nonzero(choice.split.held)[0]
+    pans, parts = [], []
+    for k in range(snapshots):
+        part, squared = _snapshot_split(choice.split, k), choice.squared[of_snapshot == k]
+        here = window_y[k : k + 1]
+        pan = panning.candidate(
+            window_mask, here, part, first[k * frames : (k + 1) * frames], squared, search
+        )
+        pans.append(panning.against_start(pan, squared, here, part, choice.chosen))
+        parts.append(part)
+    if any(pan["used"] for pan in pans):
+        window_op = CodedExposure(window_mask, snapshots=snapshots)
         refined, _ = gap_nonlocal_lowrank(
             window_op,
             window_y,
@@ -297,14 +313,55 @@ def _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_si
             rounds=plan.rounds,
             iterations_per_round=plan.iterations_per_round,
             config=plan.config,
-            terms=split.fit_terms,
+            terms=choice.split.fit_terms,
             noise_sigma=noise_sigma,
+            static=None if static is None else tuple(a[window] for a in static),
         )
-        pan = panning.against_quality(pan, window_op.forward(refined), window_y, split)
-    pan.pop("squared", None)
+        predicted = window_op.forward(refined)
+        for k, pan in enumerate(pans):
+            if pan["used"]:
+                here = (predicted[k : k + 1], window_y[k : k + 1], parts[k])
+                pans[k] = panning.against_quality(pan, *here)
+    for pan in pans:
+        pan.pop("squared", None)
     trace.compile_s += search.compile_s
     trace.solve_s += time.perf_counter() - t0 - search.compile_s
-    return pan
+    return pans
+
+
+def _panning_report(pans: list[dict]) -> dict:
+    """One snapshot's report as it is; several: which were replaced, and each one's."""
+    if len(pans) == 1:
+        return pans[0]
+    replaced = [k for k, pan in enumerate(pans) if pan["used"]]
+    reason = f"each of the {len(pans)} snapshots tried alone: " + (
+        f"snapshots {replaced} replaced by one panning image each" if replaced else "none replaced"
+    )
+    return {
+        "used": bool(replaced),
+        "tried": any(pan.get("tried") for pan in pans),
+        "replaced_snapshots": replaced,
+        "reason": reason,
+        "snapshots": pans,
+    }
+
+
+def _replace_panning_snapshots(op, y, x, trace: Trace, pans: list[dict], data_terms):
+    """The quality mode's video with each snapshot whose pan won both verdicts replaced by its
+    panning image fitted to every linear measurement of that snapshot."""
+    frames = op.mask.shape[0]
+    for k, pan in enumerate(pans):
+        if not pan["used"]:
+            continue
+        t0 = time.perf_counter()
+        terms = None if data_terms is None else data_terms[k : k + 1]
+        video, fit_trace = panning.reconstruct(op.mask, y[k : k + 1], pan, terms)
+        x = x.at[k * frames : (k + 1) * frames].set(video.astype(x.dtype))
+        trace.solve_s += time.perf_counter() - t0 - fit_trace.compile_s
+        trace.compile_s += fit_trace.compile_s
+    replaced = [k for k, pan in enumerate(pans) if pan["used"]]
+    trace.stop_reason += f"; snapshots {replaced} one image panning at one velocity each (FISTA)"
+    return x, trace
 
 
 def _nonlocal_rounds(
@@ -338,9 +395,9 @@ def _nonlocal_rounds(
     )
     chosen, start_report = choice.chosen, choice.report
     trace.solve_s += choice.seconds
-    pan = _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_sigma, trace)
-    start_report["global_translation"] = pan
-    if pan["used"]:
+    pans = _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_sigma, trace)
+    pan = start_report["global_translation"] = _panning_report(pans)
+    if pan["used"] and len(pans) == 1:
         t0 = time.perf_counter()
         video, fit_trace = panning.reconstruct(op.mask, y, pan, data_terms)
         fit_trace.solve_s = time.perf_counter() - t0 + trace.solve_s
@@ -395,6 +452,8 @@ def _nonlocal_rounds(
         "tv_3d_time": "GAP with spatial TV and sparse changes in time",
     }[chosen]
     trace.stop_reason = f"{first} ({gap_tv_trace.stop_reason}), then {trace.stop_reason}"
+    if pan["used"]:  # several snapshots, some of them panning images
+        x, trace = _replace_panning_snapshots(op, y, x, trace, pans, data_terms)
     budget_note = "" if budget is None else f", within the {budget:g} s budget"
     return (
         x,

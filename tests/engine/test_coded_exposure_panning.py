@@ -1,9 +1,9 @@
 """coded_exposure's panning candidate (engine.systems.coded_exposure_panning): one snapshot of
 a scene panning at one velocity is read as one moving image where it predicts held-out
-measurements better than the chosen GAP start and than the quality mode itself; a crossing
-object, several snapshots, or a given weight keep the quality mode. Members of no sample the
-candidate was checked on (zoo seeds 100, 11, 23, 77 and 31) but the one that made the second
-verdict."""
+measurements better than the chosen GAP start and than the quality mode itself (each of
+several snapshots alone); a crossing object or a given weight keep the quality mode. Members of
+no sample the candidate was checked on (zoo seeds 100, 11, 23, 77 and 31) but the one that made
+the second verdict."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def _run(member: zoo.Member, monkeypatch=None, **recon):
     if monkeypatch is None:
         return c, engine.reconstruct(spec, c.arrays)
     with monkeypatch.context() as patch:
-        patch.setattr(coded_exposure, "_panning", lambda *a: {"used": False, "tried": False})
+        patch.setattr(coded_exposure, "_panning", lambda *a: [{"used": False, "tried": False}])
         return c, engine.reconstruct(spec, c.arrays)
 
 
@@ -71,10 +71,42 @@ def test_the_candidate_is_not_tried_where_an_option_says_otherwise(recon, why) -
     assert not pan["tried"] and why in pan["reason"], pan["reason"]
 
 
-def test_several_snapshots_are_not_read_as_one_pan() -> None:
-    c = case("coded_exposure", zoo.Member("natural", "translate", 1.5, 60.0, 0.01, seed=44))
-    meas, mask = c.arrays["measurements"], c.arrays["mask"]
-    arrays = {"measurements": np.concatenate([meas, meas]), "mask": mask}
-    result = engine.reconstruct(parse_spec({"model": c.model}), arrays)
-    pan = result.report.model["global_translation"]
-    assert not pan["tried"] and "2 snapshots" in pan["reason"], pan["reason"]
+def _snapshots(*members: zoo.Member, frames: int = 8, size: int = 48):
+    """Consecutive snapshots under one code: each member's video (a pan's continues)."""
+    rng = np.random.default_rng(5)
+    videos = [zoo.video(m, frames, size, size) * 255 for m in members]
+    mask = (rng.random((frames, size, size)) < 0.5).astype(np.float32)
+    meas = [
+        zoo.add_noise((v * mask).sum(0), m.noise, rng) for v, m in zip(videos, members, strict=True)
+    ]
+    arrays = {"measurements": np.stack(meas).astype(np.float32), "mask": mask}
+    return np.concatenate(videos), arrays
+
+
+def test_each_of_several_snapshots_is_tried_as_its_own_pan() -> None:
+    # a pan (seed 44) as two snapshots of 8 sub-frames, and a pan beside a crossing object
+    member = zoo.Member("natural", "translate", 1.5, 60.0, 0.01, seed=44)
+    video = zoo.video(member, 16, 48, 48) * 255
+    rng = np.random.default_rng(member.seed)
+    mask = (rng.random((8, 48, 48)) < 0.5).astype(np.float32)
+    meas = [zoo.add_noise((video[k * 8 : (k + 1) * 8] * mask).sum(0), 0.01, rng) for k in (0, 1)]
+    arrays = {"measurements": np.stack(meas).astype(np.float32), "mask": mask}
+    auto = engine.reconstruct(parse_spec({"model": {"system": "coded_exposure"}}), arrays)
+    named = parse_spec(
+        {"model": {"system": "coded_exposure"}, "recon": {"prior": "nonlocal_lowrank"}}
+    )
+    quality = engine.reconstruct(named, arrays)
+    pan = auto.report.model["global_translation"]
+    assert pan["replaced_snapshots"] == [0, 1], pan["reason"]
+    assert "one panning image each" in auto.report.model["prior"]
+    # measured 25.36 against 18.52 dB (each snapshot alone through auto: 24.75 and 26.57)
+    assert psnr(auto.array, video) >= psnr(quality.array, video) + 4.0
+
+    obj = zoo.Member("shapes", "object", 2.0, 300.0, 0.01, seed=48)
+    truth, arrays = _snapshots(member, obj)
+    auto = engine.reconstruct(parse_spec({"model": {"system": "coded_exposure"}}), arrays)
+    quality = engine.reconstruct(named, arrays)
+    assert auto.report.model["global_translation"]["replaced_snapshots"] == [0]
+    np.testing.assert_array_equal(auto.array[8:], quality.array[8:])  # the object's: as it was
+    # measured 24.24 against 18.59 dB on the pan's snapshot
+    assert psnr(auto.array[:8], truth[:8]) >= psnr(quality.array[:8], truth[:8]) + 3.0

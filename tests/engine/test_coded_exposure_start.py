@@ -39,7 +39,7 @@ def test_the_held_out_start_beats_always_starting_from_per_frame_tv(monkeypatch)
     monkeypatch.setattr(coded_exposure_still, "MOTION_Z", -np.inf)
     # and the panning candidate's (tests/engine/test_coded_exposure_panning.py): it replaces
     # the quality mode, whatever the start, on the sample's pans
-    monkeypatch.setattr(coded_exposure, "_panning", lambda *a: {"used": False, "tried": False})
+    monkeypatch.setattr(coded_exposure, "_panning", lambda *a: [{"used": False, "tried": False}])
     chosen, per_frame, picks = [], [], []
     for member in SAMPLE:
         c = case("coded_exposure", member)

@@ -62,7 +62,7 @@ def test_the_quality_mode_aware_of_the_noise_beats_fitting_it(monkeypatch) -> No
     before; 20 solves a capture) in the bench: python -m bench real_captures."""
     # the quality mode's own: the panning candidate (coded_exposure_panning), which takes no
     # noise level, replaces it on this sample's three pans in both runs alike
-    monkeypatch.setattr(coded_exposure, "_panning", lambda *a: {"used": False, "tried": False})
+    monkeypatch.setattr(coded_exposure, "_panning", lambda *a: [{"used": False, "tried": False}])
     gains = []
     for member in zoo.sample(6, seed=61, noises=(0.03,)):
         truth, mask, meas, _ = _capture(member, 48)
