@@ -196,8 +196,8 @@ def test_a_moving_colour_snapshot_is_not_read_as_still() -> None:
         pattern = ORDER[seed % 4]
         video = colour_video(seed, 8, 64, speed=[0.5, 1, 2][seed % 3], direction_deg=40 * seed)
         capture = mosaic_capture(video * 255, pattern, seed, noise=[0.0, 0.01, 0.02][seed % 3])
-        spec = parse_spec({"model": {"system": "coded_exposure", "bayer": pattern}})
-        result = engine.reconstruct(spec, capture)
+        # the colour GAP alone (the figures above are its: the panning candidate adds more)
+        result = engine.reconstruct(_colour(pattern, "fast"), capture)
         still = result.report.model["still_scene"]
         assert not still["used"] and len(still["motion_z_by_phase"]) == 4, still["reason"]
         truth = capture["ground_truth"]
