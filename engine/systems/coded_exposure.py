@@ -329,23 +329,6 @@ def _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_si
     return pans
 
 
-def _panning_report(pans: list[dict]) -> dict:
-    """One snapshot's report as it is; several: which were replaced, and each one's."""
-    if len(pans) == 1:
-        return pans[0]
-    replaced = [k for k, pan in enumerate(pans) if pan["used"]]
-    reason = f"each of the {len(pans)} snapshots tried alone: " + (
-        f"snapshots {replaced} replaced by one panning image each" if replaced else "none replaced"
-    )
-    return {
-        "used": bool(replaced),
-        "tried": any(pan.get("tried") for pan in pans),
-        "replaced_snapshots": replaced,
-        "reason": reason,
-        "snapshots": pans,
-    }
-
-
 def _replace_panning_snapshots(op, y, x, trace: Trace, pans: list[dict], data_terms):
     """The quality mode's video with each snapshot whose pan won both verdicts replaced by its
     panning image fitted to every linear measurement of that snapshot."""
@@ -396,7 +379,7 @@ def _nonlocal_rounds(
     chosen, start_report = choice.chosen, choice.report
     trace.solve_s += choice.seconds
     pans = _panning(op, y, window, choice, x, plan, recon, static, data_terms, noise_sigma, trace)
-    pan = start_report["global_translation"] = _panning_report(pans)
+    pan = start_report["global_translation"] = panning.panning_report(pans)
     if pan["used"] and len(pans) == 1:
         t0 = time.perf_counter()
         video, fit_trace = panning.reconstruct(op.mask, y, pan, data_terms)

@@ -25,7 +25,7 @@ from engine.systems.coded_exposure_colour_still import (
     mosaic_noise_sigma,
     mosaic_still_test,
 )
-from engine.systems.coded_exposure_panning import not_tried
+from engine.systems.coded_exposure_panning import not_tried, panning_report
 from engine.systems.common import SystemOutcome
 
 # Fitted on colour scenes seeds 0-5 (scenes.colour, 64 x 64, 0.5-2 px per sub-frame, all four
@@ -110,26 +110,19 @@ def _denoised(y, parts: dict, report: dict) -> tuple[jnp.ndarray, dict]:
     return jnp.asarray(cleaned, y.dtype), report
 
 
-def _panning(spec: JobSpec, prepared: Prepared, weight: float):
-    """coded_exposure_colour_panning's candidate on one moving snapshot, searched and judged on
-    the central window against the colour GAP fitted there without the held-out tenth: (x
-    (3T, H, W) laid out as the colour GAP's, its trace, the report) where it wins its verdict;
-    (None, None, the report, with the candidate's seconds for the GAP's trace to add) where it
-    does not."""
-    recon, k = spec.recon, prepared.meas.shape[0]
-    why = colour_panning.why_not_tried(
-        recon.quality, k, recon.weight is not None, recon.time_budget_s is not None
-    )
-    if why is not None or recon.prior != "auto":
-        return None, None, not_tried(why or f"recon.prior {recon.prior!r}: the GAP's prior")
+def _snapshot_pan(spec: JobSpec, prepared: Prepared, weight: float, k: int, cost: Trace):
+    """coded_exposure_colour_panning's candidate on snapshot k alone, searched and judged on
+    the central window against the colour GAP fitted there without the held-out tenth: (its
+    video (T, H, W, 3), the final fit's trace) where it wins its verdict, else (None, None);
+    and the report. The candidate's times go to `cost`."""
     frames, h, w = prepared.mask.shape
     colours = colour_of_pixels(spec.model.bayer, h, w)
-    cost = Trace(solver="colour_panning")
     t0 = time.perf_counter()
     window = colour_panning.sensor_window(prepared.y.shape)
+    here = (slice(k, k + 1), *window)
     mask = jnp.asarray(prepared.mask)[(slice(None), *window)]
-    y = prepared.y[(slice(None), *window)]
-    terms = None if prepared.terms is None else jnp.asarray(prepared.terms)[(slice(None), *window)]
+    y = prepared.y[here]
+    terms = None if prepared.terms is None else jnp.asarray(prepared.terms)[here]
     split = held_out_split(y, terms)
     op = CodedExposure(jnp.asarray(colour_mask(np.asarray(mask), spec.model.bayer)), snapshots=1)
     x, _ = gap_denoise(
@@ -142,16 +135,41 @@ def _panning(spec: JobSpec, prepared: Prepared, weight: float):
         mask, colours[window], y, split, squared, video, "colour GAP", cost
     )
     if not pan["used"]:
-        return None, None, {**pan, "seconds": cost.solve_s, "compile_s": cost.compile_s}
+        return None, None, pan
     t0 = time.perf_counter()
+    snapshot_terms = None if prepared.terms is None else prepared.terms[k : k + 1]
     video, trace = colour_panning.reconstruct(
-        prepared.mask, colours, prepared.y, pan, prepared.terms
+        prepared.mask, colours, prepared.y[k : k + 1], pan, snapshot_terms
     )
-    trace.solve_s = time.perf_counter() - t0 + cost.solve_s
-    trace.compile_s += cost.compile_s
+    trace.solve_s = time.perf_counter() - t0
     trace.stop_reason = colour_panning.stop_reason(pan, trace)
-    x = jnp.asarray(np.transpose(video, (0, 3, 1, 2)).reshape(3 * frames, h, w))
-    return x, trace, pan
+    return video, trace, pan
+
+
+def _as_gap_frames(video: np.ndarray) -> np.ndarray:
+    """An RGB video (T, H, W, 3) laid out as the colour GAP's x: (3T, H, W), (sub-frame, colour)."""
+    t, h, w, _ = video.shape
+    return np.transpose(video, (0, 3, 1, 2)).reshape(3 * t, h, w)
+
+
+def _panning(spec: JobSpec, prepared: Prepared, weight: float):
+    """Each moving snapshot tried alone as one colour image panning at one velocity
+    (_snapshot_pan): the pans that won, by snapshot ({k: (video, trace)}), the candidate's
+    cost, and the report (one snapshot's as it is; several: panning.panning_report's)."""
+    recon = spec.recon
+    why = colour_panning.why_not_tried(
+        recon.quality, recon.weight is not None, recon.time_budget_s is not None
+    )
+    cost = Trace(solver="colour_panning")
+    if why is not None or recon.prior != "auto":
+        return {}, cost, not_tried(why or f"recon.prior {recon.prior!r}: the GAP's prior")
+    won, pans = {}, []
+    for k in range(prepared.meas.shape[0]):
+        video, trace, pan = _snapshot_pan(spec, prepared, weight, k, cost)
+        pans.append(pan)
+        if video is not None:
+            won[k] = (video, trace)
+    return won, cost, panning_report(pans)
 
 
 def solve_colour(
@@ -165,22 +183,33 @@ def solve_colour(
     x, trace, still = _still_colour(spec, prepared, weight, progress)
     pan = {"used": False, "tried": False, "reason": "not tried: the capture is read still"}
     if x is None:
-        x, trace, pan = _panning(spec, prepared, weight)
-    if x is None:
-        x, trace = gap_denoise(
-            op,
-            prepared.y,
-            DENOISER,
-            weight,
-            TV_INNER,
-            max_iter=recon.max_iter or GAP_ITERATIONS,
-            tol=recon.tol,
-            time_budget_s=recon.time_budget_s,
-            progress=progress,
-            terms=prepared.terms,
-        )
-        trace.solve_s += pan.pop("seconds", 0.0)
-        trace.compile_s += pan.pop("compile_s", 0.0)
+        won, cost, pan = _panning(spec, prepared, weight)
+        if k == 1 and won:
+            video, trace = won[0]
+            x = jnp.asarray(_as_gap_frames(video))
+        else:
+            x, trace = gap_denoise(
+                op,
+                prepared.y,
+                DENOISER,
+                weight,
+                TV_INNER,
+                max_iter=recon.max_iter or GAP_ITERATIONS,
+                tol=recon.tol,
+                time_budget_s=recon.time_budget_s,
+                progress=progress,
+                terms=prepared.terms,
+            )
+            for s, (video, fit) in won.items():
+                x = x.at[3 * frames * s : 3 * frames * (s + 1)].set(_as_gap_frames(video))
+                trace.solve_s += fit.solve_s
+                trace.compile_s += fit.compile_s
+            if won:
+                trace.stop_reason += (
+                    f"; snapshots {sorted(won)} one colour image panning at one velocity each"
+                )
+        trace.solve_s += cost.solve_s
+        trace.compile_s += cost.compile_s
     linear = 1.0 if prepared.terms is None else jnp.asarray(prepared.terms == 1, x.dtype)
     residual = float(operator_misfit(op, x, prepared.y, linear))
     video = np.asarray(x).reshape(k * frames, 3, h, w).transpose(0, 2, 3, 1)
@@ -209,8 +238,10 @@ def solve_colour(
         "global_translation": pan,
         **prepared.model,
     }
-    if pan["used"]:
+    if pan["used"] and "replaced_snapshots" not in pan:
         model |= colour_panning.model_fields(pan)
+    elif pan["used"]:
+        model["prior"] += f"; snapshots {pan['replaced_snapshots']} one panning image each"
     return SystemOutcome(
         x=video * np.asarray(prepared.scale, video.dtype),
         trace=trace,

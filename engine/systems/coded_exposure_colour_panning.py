@@ -188,12 +188,10 @@ def model_fields(pan: dict) -> dict:
     }
 
 
-def why_not_tried(quality: str, snapshots: int, given_weight: bool, budget: bool) -> str | None:
+def why_not_tried(quality: str, given_weight: bool, budget: bool) -> str | None:
     """Why the candidate is not tried on this job, or None where it is."""
     if quality == "fast":
         return "recon.quality fast is the colour pipeline alone"
-    if snapshots > 1:
-        return f"{snapshots} snapshots (the candidate reads one)"
     if given_weight:
         return "recon.weight given: it is the colour GAP's"
     if budget:

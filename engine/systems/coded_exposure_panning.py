@@ -175,3 +175,20 @@ def reconstruct(mask, y, pan: dict, data_terms=None) -> tuple[jnp.ndarray, Trace
         pan["final_penalty"],
     )
     return op.video(x0).reshape(mask.shape), trace
+
+
+def panning_report(pans: list[dict]) -> dict:
+    """One snapshot's report as it is; several: which were replaced, and each one's."""
+    if len(pans) == 1:
+        return pans[0]
+    replaced = [k for k, pan in enumerate(pans) if pan["used"]]
+    reason = f"each of the {len(pans)} snapshots tried alone: " + (
+        f"snapshots {replaced} replaced by one panning image each" if replaced else "none replaced"
+    )
+    return {
+        "used": bool(replaced),
+        "tried": any(pan.get("tried") for pan in pans),
+        "replaced_snapshots": replaced,
+        "reason": reason,
+        "snapshots": pans,
+    }

@@ -95,6 +95,30 @@ def test_the_colour_pan_is_found_in_float64_too() -> None:
     assert result.report.model["prior"].startswith("global_translation_colour")
 
 
+def test_each_of_several_colour_snapshots_is_tried_as_its_own_pan() -> None:
+    # snapshot 0 colour seed 13's pan (1 px a sub-frame), snapshot 1 colour_object_video 14,
+    # under one code, 1 % noise: measured 26.96 -> 32.32 dB on the pan, the object's the same
+    pattern = ORDER[13 % 4]
+    videos = [colour_video(13, 8, 64, speed=1.0, direction_deg=520), colour_object_video(14)[0]]
+    rng = np.random.default_rng([13, 7])
+    mask = (rng.random((8, 64, 64)) < 0.5).astype(np.float32)
+    colours = colour_of_pixels(pattern, 64, 64)
+    meas = []
+    for video in videos:
+        seen = np.take_along_axis(video * 255, colours[None, :, :, None], axis=-1)[..., 0]
+        clean = (mask * seen).sum(0)
+        meas.append(clean + rng.normal(0, 0.01 * np.sqrt(np.mean(clean**2)), clean.shape))
+    capture = {"measurements": np.stack(meas).astype(np.float32), "mask": mask}
+    truth = np.concatenate(videos) * 255
+    fast = engine.reconstruct(_colour(pattern, "fast"), capture)
+    auto = engine.reconstruct(_colour(pattern), capture)
+    pan = auto.report.model["global_translation"]
+    assert pan["replaced_snapshots"] == [0], pan["reason"]
+    assert len(pan["snapshots"]) == 2 and "one panning image each" in auto.report.model["prior"]
+    np.testing.assert_array_equal(auto.array[8:], fast.array[8:])
+    assert psnr(auto.array[:8], truth[:8]) >= psnr(fast.array[:8], truth[:8]) + 3.0
+
+
 @pytest.mark.parametrize("side", [64, 130, 134, 258])
 def test_the_panning_search_window_starts_on_a_whole_bayer_cell(side: int) -> None:
     # a window from an odd pixel would read the mosaic's colours shifted by one
