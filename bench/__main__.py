@@ -25,6 +25,7 @@ BENCHMARKS = {
     "flexible_still": "bench.flexible_still",
     "coded_exposure_still": "bench.coded_exposure_still",
     "colour_still": "bench.colour_still",
+    "colour_pan": "bench.colour_pan",
     "multi_exposure_headroom": "bench.multi_exposure_headroom",
 }
 
