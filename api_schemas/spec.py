@@ -63,7 +63,9 @@ class ReconOptions(_Strict):
         "norms at their fixed point, patches matched across +-2 frames), about 2.5 times "
         "balanced's time; "
         "'auto': balanced without a time budget, with one the best schedule shortened to "
-        "fit it (fast when not even one round fits).",
+        "fit it (fast when not even one round fits). coded_exposure with model.bayer: 'fast' "
+        "is the colour GAP alone, 'balanced' (and 'auto') also tries each moving snapshot as "
+        "one colour image panning at one velocity; it has no 'best'.",
     )
     solver: Literal["auto", "gap", "pdhg"] = "auto"
     max_iter: Annotated[int, Field(ge=1, le=100_000)] | None = None
