@@ -1,5 +1,5 @@
 """coded_exposure with `model.bayer`: the panning candidate, one colour image moving at one
-velocity (a camera panning over a still scene), tried on one snapshot.
+velocity (a camera panning over a still scene), tried on each moving snapshot alone.
 
 As coded_exposure_panning for a monochrome sensor: sub-frame t is one image x0 shifted by
 v (t - (T - 1) / 2) px, so the snapshot determines 3 (H W + a margin) unknowns instead of
@@ -16,6 +16,11 @@ them, then the penalty and weight the same way), and the pan replaces the pipeli
 predicts the other tenth (held_out_split, which neither fit saw) better by SIGNIFICANCE_SE
 standard errors. On a frame larger than WINDOW_PX a side, the search and the verdict run on the
 central window (its corner on a whole Bayer cell), the pan's final fit on the whole frame.
+
+On 18 colour pans (seeds 10-15 and 24-35, 64 x 64, 0.5-2 px a sub-frame, 0 and 1 % noise) it
+replaced the GAP on 16, +2.9 to +11.8 dB (median +6.3 over all 18); on 20 colour objects crossing
+a still photograph on 2 (+1.4, +5.8 dB), none lower (`python -m bench colour_pan`). A moving
+64 x 64 snapshot costs 7.8 s against the GAP's 0.8 (25-30 fits where the gate lets it search).
 """
 
 from __future__ import annotations
