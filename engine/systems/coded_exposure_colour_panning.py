@@ -35,7 +35,7 @@ from engine.colour import scaled_opponent
 from engine.operators.p2c2 import ColourTranslation
 from engine.solvers.driver import Trace
 from engine.systems import p2c2_translation as translation
-from engine.systems.coded_exposure_panning import FIT_ITERATIONS, FLOW_ALPHA, GATE_Z, not_tried
+from engine.systems.coded_exposure_panning import FLOW_ALPHA, gated_search
 from engine.systems.coded_exposure_start import WINDOW_PX
 
 
@@ -88,39 +88,20 @@ def candidate(
     and penalty that reconstruct() fits with. Its times go to `total`."""
     t0 = time.perf_counter()
     guess = translation.flow_velocity(luminance(first_video), FLOW_ALPHA)
-    read = float(np.hypot(*guess))
-    if read < translation.MIN_FLOW_PX:
-        return {
-            **not_tried(
-                f"the {name}'s median flow is {read:.3f} px a sub-frame, below "
-                f"{translation.MIN_FLOW_PX:g} (no panning to read)"
-            ),
-            "flow_guess_px": [float(v) for v in guess],
-        }
-    fitted = np.asarray(split.fit_terms) == 1
-    start = start_canvas(mask, y, fitted)
     search = Trace(solver="panning_search")
-    gated = {}
-
-    def make_op(velocity, keep):
-        return panning_operator(mask, colours, keep, velocity)
-
-    def promising(velocity, keep) -> bool:
-        # as coded_exposure_panning: the ray's best velocity fitted as the verdict's fit is,
-        # searched no further where it predicts the verdict's tenth worse than the pipeline
-        # by GATE_Z standard errors
-        x0, trace = translation.fit(
-            make_op(velocity, keep), y, translation.TRANSLATION_WEIGHT, start, FIT_ITERATIONS
-        )
-        search.absorb(trace)
-        prediction = make_op(velocity, jnp.ones(y.shape, y.dtype)).forward(x0)
-        gated["z"] = paired_z(held_out_squared(prediction, y, split), pipeline_squared)
-        return gated["z"] < GATE_Z
-
-    pan = translation.searched_candidate(
-        make_op, y, split.held, fitted, start, guess, search, FIT_ITERATIONS, promising
+    pan = gated_search(
+        lambda velocity, keep: panning_operator(mask, colours, keep, velocity),
+        y,
+        split,
+        pipeline_squared,
+        guess,
+        lambda fitted: start_canvas(mask, y, fitted),
+        search,
+        f"the {name}",
     )
-    pan = _verdict({**pan, "gate_z": float(gated["z"])}, pipeline_squared, y, split, name)
+    if not pan["tried"]:
+        return pan
+    pan = _verdict(pan, pipeline_squared, y, split, name)
     total.compile_s += search.compile_s
     total.solve_s += time.perf_counter() - t0 - search.compile_s
     return pan

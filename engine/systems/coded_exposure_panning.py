@@ -70,53 +70,63 @@ def not_tried(reason: str) -> dict:
     return {"used": False, "tried": False, "reason": f"not tried: {reason}"}
 
 
-def candidate(
-    mask, y, split: HeldOut, first: jnp.ndarray, start_squared: np.ndarray, total: Trace
-) -> dict:
-    """The panning candidate on the start choice's split (mask (T, H, W) and y (1, H, W) on
-    the hold-out's window; first: GAP-TV's video there, whose flow is the search's first
-    guess): its velocity, penalty and prediction of every measurement, and what the report
-    says of it."""
-    _, h, w = mask.shape
-    guess = translation.flow_velocity(jnp.reshape(first, (-1, h, w)), FLOW_ALPHA)
+def gated_search(
+    make_op, y, split: HeldOut, reference_squared: np.ndarray, guess, start_of, total: Trace,
+    who: str,
+) -> dict:  # fmt: skip
+    """The search for one panning image on `split` (p2c2_translation.searched_candidate), from
+    the flow `guess` that `who` (the first pass, the colour GAP) reads: not tried where that
+    flow is under MIN_FLOW_PX; stopped after its ray where the ray's best velocity, fitted as
+    the verdict's fit is, predicts the verdict's tenth worse than `reference_squared` (the
+    reference's held-out squared errors) by GATE_Z standard errors (gate_z in the report).
+    make_op(velocity, keep) builds the operator, start_of(fitted) the fits' flat start."""
     read = float(np.hypot(*guess))
     if read < translation.MIN_FLOW_PX:
         return {
             **not_tried(
-                f"the first pass's median flow is {read:.3f} px a sub-frame, below "
+                f"{who}'s median flow is {read:.3f} px a sub-frame, below "
                 f"{translation.MIN_FLOW_PX:g} (no panning to read)"
             ),
             "flow_guess_px": [float(v) for v in guess],
         }
     fitted = np.asarray(split.fit_terms) == 1
-    start = _start_level(mask, y, fitted)
+    start = start_of(fitted)
     gated = {}
 
     def promising(velocity, keep) -> bool:
-        # the ray's best velocity fitted as the verdict's fit is: a pan that does not predict
-        # the verdict's tenth better than the start even there is not searched further
         x0, trace = translation.fit(
-            panning_operator(mask, keep, velocity), y, translation.TRANSLATION_WEIGHT, start,
-            FIT_ITERATIONS,
-        )  # fmt: skip
+            make_op(velocity, keep), y, translation.TRANSLATION_WEIGHT, start, FIT_ITERATIONS
+        )
         total.absorb(trace)
-        ones = jnp.ones(y.shape, y.dtype)
-        prediction = panning_operator(mask, ones, velocity).forward(x0)
-        gated["z"] = paired_z(held_out_squared(prediction, y, split), start_squared)
+        prediction = make_op(velocity, jnp.ones(y.shape, y.dtype)).forward(x0)
+        gated["z"] = paired_z(held_out_squared(prediction, y, split), reference_squared)
         return gated["z"] < GATE_Z
 
     pan = translation.searched_candidate(
-        lambda v, keep: panning_operator(mask, keep, v),
-        y,
-        split.held,
-        fitted,
-        start,
-        guess,
-        total,
-        FIT_ITERATIONS,
-        promising,
+        make_op, y, split.held, fitted, start, guess, total, FIT_ITERATIONS, promising
     )
     return {**pan, "gate_z": float(gated["z"])}
+
+
+def candidate(
+    mask, y, split: HeldOut, first: jnp.ndarray, start_squared: np.ndarray, total: Trace
+) -> dict:
+    """The panning candidate on the start choice's split (mask (T, H, W) and y (1, H, W) on
+    the hold-out's window; first: GAP-TV's video there, whose flow is the search's first
+    guess), gated against the chosen start: its velocity, penalty and prediction of every
+    measurement, and what the report says of it."""
+    _, h, w = mask.shape
+    guess = translation.flow_velocity(jnp.reshape(first, (-1, h, w)), FLOW_ALPHA)
+    return gated_search(
+        lambda v, keep: panning_operator(mask, keep, v),
+        y,
+        split,
+        start_squared,
+        guess,
+        lambda fitted: _start_level(mask, y, fitted),
+        total,
+        "the first pass",
+    )
 
 
 def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start: str) -> dict:
