@@ -30,12 +30,12 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
-from engine.auto.holdout import SIGNIFICANCE_SE, HeldOut, held_out_squared, paired_z
+from engine.auto.holdout import HeldOut
 from engine.colour import scaled_opponent
 from engine.operators.p2c2 import ColourTranslation
 from engine.solvers.driver import Trace
 from engine.systems import p2c2_translation as translation
-from engine.systems.coded_exposure_panning import FLOW_ALPHA, gated_search
+from engine.systems.coded_exposure_panning import FLOW_ALPHA, gated_search, verdict
 from engine.systems.coded_exposure_start import WINDOW_PX
 
 
@@ -101,35 +101,11 @@ def candidate(
     )
     if not pan["tried"]:
         return pan
-    pan = _verdict(pan, pipeline_squared, y, split, name)
+    pan = verdict(pan, pipeline_squared, y, split, "colour image", *[f"the {name}"] * 3)
+    pan.pop("squared", None)
     total.compile_s += search.compile_s
     total.solve_s += time.perf_counter() - t0 - search.compile_s
     return pan
-
-
-def _verdict(pan: dict, pipeline_squared: np.ndarray, y, split: HeldOut, name: str) -> dict:
-    """Whether the pan's held-out squared errors are below the pipeline's by SIGNIFICANCE_SE
-    standard errors (and its velocity not against the pipeline's flow)."""
-    if pan.get("gated"):
-        reason = (
-            f"the search stopped after its ray: at {pan['velocity_px']} px a sub-frame one "
-            f"panning colour image predicted the held-out measurements no better than the "
-            f"{name} ({pan['gate_z']:+.2f} standard errors)"
-        )
-        return {**pan, "used": False, "reason": reason}
-    z = paired_z(held_out_squared(pan.pop("prediction"), y, split), pipeline_squared)
-    better = z < -SIGNIFICANCE_SE
-    said = "predicts" if better else "does not predict"
-    reason = (
-        f"one colour image panning at {pan['velocity_px']} px a sub-frame {said} the "
-        f"held-out measurements better than the {name} by {SIGNIFICANCE_SE:g} standard "
-        f"errors ({z:+.2f})"
-    )
-    # as coded_exposure_panning.against_start: a search led by noise can end anywhere
-    against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
-    if against and better:
-        reason += f", but it points against the {name}'s flow, so the {name} is kept"
-    return {**pan, "used": bool(better and not against), "z": float(z), "reason": reason}
 
 
 def reconstruct(mask, colours, y, pan: dict, terms=None) -> tuple[np.ndarray, Trace]:

@@ -129,33 +129,47 @@ def candidate(
     )
 
 
-def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start: str) -> dict:
-    """The first verdict: the candidate's held-out squared errors against the chosen start's,
-    below -SIGNIFICANCE_SE standard errors, and not against the first pass's flow."""
+def verdict(
+    pan: dict, reference_squared: np.ndarray, y, split: HeldOut, image: str, reference: str,
+    flow_owner: str, kept: str,
+) -> dict:  # fmt: skip
+    """The candidate's held-out squared errors against a reference's (`reference`: its name in
+    the sentences), below -SIGNIFICANCE_SE standard errors, and its velocity not against the
+    flow that `flow_owner` read (`kept` is what stays where it is); the candidate's squared
+    errors in the report for a further verdict. `image` names the candidate ("image",
+    "colour image")."""
     if not pan["tried"]:
         return pan
     if pan.get("gated"):
         reason = (
             f"the search stopped after its ray: at {pan['velocity_px']} px a sub-frame one "
-            f"panning image predicted the held-out measurements no better than the {start} "
-            f"start ({pan['gate_z']:+.2f} standard errors)"
+            f"panning {image} predicted the held-out measurements no better than {reference} "
+            f"({pan['gate_z']:+.2f} standard errors)"
         )
         return {**pan, "used": False, "reason": reason}
     squared = held_out_squared(pan.pop("prediction"), y, split)
-    z = paired_z(squared, start_squared)
+    z = paired_z(squared, reference_squared)
     better = z < -SIGNIFICANCE_SE
     said = "predicts" if better else "does not predict"
     reason = (
-        f"one image panning at {pan['velocity_px']} px a sub-frame {said} the held-out "
-        f"measurements better than the {start} start by {SIGNIFICANCE_SE:g} standard errors "
+        f"one {image} panning at {pan['velocity_px']} px a sub-frame {said} the held-out "
+        f"measurements better than {reference} by {SIGNIFICANCE_SE:g} standard errors "
         f"({z:+.2f})"
     )
     # as p2c2_translation.translation_verdict: a search led by noise can end anywhere
     against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
     if against and better:
-        reason += ", but it points against the first pass's flow, so the quality mode is kept"
+        reason += f", but it points against {flow_owner}'s flow, so {kept} is kept"
     used = bool(better and not against)
     return {**pan, "used": used, "z": float(z), "reason": reason, "squared": squared}
+
+
+def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start: str) -> dict:
+    """The first verdict: the candidate against the chosen start."""
+    return verdict(
+        pan, start_squared, y, split, "image", f"the {start} start", "the first pass",
+        "the quality mode",
+    )  # fmt: skip
 
 
 def against_quality(pan: dict, quality_prediction, y, split: HeldOut) -> dict:
