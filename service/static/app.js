@@ -419,6 +419,7 @@ async function jobView(view, jobId) {
   view.replaceChildren(el("h1", {}, "Job ", el("code", {}, jobId)), header, actions, message,
     live, results, editor);
   let shownFinal = false;
+  let shownActionsFor = null;  // the state the buttons were drawn for
 
   async function act(path, verb) {
     try {
@@ -433,6 +434,9 @@ async function jobView(view, jobId) {
   }
 
   async function refresh() {
+    // an action refreshes at once: the poll it overtakes must not run a second chain
+    if (pollTimer !== null) clearTimeout(pollTimer);
+    pollTimer = null;
     const job = await apiJson(`v1/jobs/${jobId}`);
     header.replaceChildren(el("p", {},
       el("span", { class: "state state-" + job.state, id: "job-state" }, job.state), " · ",
@@ -446,15 +450,20 @@ async function jobView(view, jobId) {
       header.append(el("p", { class: "error", id: "job-error" }, `${job.error.title}: ${job.error.detail}`));
     }
     const running = !TERMINAL.has(job.state);
-    actions.replaceChildren(...[
-      running ? el("button", { id: "finish", onclick: () => act("finish", "Finish asked"),
-        disabled: job.state !== "RUNNING" }, "Finish now") : null,
-      running ? el("button", { id: "cancel", class: "danger",
-        onclick: () => act("cancel", "Cancel asked") }, "Cancel") : null,
-      el("button", { id: "reprocess-open", onclick: () => openReprocess(editor, jobId) },
-        "Reprocess with an edited spec")].filter((node) => node !== null));
+    // redrawn only when the state changes: a button replaced under a press loses the click
+    if (shownActionsFor !== job.state) {
+      shownActionsFor = job.state;
+      actions.replaceChildren(...[
+        running ? el("button", { id: "finish", onclick: () => act("finish", "Finish asked"),
+          disabled: job.state !== "RUNNING" }, "Finish now") : null,
+        running ? el("button", { id: "cancel", class: "danger",
+          onclick: () => act("cancel", "Cancel asked") }, "Cancel") : null,
+        el("button", { id: "reprocess-open", onclick: () => openReprocess(editor, jobId) },
+          "Reprocess with an edited spec")].filter((node) => node !== null));
+    }
     if (running) {
       await showLive(live, job);
+      if (pollTimer !== null) clearTimeout(pollTimer);  // two refreshes overlapped
       pollTimer = setTimeout(guard(refresh), POLL_MS);
     } else if (!shownFinal) {
       shownFinal = true;
