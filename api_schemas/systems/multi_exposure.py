@@ -49,8 +49,9 @@ class MultiExposureModel(Strict):
         default="estimate",
         description="Where each frame's blur box is centred along the motion, px (the "
         "result is the scene at their mean). null: all at one point (registered at the box "
-        "centres); 'estimate': found with the blur by the joint model's residual, sub-pixel, "
-        "which also covers boxes that start where each frame's exposure starts.",
+        "centres); 'estimate': found from the frames, sub-pixel, where each pair of frames, "
+        "each blurred by the other's box, agree best (after the blur lengths, when those are "
+        "estimated too); covers boxes that start where each frame's exposure starts.",
     )
 
     required_roles: ClassVar[tuple[str, ...]] = ("measurements",)

@@ -30,6 +30,7 @@ from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems import multi_exposure_refine as refine_step
 from engine.systems.common import SystemOutcome, data_scale
 from engine.systems.multi_exposure_folds import left_out_fits, left_out_misses
+from engine.systems.multi_exposure_offsets import estimate_offsets
 
 # On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure) at
 # 1% noise, where the longest frame's MAD noise estimate was NOISE_REFERENCE. Other noise
@@ -41,7 +42,6 @@ ADMM_ITERATIONS = 200
 ESTIMATE_WEIGHT = 1e-3  # Tikhonov weight of the model whose residual scores a motion
 NULL_LEVEL = 0.05  # every frame below 5% of its box envelope at one frequency: a shared null
 SPEED_STEPS, DIRECTION_STEP_DEG, REFINE_PASSES = 41, 6.0, 3
-OFFSET_SLACK_PX, OFFSET_PASSES = 4.0, 2  # offsets searched over +-(L_max / 2 + slack)
 # the scene goes on past the border: frames are padded (reflected) by the longest blur plus
 # the offsets before the Fourier-exact solves, which then never wrap one border onto the other
 PAD_SLACK_PX = 8
@@ -109,36 +109,6 @@ def _frame_weights(model, lengths, frames) -> tuple[np.ndarray, list[float] | No
     exposure = np.asarray(model.exposures if model.exposures else lengths, float)
     exposure = np.maximum(exposure, 1e-12)
     return (exposure / exposure.max()) ** 2, None
-
-
-def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarray, float]:
-    """Each frame's box centre along the motion (px, mean zero), by coordinate search on the
-    joint Tikhonov residual: a 0.5 px grid over +-(L_max / 2 + OFFSET_SLACK_PX), then 0.1 px
-    around the best, frame by frame, OFFSET_PASSES times; the residual at the end."""
-    weight = jnp.asarray(ESTIMATE_WEIGHT, dtype)
-    span = float(np.max(np.asarray(lengths))) / 2 + OFFSET_SLACK_PX
-    pad = int(np.ceil(float(np.max(np.asarray(lengths))) / 2 + span)) + PAD_SLACK_PX
-    padded = deblur.pad_frames(frames, pad)
-    shape = padded.shape[1:]
-    lengths = jnp.asarray(lengths, dtype)
-
-    def score(offsets):
-        otf = box_otf(shape, lengths, direction, dtype, offsets=offsets)
-        return float(deblur.joint_residual(padded, otf, weight, pad=pad))
-
-    offsets = np.zeros(len(lengths))
-    coarse = np.arange(-span, span + 1e-9, 0.5)
-    fine = np.linspace(-0.5, 0.5, 11)
-    best = score(offsets)
-    for _ in range(OFFSET_PASSES):
-        for k in range(1, len(offsets)):  # frame 0 anchors; the mean is removed at the end
-            for grid in (coarse, offsets[k] + fine):
-                for value in grid:
-                    trial = offsets.copy()
-                    trial[k] = value
-                    if (value_score := score(trial)) < best:
-                        best, offsets = value_score, trial
-    return offsets - offsets.mean(), best
 
 
 def left_out_frames_score(frames, otf, border: int, fit, weight: float) -> float:
@@ -313,7 +283,10 @@ def solve(
         t0 = time.perf_counter()
         offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
         trace.solve_s += time.perf_counter() - t0
-        offsets_reason = "estimated by the joint residual (coordinate search, 0.1 px)"
+        offsets_reason = (
+            "estimated where each pair of frames, each blurred by the other's box, agree "
+            "best (coordinate search, 0.1 px)"
+        )
     else:
         offsets = np.asarray(model.frame_offsets_px, float)
     pad = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets)))) + PAD_SLACK_PX

@@ -98,3 +98,28 @@ def test_bad_input_is_refused_with_a_sentence(model, frames, phrase) -> None:
     spec = {"model": {"system": "multi_exposure", **model}}
     with pytest.raises(InputProblem, match=phrase):
         engine.reconstruct(spec, {"measurements": np.ones((frames, 8, 8))})
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_frame_offsets_are_found_on_every_moving_member_of_a_zoo_sample(precision) -> None:
+    """Frames whose boxes start at their own exposures (and are moved between them): the
+    offsets found from the frames alone within 0.25 px of the truth on every moving member
+    of zoo seed 41, smooth fields included (the joint Tikhonov residual that was used before
+    shrank them toward registered there, 0.33 px off on three of the nine)."""
+    import jax.numpy as jnp
+
+    from engine.systems.multi_exposure_offsets import estimate_offsets
+    from scenes import zoo
+    from scenes.zoo_captures import _rng, case, multi_exposure_offsets
+
+    lengths = (5.0, 9.0, 14.0)  # the zoo's boxes
+    errors = {}
+    for member in zoo.sample(12, seed=41):
+        if member.motion == "static":
+            continue
+        c = case("multi_exposure", member)
+        true = multi_exposure_offsets(member, lengths, _rng(member, 5))
+        frames = jnp.asarray(c.arrays["measurements"] / 255.0, precision)
+        found, _ = estimate_offsets(frames, lengths, member.direction_deg, jnp.dtype(precision))
+        errors[member.label()] = float(np.max(np.abs(found - true)))
+    assert len(errors) == 9 and max(errors.values()) <= 0.25, errors
