@@ -33,7 +33,8 @@ SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object,
 # signature took the smaller left-out bias; -1.42 / 0.00 with the merge alone, before GAP with
 # the non-local prior refined it),
 # single_pixel +2.52 / +6.38 (+1.23 / +3.66 with the fixed weight), multi_exposure
-# +1.31 / +3.05 against a single frame whose padding is unknown too (-0.13 / +2.79 before l2's
+# +1.18 / +3.25 (+1.31 / +3.05 before the offsets were found by the pairs' cross-blur
+# disagreement) against a single frame whose padding is unknown too (-0.13 / +2.79 before l2's
 # left-out weight was doubled, the smooth members under-regularised; +3.71 / +9.51 against
 # the periodic single frame the baseline was before; +3.66 / +4.78 against that while the
 # final solve fitted the reflected padding as data; frames registered, starting at their
