@@ -28,7 +28,10 @@ class MultiExposureModel(Strict):
     exposures: list[Annotated[float, Field(gt=0)]] | None = Field(
         default=None,
         description="Relative exposure times (K), needed by 'estimate': the lengths are "
-        "speed x exposure, and the speed is found by the residual of the joint model.",
+        "speed x exposure; the speed is found by the residual of the joint model with the "
+        "boxes centred or (with frame_offsets_px 'estimate') each starting at its exposure, "
+        "then refined by how well each frame left out is predicted. Smooth fields barely "
+        "show their blur: there the lengths are often read short; give them if known.",
     )
     max_blur_px: Annotated[float, Field(gt=0, le=1000)] = Field(
         default=40.0, description="'estimate' searches lengths up to this for the longest frame."

@@ -31,6 +31,7 @@ from engine.systems import multi_exposure_refine as refine_step
 from engine.systems.common import SystemOutcome, data_scale
 from engine.systems.multi_exposure_folds import left_out_fits, left_out_misses
 from engine.systems.multi_exposure_offsets import estimate_offsets
+from engine.systems.multi_exposure_speed import refine_speed
 
 # On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure) at
 # 1% noise, where the longest frame's MAD noise estimate was NOISE_REFERENCE. Other noise
@@ -61,6 +62,23 @@ FOLD_ITERATION_SHARE = 2
 L2_LEFT_OUT_FACTOR = 2.0
 
 
+# Where the boxes sit while the speed is sought, with frame_offsets_px "estimate": all centred
+# on one point (registered), or each starting where its frame's exposure starts, along the
+# motion or against it (the direction is only known modulo 180 degrees); the alignment with
+# the lower residual is kept, and the offsets search then moves each box from there. Scored
+# with centred boxes alone, frames that start at their exposures read their lengths 10-70 %
+# off (zoo seeds 100, 11: a shapes pan +10.44 -> -0.33 dB, a smooth crossing object
+# +3.43 -> -10.17, against the true lengths).
+ALIGNMENTS = ("centred", "start", "end")
+
+
+def _alignment_offsets(alignment: str, lengths: np.ndarray) -> np.ndarray | None:
+    """The box centres (mean zero) of an alignment; None: all centred."""
+    if alignment == "centred":
+        return None
+    return (lengths / 2 - np.mean(lengths / 2)) * (1.0 if alignment == "start" else -1.0)
+
+
 def _estimate(frames, model, dtype) -> dict:
     exposures = np.asarray(model.exposures, float)
     speeds = np.linspace(0.0, model.max_blur_px / exposures.max(), SPEED_STEPS)
@@ -69,32 +87,54 @@ def _estimate(frames, model, dtype) -> dict:
         if model.direction_deg is None
         else np.asarray([model.direction_deg])
     )
+    if isinstance(model.frame_offsets_px, list):
+        alignments = ("given",)
+    else:  # null says registered
+        alignments = ALIGNMENTS if model.frame_offsets_px == "estimate" else ("centred",)
     weight = jnp.asarray(ESTIMATE_WEIGHT, dtype)
-    pad = int(np.ceil(model.max_blur_px / 2)) + PAD_SLACK_PX
+    reach = model.max_blur_px / 2
+    if alignments == ("given",):
+        reach += float(np.max(np.abs(model.frame_offsets_px)))
+    pad = int(np.ceil(reach)) + PAD_SLACK_PX
     padded = deblur.pad_frames(frames, pad)
     shape = padded.shape[1:]
 
-    def score(speed, direction):
-        otf = box_otf(shape, speed * exposures, direction, dtype)
+    def score(speed, direction, alignment):
+        lengths = speed * exposures
+        offsets = (
+            np.asarray(model.frame_offsets_px, float)
+            if alignment == "given"
+            else _alignment_offsets(alignment, lengths)
+        )
+        otf = box_otf(shape, lengths, direction, dtype, offsets)
         return float(deblur.joint_residual(padded, otf, weight, pad=pad))
 
-    tried = [(score(s, d), s, d) for d in directions for s in speeds]
-    best, speed, direction = min(tried)
-    ds, dd = speeds[1] - speeds[0], DIRECTION_STEP_DEG
-    for _ in range(REFINE_PASSES):  # a finer grid around the best, three times
-        local_s = np.clip(speed + np.linspace(-ds, ds, 5), 0, None)
-        local_d = (
-            [direction] if model.direction_deg is not None else direction + np.linspace(-dd, dd, 5)
-        )
-        tried_local = [(score(s, d), s, d) for d in local_d for s in local_s]
-        best, speed, direction = min([*tried_local, (best, speed, direction)])
-        ds, dd = ds / 2, dd / 2
+    by_alignment = {}
+    for alignment in alignments:
+        tried = [(score(s, d, alignment), s, d) for d in directions for s in speeds]
+        best, speed, direction = min(tried)
+        ds, dd = speeds[1] - speeds[0], DIRECTION_STEP_DEG
+        for _ in range(REFINE_PASSES):  # a finer grid around the best, three times
+            local_s = np.clip(speed + np.linspace(-ds, ds, 5), 0, None)
+            local_d = (
+                [direction]
+                if model.direction_deg is not None
+                else direction + np.linspace(-dd, dd, 5)
+            )
+            tried_local = [(score(s, d, alignment), s, d) for d in local_d for s in local_s]
+            best, speed, direction = min([*tried_local, (best, speed, direction)])
+            ds, dd = ds / 2, dd / 2
+        by_alignment[alignment] = (best, speed, direction)
+    alignment = min(by_alignment, key=lambda a: by_alignment[a][0])
+    best, speed, direction = by_alignment[alignment]
     return {
         "speed_px_per_exposure": float(speed),
         "direction_deg": float(direction % 180.0),
         "blur_lengths_px": [float(v) for v in speed * exposures],
         "residual": best,
-        "candidates": len(tried) + REFINE_PASSES * 25,
+        "alignment": alignment,
+        "residual_by_alignment": {a: v[0] for a, v in by_alignment.items()},
+        "candidates": len(alignments) * (len(directions) * len(speeds) + REFINE_PASSES * 25),
     }
 
 
@@ -289,6 +329,14 @@ def solve(
         )
     else:
         offsets = np.asarray(model.frame_offsets_px, float)
+    if estimate:
+        t0 = time.perf_counter()
+        lengths, estimate["refinement"] = refine_speed(
+            frames, lengths, direction, offsets, dtype, ESTIMATE_WEIGHT
+        )
+        estimate["blur_lengths_px"] = lengths
+        estimate["speed_px_per_exposure"] *= estimate["refinement"]["factor"]
+        trace.solve_s += time.perf_counter() - t0
     pad = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets)))) + PAD_SLACK_PX
     padded = deblur.pad_frames(frames, pad)
     otf = box_otf(padded.shape[1:], jnp.asarray(lengths, dtype), direction, dtype, offsets)

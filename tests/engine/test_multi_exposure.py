@@ -123,3 +123,34 @@ def test_frame_offsets_are_found_on_every_moving_member_of_a_zoo_sample(precisio
         found, _ = estimate_offsets(frames, lengths, member.direction_deg, jnp.dtype(precision))
         errors[member.label()] = float(np.max(np.abs(found - true)))
     assert len(errors) == 9 and max(errors.values()) <= 0.25, errors
+
+
+def test_blur_lengths_are_estimated_on_frames_that_start_at_their_exposures() -> None:
+    """blur_lengths_px 'estimate' from the exposures alone, on zoo seed 41's panning and
+    crossing members of photographs and shapes and its smooth pan, whose boxes start where each
+    frame's exposure starts (and move between exposures): every length within 4 % of the
+    truth and the result within 0.5 dB of the one given the true lengths. With the boxes
+    scored centred, the natural pan read 4.37 px for 5 and was 2.6 dB short, the smooth pan
+    3.62 and 6.6 dB short."""
+    from scenes import zoo
+    from scenes.zoo_captures import case, psnr
+
+    exposures = [5.0, 9.0, 14.0]  # the zoo's boxes at 1 px per unit of exposure
+    misses = {}
+    for member in zoo.sample(6, seed=41)[:5]:
+        c = case("multi_exposure", member)
+        fast = {"quality": "fast"}  # the joint deconvolution alone: the lengths are the point
+        given = engine.reconstruct({"model": c.model, "recon": fast}, c.arrays)
+        model = {
+            "system": "multi_exposure",
+            "blur_lengths_px": "estimate",
+            "exposures": exposures,
+            "direction_deg": member.direction_deg,
+        }
+        found = engine.reconstruct({"model": model, "recon": fast}, c.arrays)
+        lengths = np.asarray(found.report.model["blur_lengths_px"])
+        misses[member.label()] = (
+            float(np.max(np.abs(lengths / np.asarray(exposures) - 1))),
+            psnr(given.array, c.truth) - psnr(found.array, c.truth),
+        )
+    assert all(length <= 0.04 and db <= 0.5 for length, db in misses.values()), misses
