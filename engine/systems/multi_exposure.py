@@ -70,6 +70,10 @@ L2_LEFT_OUT_FACTOR = 2.0
 # off (zoo seeds 100, 11: a shapes pan +10.44 -> -0.33 dB, a smooth crossing object
 # +3.43 -> -10.17, against the true lengths).
 ALIGNMENTS = ("centred", "start", "end")
+# The speed's left-out refinement (multi_exposure_speed) needs a joint fit to predict each frame
+# from: with two frames, each was predicted by the other alone and the refinement read 9 px
+# boxes as 7.4 (bench model_based, -1.2..-1.8 dB); with three and four it gained 0.6-3.0 dB there
+MIN_FRAMES_TO_REFINE_SPEED = 3
 
 
 def _alignment_offsets(alignment: str, lengths: np.ndarray) -> np.ndarray | None:
@@ -329,7 +333,7 @@ def solve(
         )
     else:
         offsets = np.asarray(model.frame_offsets_px, float)
-    if estimate:
+    if estimate and len(lengths) >= MIN_FRAMES_TO_REFINE_SPEED:
         t0 = time.perf_counter()
         lengths, estimate["refinement"] = refine_speed(
             frames, lengths, direction, offsets, dtype, ESTIMATE_WEIGHT
@@ -337,6 +341,12 @@ def solve(
         estimate["blur_lengths_px"] = lengths
         estimate["speed_px_per_exposure"] *= estimate["refinement"]["factor"]
         trace.solve_s += time.perf_counter() - t0
+    elif estimate:
+        estimate["refinement"] = {
+            "factor": 1.0,
+            "reason": "not refined: with two frames, each left out is predicted by the "
+            "other alone, which favours short boxes",
+        }
     pad = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets)))) + PAD_SLACK_PX
     padded = deblur.pad_frames(frames, pad)
     otf = box_otf(padded.shape[1:], jnp.asarray(lengths, dtype), direction, dtype, offsets)
