@@ -30,7 +30,8 @@ class MultiExposureModel(Strict):
         description="Relative exposure times (K), needed by 'estimate': the lengths are "
         "speed x exposure; the speed is found by the residual of the joint model with the "
         "boxes centred or (with frame_offsets_px 'estimate') each starting at its exposure, "
-        "then refined by how well each frame left out is predicted. Smooth fields barely "
+        "then (three frames or more) refined by how well each frame left out is predicted. "
+        "Smooth fields barely "
         "show their blur: there the lengths are often read short; give them if known.",
     )
     max_blur_px: Annotated[float, Field(gt=0, le=1000)] = Field(
