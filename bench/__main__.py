@@ -27,6 +27,7 @@ BENCHMARKS = {
     "colour_still": "bench.colour_still",
     "colour_pan": "bench.colour_pan",
     "multi_exposure_headroom": "bench.multi_exposure_headroom",
+    "multi_exposure_estimate": "bench.multi_exposure_estimate",
 }
 
 
