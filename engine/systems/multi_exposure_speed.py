@@ -8,10 +8,11 @@ length is scaled by a common factor on a 1 % grid of +-15 % (up to ROUNDS times 
 lies at the grid's edge), and the factor kept is the one whose Tikhonov fit to the other frames
 best predicts each frame left out, as the weight search scores them. The grid and the rounds
 were set before any run and not tuned. With the alignments of _estimate, on zoo seeds 100 and
-11 (36 members, direction given): median gain over the best single frame +1.65 -> +3.47 dB;
+11 (36 members, direction given): median gain over the best single frame +1.66 -> +3.40 dB;
 seed 41's first nine (not looked at while choosing): every moving member but one smooth field
 within 0.2 dB of the gain with the true lengths (it was 2.6 and 6.6 dB short on two). Smooth
-fields still fail: a registered smooth field reads 1-2 px boxes for 5 and loses 2-9 dB.
+fields still fail: a registered smooth field reads 1-2 px boxes for 5 and loses 2-9 dB. Run
+only with three frames or more (multi_exposure.MIN_FRAMES_TO_REFINE_SPEED).
 """
 
 from __future__ import annotations
