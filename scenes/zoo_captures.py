@@ -34,7 +34,7 @@ class Case:
     arrays: dict[str, np.ndarray]
     truth: np.ndarray
     baseline_name: str
-    baseline: np.ndarray
+    baseline: np.ndarray | None
     recon: dict = field(default_factory=dict)
 
 
@@ -271,13 +271,18 @@ def multi_exposure_offsets(member: Member, lengths, rng: np.random.Generator) ->
 
 
 def multi_exposure(
-    member: Member, lengths=(5.0, 9.0, 14.0), size: int = 64, noise_floor: float = 0.005
+    member: Member,
+    lengths=(5.0, 9.0, 14.0),
+    size: int = 64,
+    noise_floor: float = 0.005,
+    with_baseline: bool = True,
 ) -> Case:
     """Frames of one scene with blur boxes: `centred` on a common point (registered), or
     starting where each frame's own exposure starts (how consecutive exposures of a moving
     object come off a sensor; the member's motion `translate`), and then also moved by up
     to 3 px between exposures (`object`). Still members are registered. Read noise is
-    Gaussian, the longer frames brighter (brightness-normalised: the short ones noisier)."""
+    Gaussian, the longer frames brighter (brightness-normalised: the short ones noisier).
+    with_baseline False leaves the baseline out (None): its weight sweep is most of the time."""
     rng = _rng(member, 5)
     margin = int(max(lengths)) + 8
     canvas = zoo.image(
@@ -297,7 +302,8 @@ def multi_exposure(
         {"measurements": frames.astype(np.float32)},
         truth,
         "best single-frame Tikhonov deconvolution, best weight",
-        _single_frame_baseline(frames, lengths, member.direction_deg, offsets, truth),
+        _single_frame_baseline(frames, lengths, member.direction_deg, offsets, truth)
+        if with_baseline else None,
     )  # fmt: skip
 
 

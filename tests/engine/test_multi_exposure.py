@@ -117,7 +117,7 @@ def test_frame_offsets_are_found_on_every_moving_member_of_a_zoo_sample(precisio
     for member in zoo.sample(12, seed=41):
         if member.motion == "static":
             continue
-        c = case("multi_exposure", member)
+        c = case("multi_exposure", member, with_baseline=False)
         true = multi_exposure_offsets(member, lengths, _rng(member, 5))
         frames = jnp.asarray(c.arrays["measurements"] / 255.0, precision)
         found, _ = estimate_offsets(frames, lengths, member.direction_deg, jnp.dtype(precision))
@@ -126,19 +126,20 @@ def test_frame_offsets_are_found_on_every_moving_member_of_a_zoo_sample(precisio
 
 
 def test_blur_lengths_are_estimated_on_frames_that_start_at_their_exposures() -> None:
-    """blur_lengths_px 'estimate' from the exposures alone, on zoo seed 41's panning and
-    crossing members of photographs and shapes and its smooth pan, whose boxes start where each
-    frame's exposure starts (and move between exposures): every length within 4 % of the
-    truth and the result within 0.5 dB of the one given the true lengths. With the boxes
-    scored centred, the natural pan read 4.37 px for 5 and was 2.6 dB short, the smooth pan
-    3.62 and 6.6 dB short."""
+    """blur_lengths_px 'estimate' from the exposures alone, on zoo seed 41's photograph and
+    smooth pans and its crossing photograph, whose boxes start where each frame's exposure
+    starts (and move between exposures): every length within 4 % of the truth and the
+    result within 0.5 dB of the one given the true lengths. With the boxes scored centred,
+    the natural pan read 4.37 px for 5 and was 2.6 dB short, the smooth pan 3.62 and 6.6 dB
+    short. (Its shapes pan and crossing shapes pass too: bench multi_exposure_estimate.)"""
     from scenes import zoo
     from scenes.zoo_captures import case, psnr
 
     exposures = [5.0, 9.0, 14.0]  # the zoo's boxes at 1 px per unit of exposure
     misses = {}
-    for member in zoo.sample(6, seed=41)[:5]:
-        c = case("multi_exposure", member)
+    members = zoo.sample(6, seed=41)
+    for member in (members[0], members[2], members[3]):
+        c = case("multi_exposure", member, with_baseline=False)
         fast = {"quality": "fast"}  # the joint deconvolution alone: the lengths are the point
         given = engine.reconstruct({"model": c.model, "recon": fast}, c.arrays)
         model = {
