@@ -29,7 +29,12 @@ from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.systems import multi_exposure_refine as refine_step
 from engine.systems.common import SystemOutcome, data_scale
-from engine.systems.multi_exposure_folds import left_out_fits, left_out_misses
+from engine.systems.multi_exposure_folds import (
+    PAD_SLACK_PX,
+    left_out_fits,
+    left_out_misses,
+    scored_margin,
+)
 from engine.systems.multi_exposure_offsets import estimate_offsets
 from engine.systems.multi_exposure_speed import refine_speed
 
@@ -43,10 +48,6 @@ ADMM_ITERATIONS = 200
 ESTIMATE_WEIGHT = 1e-3  # Tikhonov weight of the model whose residual scores a motion
 NULL_LEVEL = 0.05  # every frame below 5% of its box envelope at one frequency: a shared null
 SPEED_STEPS, DIRECTION_STEP_DEG, REFINE_PASSES = 41, 6.0, 3
-# the scene goes on past the border: frames are padded (reflected) by the longest blur plus
-# the offsets before the Fourier-exact solves, which then never wrap one border onto the other
-PAD_SLACK_PX = 8
-MIN_SCORED_PX = 16  # the left-out misses are scored over at least this much of each frame
 REGULARIZERS = ("tv", "l2")  # what regularizer "auto" chooses between
 # The left-out folds' TV fits run half the final solve's iterations: on zoo seeds 100, 11, 23,
 # 41 and 53 (51 members) half and all of them ended at the same PSNR on every member (not
@@ -264,9 +265,9 @@ def _scored_margin(lengths, offsets, shape) -> int:
     """How far inside the frame's border a left-out frame's miss is not counted: a blur's reach
     (half the longest box plus the largest offset). Within it the reflected padding is not the
     blur of any scene, and scoring it there chose too large weights (0.9-1.5 dB lost on five
-    shapes and smooth members of zoo seed 100). Shrunk so that MIN_SCORED_PX stay scored."""
+    shapes and smooth members of zoo seed 100); shrunk by multi_exposure_folds.scored_margin."""
     reach = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets))))
-    return min(reach, max((min(shape) - MIN_SCORED_PX) // 2, 0))
+    return scored_margin(reach, min(shape))
 
 
 def _weighted_noise(frames, frame_noise, weights) -> float:

@@ -9,6 +9,17 @@ import numpy as np
 
 from engine.operators.multi_exposure import blur
 
+# the scene goes on past the border: frames are padded (reflected) by a box's reach plus this
+# before a Fourier-exact solve, which then never wraps one border onto the other
+PAD_SLACK_PX = 8
+MIN_SCORED_PX = 16  # misses are scored over at least this much of each frame
+
+
+def scored_margin(reach: int, size: int) -> int:
+    """How far inside a frame of `size` px misses are scored: a box's `reach`, shrunk so that
+    MIN_SCORED_PX stay scored."""
+    return min(reach, max((size - MIN_SCORED_PX) // 2, 0))
+
 
 def left_out_fits(frames, otf, fit, weight: float):
     """Each frame left out in turn: (j, the frames and transfer functions with frame j at zero

@@ -26,20 +26,19 @@ import numpy as np
 
 from engine import deblur
 from engine.operators.multi_exposure import box_otf
+from engine.systems.multi_exposure_folds import PAD_SLACK_PX, scored_margin
 
 OFFSET_SLACK_PX = 4.0  # offsets searched over +-(L_max / 2 + slack)
 OFFSET_PASSES = 3
 COARSE_STEP_PX, FINE_STEP_PX = 0.5, 0.1
-PAD_SLACK_PX = 8
-MIN_SCORED_PX = 16  # at least this much of each frame is scored
 
 
 def _scored(shape: tuple[int, int], pad: int, reach: int) -> tuple[slice, slice]:
     """Of a frame of `shape` padded by `pad`, the frame less a box's reach from its border
-    (keeping at least MIN_SCORED_PX), as slices of the padded frame."""
+    (keeping at least multi_exposure_folds.MIN_SCORED_PX), as slices of the padded frame."""
     cut = []
     for n in shape:
-        margin = min(reach, max((n - MIN_SCORED_PX) // 2, 0))
+        margin = scored_margin(reach, n)
         cut.append(slice(pad + margin, pad + n - margin))
     return cut[0], cut[1]
 

@@ -22,12 +22,15 @@ import numpy as np
 
 from engine import deblur
 from engine.operators.multi_exposure import box_otf
-from engine.systems.multi_exposure_folds import left_out_fits, left_out_misses
+from engine.systems.multi_exposure_folds import (
+    PAD_SLACK_PX,
+    left_out_fits,
+    left_out_misses,
+    scored_margin,
+)
 
 SCALES = 1.0 + np.linspace(-0.15, 0.15, 31)
 ROUNDS = 3
-PAD_SLACK_PX = 8
-MIN_SCORED_PX = 16
 
 
 def _tikhonov(data, transfer, weight):
@@ -44,7 +47,7 @@ def refine_speed(
     reach = int(np.ceil(largest / 2 + np.max(np.abs(offsets))))
     pad = reach + PAD_SLACK_PX
     padded = deblur.pad_frames(frames, pad)
-    border = pad + min(reach, max((min(frames.shape[1:]) - MIN_SCORED_PX) // 2, 0))
+    border = pad + scored_margin(reach, min(frames.shape[1:]))
 
     def score(factor: float) -> float:
         otf = box_otf(
