@@ -28,11 +28,12 @@ class MultiExposureModel(Strict):
     exposures: list[Annotated[float, Field(gt=0)]] | None = Field(
         default=None,
         description="Relative exposure times (K), needed by 'estimate': the lengths are "
-        "speed x exposure; the speed is found by the residual of the joint model with the "
+        "speed x exposure; a first speed from the residual of the joint model with the "
         "boxes centred or (with frame_offsets_px 'estimate') each starting at its exposure, "
-        "then (three frames or more) refined by how well each frame left out is predicted. "
-        "Smooth fields barely "
-        "show their blur: there the lengths are often read short; give them if known.",
+        "then (three frames or more) the speed whose fit best predicts each frame left out, "
+        "refined where the frames blurred by each other's boxes agree best. With two frames "
+        "only the refinement runs, and smooth fields are often read short; give the lengths "
+        "if known.",
     )
     max_blur_px: Annotated[float, Field(gt=0, le=1000)] = Field(
         default=40.0, description="'estimate' searches lengths up to this for the longest frame."

@@ -2,8 +2,11 @@
 
 All K frames are deconvolved jointly (engine.deblur): where one box has a null, another does
 not, unless the exposure set shares one, which is checked and warned about. With
-blur_lengths_px "estimate", the speed (and, if not given, the direction) is the one whose
-joint model leaves the smallest residual over all frames.
+blur_lengths_px "estimate", the direction (if not given), the alignment and a first speed are
+the ones whose joint model leaves the smallest residual over all frames; with the boxes'
+centres found there, the speed is read again by leaving each frame out (three frames or more)
+and refined where the frames blurred by each other's boxes agree best
+(engine.systems.multi_exposure_speed).
 
 The regularisation weight (TV or l2) is chosen per capture by leaving each frame out in turn:
 the weight whose fit to the other frames best predicts the frame left out. A rule from the
@@ -36,7 +39,7 @@ from engine.systems.multi_exposure_folds import (
     scored_margin,
 )
 from engine.systems.multi_exposure_offsets import estimate_offsets
-from engine.systems.multi_exposure_speed import refine_speed
+from engine.systems.multi_exposure_speed import cross_blur_speed, left_out_speed
 
 # On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure) at
 # 1% noise, where the longest frame's MAD noise estimate was NOISE_REFERENCE. Other noise
@@ -71,10 +74,10 @@ L2_LEFT_OUT_FACTOR = 2.0
 # off (zoo seeds 100, 11: a shapes pan +10.44 -> -0.33 dB, a smooth crossing object
 # +3.43 -> -10.17, against the true lengths).
 ALIGNMENTS = ("centred", "start", "end")
-# The speed's left-out refinement (multi_exposure_speed) needs a joint fit to predict each frame
-# from: with two frames, each was predicted by the other alone and the refinement read 9 px
-# boxes as 7.4 (bench model_based, -1.2..-1.8 dB); with three and four it gained 0.6-3.0 dB there
-MIN_FRAMES_TO_REFINE_SPEED = 3
+# The speed's left-out search (multi_exposure_speed) needs a joint fit to predict each frame
+# from: with two frames, each was predicted by the other alone and a left-out refinement read
+# 9 px boxes as 7.4 (bench model_based, -1.2..-1.8 dB); with three and four it gained 0.6-3.0 dB
+MIN_FRAMES_FOR_LEFT_OUT_SPEED = 3
 
 
 def _alignment_offsets(alignment: str, lengths: np.ndarray) -> np.ndarray | None:
@@ -156,7 +159,7 @@ def _frame_weights(model, lengths, frames) -> tuple[np.ndarray, list[float] | No
     return (exposure / exposure.max()) ** 2, None
 
 
-def left_out_frames_score(frames, otf, border: int, fit, weight: float) -> float:
+def left_out_frames_score(frames, otf, border: int | tuple[int, int], fit, weight: float) -> float:
     """Each frame left out in turn: the squared miss of the fit to the other frames (at this
     weight) predicting it, summed."""
     total = sum(
@@ -334,20 +337,38 @@ def solve(
         )
     else:
         offsets = np.asarray(model.frame_offsets_px, float)
-    if estimate and len(lengths) >= MIN_FRAMES_TO_REFINE_SPEED:
+    if estimate:
         t0 = time.perf_counter()
-        lengths, estimate["refinement"] = refine_speed(
-            frames, lengths, direction, offsets, dtype, ESTIMATE_WEIGHT
-        )
+        estimating_offsets = model.frame_offsets_px == "estimate"
+        if len(lengths) >= MIN_FRAMES_FOR_LEFT_OUT_SPEED:
+            weights, _ = _frame_weights(model, lengths, frames)
+            noise0 = float(estimate_noise_mad(np.asarray(frames[int(np.argmax(lengths))])))
+
+            def best_left_out(data, transfer, border):
+                return choose_weight(
+                    None, "l2", noise0, data, transfer, border, 1
+                ).score  # l2: closed form, no iterations
+
+            lengths, estimate["left_out"] = left_out_speed(
+                frames, model.exposures, direction, offsets, model.max_blur_px, dtype,
+                np.sqrt(weights), best_left_out,
+            )  # fmt: skip
+            if estimating_offsets:
+                offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
+        else:
+            estimate["left_out"] = {
+                "reason": "not searched: with two frames, each left out is predicted by the "
+                "other alone, which favours short boxes",
+            }
+        lengths, estimate["cross_blur"] = cross_blur_speed(
+            frames, model.exposures, direction, offsets, model.max_blur_px, dtype,
+            lengths[0] / float(model.exposures[0]),
+        )  # fmt: skip
+        if estimating_offsets and estimate["cross_blur"]["used"]:
+            offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
         estimate["blur_lengths_px"] = lengths
-        estimate["speed_px_per_exposure"] *= estimate["refinement"]["factor"]
+        estimate["speed_px_per_exposure"] = lengths[0] / float(model.exposures[0])
         trace.solve_s += time.perf_counter() - t0
-    elif estimate:
-        estimate["refinement"] = {
-            "factor": 1.0,
-            "reason": "not refined: with two frames, each left out is predicted by the "
-            "other alone, which favours short boxes",
-        }
     pad = int(np.ceil(max(lengths) / 2 + np.max(np.abs(offsets)))) + PAD_SLACK_PX
     padded = deblur.pad_frames(frames, pad)
     otf = box_otf(padded.shape[1:], jnp.asarray(lengths, dtype), direction, dtype, offsets)

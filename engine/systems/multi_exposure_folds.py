@@ -30,8 +30,10 @@ def left_out_fits(frames, otf, fit, weight: float):
         yield j, data, transfer, fit(data, transfer, weight)
 
 
-def left_out_misses(x, frames, otf, j: int, border: int) -> np.ndarray:
+def left_out_misses(x, frames, otf, j: int, border: int | tuple[int, int]) -> np.ndarray:
     """The squared miss of x blurred by frame j's box against frame j, `border` px inside the
-    padded frames' edge (where the reflected padding is the blur of no scene)."""
+    padded frames' edge (where the reflected padding is the blur of no scene); a pair is the
+    border across the rows and across the columns."""
+    by, bx = (border, border) if isinstance(border, int) else border
     miss = blur(x, otf[j : j + 1]) - frames[j : j + 1]
-    return np.asarray(miss[:, border:-border, border:-border], np.float64) ** 2
+    return np.asarray(miss[:, by : miss.shape[1] - by, bx : miss.shape[2] - bx], np.float64) ** 2

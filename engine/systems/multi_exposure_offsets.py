@@ -26,7 +26,7 @@ import numpy as np
 
 from engine import deblur
 from engine.operators.multi_exposure import box_otf
-from engine.systems.multi_exposure_folds import PAD_SLACK_PX, scored_margin
+from engine.systems.multi_exposure_folds import MIN_SCORED_PX, PAD_SLACK_PX, scored_margin
 
 OFFSET_SLACK_PX = 4.0  # offsets searched over +-(L_max / 2 + slack)
 OFFSET_PASSES = 3
@@ -43,6 +43,57 @@ def _scored(shape: tuple[int, int], pad: int, reach: int) -> tuple[slice, slice]
     return cut[0], cut[1]
 
 
+def cross_blur_disagreement(frames, pad: int, dtype, margin_px: int | None = None, noise=None):
+    """A jitted (lengths, offsets, direction) -> the sum over pairs of frames of
+    ||h_j * y_k - h_k * y_j||^2 inside the frames (padded by `pad`, reflected, which is not
+    data): `margin_px` from their border, or (None) each candidate's own reach along the
+    motion from it, as a mean per pixel, so that candidates are scored on what each can see.
+    With `noise` (each frame's sigma), each pair's is divided by its noise's expectation,
+    sigma_k^2 ||h_j||^2 + sigma_j^2 ||h_k||^2: the noise then adds the same whatever the
+    boxes, where unnormalised it favours long boxes (they smooth the noise away)."""
+    padded = deblur.pad_frames(jnp.asarray(frames, dtype), pad)
+    shape = padded.shape[1:]
+    height, width = frames.shape[1:]
+    spectra = jnp.fft.fft2(padded)
+    count = len(frames)
+    pairs = [(j, k) for j in range(count) for k in range(j + 1, count)]
+    variance = None if noise is None else jnp.asarray(np.asarray(noise) ** 2, dtype)
+    if margin_px is not None:
+        rows, cols = _scored((height, width), pad, margin_px)
+    ys = jnp.arange(shape[0], dtype=dtype)[:, None]
+    xs = jnp.arange(shape[1], dtype=dtype)[None, :]
+
+    def inside(lengths, offsets, direction) -> jax.Array:
+        reach = jnp.max(lengths) / 2 + jnp.max(jnp.abs(offsets)) + 1.0  # +1: the box's edge
+        theta = jnp.deg2rad(direction)
+        keep_y = jnp.maximum(height - MIN_SCORED_PX, 0) // 2
+        keep_x = jnp.maximum(width - MIN_SCORED_PX, 0) // 2
+        my = jnp.minimum(jnp.ceil(reach * jnp.abs(jnp.sin(theta))), keep_y)
+        mx = jnp.minimum(jnp.ceil(reach * jnp.abs(jnp.cos(theta))), keep_x)
+        rows_in = (ys >= pad + my) & (ys < pad + height - my)
+        cols_in = (xs >= pad + mx) & (xs < pad + width - mx)
+        return (rows_in & cols_in).astype(dtype)
+
+    @jax.jit
+    def disagreement(lengths, offsets, direction) -> jax.Array:
+        otf = box_otf(shape, lengths, direction, dtype, offsets=offsets)
+        energy = jnp.mean(jnp.abs(otf) ** 2, axis=(1, 2))  # ||h_k||^2, by Parseval
+        window = None if margin_px is not None else inside(lengths, offsets, direction)
+        total = jnp.zeros((), dtype)
+        for j, k in pairs:
+            miss = jnp.real(jnp.fft.ifft2(otf[j] * spectra[k] - otf[k] * spectra[j]))
+            if window is None:
+                pair = jnp.sum(miss[rows, cols] ** 2)
+            else:
+                pair = jnp.sum(window * miss**2) / jnp.sum(window)
+            if variance is not None:
+                pair = pair / (variance[k] * energy[j] + variance[j] * energy[k])
+            total = total + pair
+        return total
+
+    return disagreement
+
+
 def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarray, float]:
     """Each frame's box centre along the motion (px, mean zero), by coordinate search on the
     pairs' cross-blur disagreement: a COARSE_STEP_PX grid over +-(L_max / 2 +
@@ -51,24 +102,12 @@ def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarr
     longest = float(np.max(np.asarray(lengths)))
     span = longest / 2 + OFFSET_SLACK_PX
     pad = int(np.ceil(longest / 2 + span)) + PAD_SLACK_PX
-    padded = deblur.pad_frames(jnp.asarray(frames, dtype), pad)
-    shape = padded.shape[1:]
-    rows, cols = _scored(tuple(frames.shape[1:]), pad, int(np.ceil(longest)))
-    spectra = jnp.fft.fft2(padded)
+    disagreement = cross_blur_disagreement(frames, pad, dtype, margin_px=int(np.ceil(longest)))
     boxes = jnp.asarray(lengths, dtype)
-    pairs = [(j, k) for j in range(len(lengths)) for k in range(j + 1, len(lengths))]
-
-    @jax.jit
-    def disagreement(offsets: jax.Array) -> jax.Array:
-        otf = box_otf(shape, boxes, direction, dtype, offsets=offsets)
-        total = jnp.zeros((), dtype)
-        for j, k in pairs:
-            miss = jnp.real(jnp.fft.ifft2(otf[j] * spectra[k] - otf[k] * spectra[j]))
-            total = total + jnp.sum(miss[rows, cols] ** 2)
-        return total
+    angle = jnp.asarray(direction, dtype)
 
     def score(offsets: np.ndarray) -> float:
-        return float(disagreement(jnp.asarray(offsets, dtype)))
+        return float(disagreement(boxes, jnp.asarray(offsets, dtype), angle))
 
     offsets = np.zeros(len(lengths))
     coarse = np.arange(-span, span + 1e-9, COARSE_STEP_PX)

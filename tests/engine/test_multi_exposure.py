@@ -133,25 +133,48 @@ def test_blur_lengths_are_estimated_on_frames_that_start_at_their_exposures() ->
     the natural pan read 4.37 px for 5 and was 2.6 dB short, the smooth pan 3.62 and 6.6 dB
     short. (Its shapes pan and crossing shapes pass too: bench multi_exposure_estimate.)"""
     from scenes import zoo
+
+    members = zoo.sample(6, seed=41)
+    misses = _estimated_lengths_misses((members[0], members[2], members[3]), "float32")
+    assert all(length <= 0.04 and db <= 0.5 for length, db in misses.values()), misses
+
+
+def _estimated_lengths_misses(members, precision: str) -> dict[str, tuple[float, float]]:
+    """Per zoo member: the largest relative error of the blur lengths estimated from the
+    exposures, and the dB the result is short of the one given the true lengths (both with
+    quality fast, the joint deconvolution alone: the lengths are the point)."""
     from scenes.zoo_captures import case, psnr
 
-    exposures = [5.0, 9.0, 14.0]  # the zoo's boxes at 1 px per unit of exposure
+    exposures = np.asarray([5.0, 9.0, 14.0])  # the zoo's boxes at 1 px per unit of exposure
     misses = {}
-    members = zoo.sample(6, seed=41)
-    for member in (members[0], members[2], members[3]):
+    for member in members:
         c = case("multi_exposure", member, with_baseline=False)
-        fast = {"quality": "fast"}  # the joint deconvolution alone: the lengths are the point
-        given = engine.reconstruct({"model": c.model, "recon": fast}, c.arrays)
+        recon = {"quality": "fast", "precision": precision}
+        given = engine.reconstruct({"model": c.model, "recon": recon}, c.arrays)
         model = {
             "system": "multi_exposure",
             "blur_lengths_px": "estimate",
-            "exposures": exposures,
+            "exposures": list(exposures),
             "direction_deg": member.direction_deg,
         }
-        found = engine.reconstruct({"model": model, "recon": fast}, c.arrays)
+        found = engine.reconstruct({"model": model, "recon": recon}, c.arrays)
         lengths = np.asarray(found.report.model["blur_lengths_px"])
         misses[member.label()] = (
-            float(np.max(np.abs(lengths / np.asarray(exposures) - 1))),
+            float(np.max(np.abs(lengths / exposures - 1))),
             psnr(given.array, c.truth) - psnr(found.array, c.truth),
         )
-    assert all(length <= 0.04 and db <= 0.5 for length, db in misses.values()), misses
+    return misses
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_smooth_fields_read_their_blur_lengths(precision) -> None:
+    """blur_lengths_px 'estimate' on zoo seed 41's smooth crossing object (its boxes start at
+    their exposures and move between them) and its registered smooth still (2 % noise), which
+    barely show their blur against their noise: every length within 8 % of the truth and the
+    result within 0.5 dB of the one given the true lengths. The joint residual with a fixed
+    left-out refinement read them 1.35 and 0.88 px for 5 and lost 8.1 and 9.0 dB."""
+    from scenes import zoo
+
+    members = zoo.sample(9, seed=41)
+    misses = _estimated_lengths_misses((members[5], members[8]), precision)
+    assert all(length <= 0.08 and db <= 0.5 for length, db in misses.values()), misses
