@@ -39,7 +39,11 @@ from engine.systems.multi_exposure_folds import (
     scored_margin,
 )
 from engine.systems.multi_exposure_offsets import estimate_offsets
-from engine.systems.multi_exposure_speed import cross_blur_speed, left_out_speed
+from engine.systems.multi_exposure_speed import (
+    cross_blur_direction,
+    cross_blur_speed,
+    left_out_speed,
+)
 
 # On the internal [0, 1] scale; from a sweep on the simulated scene (scenes.multi_exposure) at
 # 1% noise, where the longest frame's MAD noise estimate was NOISE_REFERENCE. Other noise
@@ -364,7 +368,12 @@ def solve(
             frames, model.exposures, direction, offsets, model.max_blur_px, dtype,
             lengths[0] / float(model.exposures[0]),
         )  # fmt: skip
-        if estimating_offsets and estimate["cross_blur"]["used"]:
+        if model.direction_deg is None:
+            direction, estimate["direction_refinement"] = cross_blur_direction(
+                frames, lengths, direction, offsets, model.max_blur_px, dtype
+            )
+            estimate["direction_deg"] = direction
+        if estimating_offsets and (estimate["cross_blur"]["used"] or model.direction_deg is None):
             offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
         estimate["blur_lengths_px"] = lengths
         estimate["speed_px_per_exposure"] = lengths[0] / float(model.exposures[0])

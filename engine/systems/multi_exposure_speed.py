@@ -19,6 +19,10 @@ Two readings of the speed, each with the boxes' centres held where they were fou
   outweighs the blur); so it only refines, and where its least lies at the span's edge it
   has found no minimum of its own and the left-out reading stands.
 
+With direction_deg null, the joint residual's direction (0.75 deg apart at its finest) is then
+refined the same way (cross_blur_direction): bench model_based's 30 deg read 29.25 on every
+row before (one 3-frame row 1.3 dB short of the given lengths), 29.6-30.75 after.
+
 The left-out search needs a joint fit to predict each frame from: with two frames each was
 predicted by the other alone and read 9 px boxes as 7.4 (bench model_based); with two frames
 only the cross-blur refinement runs, around the joint residual's speed.
@@ -42,6 +46,10 @@ from engine.systems.multi_exposure_offsets import cross_blur_disagreement
 # 11 and 41 ran with it the first time).
 LEFT_OUT_STEPS, CROSS_STEPS, SPEED_PASSES = 41, 21, 3
 CROSS_SPAN = 0.25
+# With the direction searched, the joint residual's is refined by the cross-blur disagreement:
+# its last grid step (multi_exposure.DIRECTION_STEP_DEG / 8 = 0.75 deg) either side twice over,
+# at a quarter of that. Set once, not tuned.
+DIRECTION_SPAN_DEG, DIRECTION_STEP_DEG = 1.5, 0.1875
 
 
 def frame_noise(frames) -> np.ndarray:
@@ -92,6 +100,31 @@ def cross_blur_speed(
         "reason": "the speed where each pair of frames, each blurred by the other's box, "
         f"agree best (within +-{CROSS_SPAN:.0%} of the left-out speed), each pair's "
         "disagreement divided by what its noise alone would give"
+    }
+
+
+def cross_blur_direction(
+    frames, lengths, direction: float, offsets, max_blur_px: float, dtype
+) -> tuple[float, dict]:
+    """The direction within +-DIRECTION_SPAN_DEG of `direction` (DIRECTION_STEP_DEG apart)
+    where the pairs' cross-blur disagreement, noise divided out, is least, the lengths and
+    the boxes' centres held; the report."""
+    offsets = np.asarray(offsets, float)
+    reach = int(np.ceil(max_blur_px / 2 + np.max(np.abs(offsets))))
+    disagreement = cross_blur_disagreement(
+        frames, reach + PAD_SLACK_PX, dtype, noise=frame_noise(frames)
+    )
+    boxes, held = jnp.asarray(lengths, dtype), jnp.asarray(offsets, dtype)
+    steps = round(2 * DIRECTION_SPAN_DEG / DIRECTION_STEP_DEG) + 1
+    angles = direction + np.linspace(-DIRECTION_SPAN_DEG, DIRECTION_SPAN_DEG, steps)
+    curve = {float(a): float(disagreement(boxes, held, jnp.asarray(a, dtype))) for a in angles}
+    best = min(curve, key=lambda a: curve[a] if np.isfinite(curve[a]) else np.inf)
+    return best % 180.0, {
+        "from_deg": float(direction),
+        "direction_deg": best % 180.0,
+        "disagreement_by_direction": [[round(a, 3), v] for a, v in curve.items()],
+        "reason": "the direction where each pair of frames, each blurred by the other's box, "
+        f"agree best, within +-{DIRECTION_SPAN_DEG:g} deg of the joint residual's",
     }
 
 

@@ -62,16 +62,16 @@ def test_l2_prior_also_beats_the_blurred_frames(capture) -> None:
     assert result.report.metrics.psnr > blurred + 3.0
 
 
-def test_motion_is_estimated_from_the_joint_residual(capture) -> None:
+def test_motion_is_estimated_from_the_frames(capture) -> None:
     spec = _spec("estimate", exposures=LENGTHS, direction_deg=None, max_blur_px=25.0)
     result = engine.reconstruct(spec, capture)
     estimate = result.report.model["estimate"]
-    # measured 8.1 / 9.9 / 12.6 / 15.3 px (10 % short), 29.25 deg, 24.59 dB: on frames that
-    # do not wrap around, scored inside the padding (on the old wrapped scene: within 0.5 px)
-    np.testing.assert_allclose(estimate["blur_lengths_px"], LENGTHS, rtol=0.12)
-    assert abs(estimate["direction_deg"] - 30.0) < 2.0
+    # measured 9.00 / 11.00 / 14.00 / 17.00 px, 30.0 deg, 30.16 dB (the true lengths' 30.16);
+    # the joint residual alone read 8.1 / 9.9 / 12.6 / 15.3 px and 29.25 deg (24.59 dB)
+    np.testing.assert_allclose(estimate["blur_lengths_px"], LENGTHS, rtol=0.03)
+    assert abs(estimate["direction_deg"] - 30.0) < 0.5
     assert result.report.model["lengths_source"] == "estimated"
-    assert result.report.metrics.psnr > 23.5
+    assert result.report.metrics.psnr > 29.5
 
 
 def test_a_shared_spectral_null_is_warned_about() -> None:
