@@ -197,15 +197,25 @@ def _fit(regularizer: str, iterations: int):
 
 
 def choose_weight(
-    given, regularizer: str, noise: float, frames, otf, border: int, iterations, deadline=None
+    given,
+    regularizer: str,
+    noise: float,
+    frames,
+    otf,
+    border: int | tuple[int, int],
+    iterations,
+    deadline=None,
+    start: float | None = None,
 ):
     """recon.weight as given; with one frame the rule; else the weight whose fits best predict
-    each left-out frame, searched from the rule (log_bracket_minimum, steps of x2), l2's then
-    doubled (L2_LEFT_OUT_FACTOR). Past the `deadline` (a perf_counter time) no further weight
-    is tried."""
+    each left-out frame, searched from the rule (or from `start`: log_bracket_minimum, steps
+    of x2), l2's then doubled (L2_LEFT_OUT_FACTOR). Past the `deadline` (a perf_counter time)
+    no further weight is tried."""
     if given is not None:
         return WeightChoice(float(given), "given by recon.weight", None, None)
     rule, rule_reason = _rule(regularizer, noise)
+    if start is not None:
+        rule, rule_reason = start, "the best weight of the last search"
     if frames.shape[0] < 2:
         return WeightChoice(rule, f"{rule_reason}; one frame leaves none out", None, None)
     fit = _fit(regularizer, iterations)
@@ -348,17 +358,22 @@ def solve(
             weights, _ = _frame_weights(model, lengths, frames)
             noise0 = float(estimate_noise_mad(np.asarray(frames[int(np.argmax(lengths))])))
 
+            last = {}  # each speed's weight search starts at the last one's best weight
+
             def best_left_out(data, transfer, border):
-                return choose_weight(
-                    None, "l2", noise0, data, transfer, border, 1
-                ).score  # l2: closed form, no iterations
+                choice = choose_weight(  # l2: closed form, no iterations
+                    None, "l2", noise0, data, transfer, border, 1, start=last.get("weight")
+                )
+                if choice.trials:
+                    last["weight"] = min(choice.trials, key=lambda trial: trial[1])[0]
+                return choice.score
 
             lengths, estimate["left_out"] = left_out_speed(
                 frames, model.exposures, direction, offsets, model.max_blur_px, dtype,
                 np.sqrt(weights), best_left_out,
             )  # fmt: skip
             if estimating_offsets:
-                offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
+                offsets, _ = estimate_offsets(frames, lengths, direction, dtype, around=offsets)
         else:
             estimate["left_out"] = {
                 "reason": "not searched: with two frames, each left out is predicted by the "
@@ -374,7 +389,7 @@ def solve(
             )
             estimate["direction_deg"] = direction
         if estimating_offsets and (estimate["cross_blur"]["used"] or model.direction_deg is None):
-            offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
+            offsets, _ = estimate_offsets(frames, lengths, direction, dtype, around=offsets)
         estimate["blur_lengths_px"] = lengths
         estimate["speed_px_per_exposure"] = lengths[0] / float(model.exposures[0])
         trace.solve_s += time.perf_counter() - t0

@@ -31,6 +31,10 @@ from engine.systems.multi_exposure_folds import MIN_SCORED_PX, PAD_SLACK_PX, sco
 OFFSET_SLACK_PX = 4.0  # offsets searched over +-(L_max / 2 + slack)
 OFFSET_PASSES = 3
 COARSE_STEP_PX, FINE_STEP_PX = 0.5, 0.1
+# Found again once the lengths have been read (the centres barely move with the lengths: each
+# frame's box centre is where its blur's mass sits), within this of where they were found; set
+# once, not tuned
+AGAIN_SPAN_PX = 1.5
 
 
 def _scored(shape: tuple[int, int], pad: int, reach: int) -> tuple[slice, slice]:
@@ -94,14 +98,19 @@ def cross_blur_disagreement(frames, pad: int, dtype, margin_px: int | None = Non
     return disagreement
 
 
-def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarray, float]:
+def estimate_offsets(
+    frames, lengths, direction: float, dtype, around=None
+) -> tuple[np.ndarray, float]:
     """Each frame's box centre along the motion (px, mean zero), by coordinate search on the
     pairs' cross-blur disagreement: a COARSE_STEP_PX grid over +-(L_max / 2 +
-    OFFSET_SLACK_PX), then FINE_STEP_PX around the best, frame by frame, OFFSET_PASSES times
-    (frame 0 anchors). Returns the offsets and the disagreement at them."""
+    OFFSET_SLACK_PX) (or, from offsets found before, `around`, over +-AGAIN_SPAN_PX of each),
+    then FINE_STEP_PX around the best, frame by frame, OFFSET_PASSES times (frame 0
+    anchors). Returns the offsets and the disagreement at them."""
     longest = float(np.max(np.asarray(lengths)))
     span = longest / 2 + OFFSET_SLACK_PX
-    pad = int(np.ceil(longest / 2 + span)) + PAD_SLACK_PX
+    start = np.zeros(len(lengths)) if around is None else np.asarray(around, float)
+    reach = max(span, float(np.max(np.abs(start))) + AGAIN_SPAN_PX)
+    pad = int(np.ceil(longest / 2 + reach)) + PAD_SLACK_PX
     disagreement = cross_blur_disagreement(frames, pad, dtype, margin_px=int(np.ceil(longest)))
     boxes = jnp.asarray(lengths, dtype)
     angle = jnp.asarray(direction, dtype)
@@ -109,13 +118,17 @@ def estimate_offsets(frames, lengths, direction: float, dtype) -> tuple[np.ndarr
     def score(offsets: np.ndarray) -> float:
         return float(disagreement(boxes, jnp.asarray(offsets, dtype), angle))
 
-    offsets = np.zeros(len(lengths))
-    coarse = np.arange(-span, span + 1e-9, COARSE_STEP_PX)
+    def coarse(centre: float) -> np.ndarray:
+        if around is None:
+            return np.arange(-span, span + 1e-9, COARSE_STEP_PX)
+        return centre + np.arange(-AGAIN_SPAN_PX, AGAIN_SPAN_PX + 1e-9, COARSE_STEP_PX)
+
+    offsets = start.copy()
     fine = np.arange(-COARSE_STEP_PX, COARSE_STEP_PX + 1e-9, FINE_STEP_PX)
     best = score(offsets)
     for _ in range(OFFSET_PASSES):
         for k in range(len(offsets)):
-            for grid in (coarse, offsets[k] + fine):
+            for grid in (coarse(offsets[k]), offsets[k] + fine):
                 for value in grid:
                     trial = offsets.copy()
                     trial[k] = value
