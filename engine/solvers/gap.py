@@ -147,15 +147,20 @@ def warm_accumulator(op, x0: jax.Array, terms: jax.Array) -> jax.Array:
 def gap_push(y, yb, y1, terms, accelerate: bool):
     """GAP's step in measurement space under the data terms: the residual (for the report),
     the accelerated accumulator, and what A^T (. / A A^T) moves x by. A clipped measurement
-    pushes only up, and only while A x is below the clip level (never accumulated: that would
-    push past it)."""
+    pushes only up. Accelerated, its accumulator is the level plus a dual that grows while A x
+    sits below it and shrinks, never below zero, while A x is above: the bound then holds at
+    convergence as the equations do (unaccumulated, the denoiser's pull left a photograph's
+    bright fit at 0.88 of the level, 0.46 dB lost)."""
     r = y - yb
     linear = terms > 0
-    one_sided = jnp.where(terms < 0, jnp.maximum(r, 0.0), 0.0)
+    clipped = terms < 0
+    one_sided = jnp.where(clipped, jnp.maximum(r, 0.0), 0.0)
     residual = jnp.where(linear, r, one_sided)
     if accelerate:
-        y1 = y1 + jnp.where(linear, r, 0.0)
-        return residual, y1, jnp.where(linear, y1 - yb, one_sided)
+        bound = jnp.maximum(y1 + r, y)
+        y1 = jnp.where(linear, y1 + r, jnp.where(clipped, bound, 0.0))
+        push = jnp.where(linear, y1 - yb, jnp.where(clipped, jnp.maximum(y1 - yb, 0.0), 0.0))
+        return residual, y1, push
     return residual, y1, residual
 
 

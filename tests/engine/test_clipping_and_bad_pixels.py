@@ -44,12 +44,33 @@ def test_clipped_captures_come_within_reach_of_unclipped_ones() -> None:
         linear, _ = _psnr(truth, {"measurements": clipped, "mask": mask}, saturation_level=None)
         losses[member.label()] = unclipped - ours
         gains[member.label()] = ours - linear
-    # measured (seed 31, 48x48): losses -0.00 to +0.28 dB but 2.31 dB on a panning photograph
-    # whose clipped pixels fill a wide bright region (there the bound alone cannot say how
-    # bright); gains over taking the clipped values as linear +0.3 to +4 dB
-    assert max(losses.values()) <= 2.8, losses
+    # measured (seed 31, 48x48): losses -0.01 to +0.19 dB but 1.85 on a panning photograph
+    # whose clipped pixels fill a wide bright region, 1.5 times the level on average (there the
+    # bound alone cannot say how bright; with the bound's push not accumulated: 2.31, and 0.28
+    # on the next worst); gains over taking the clipped values as linear +0.3 to +5.3 dB
+    assert max(losses.values()) <= 2.1, losses
     assert np.median(list(losses.values())) <= 0.5, losses
     assert min(gains.values()) >= 0.0 and np.median(list(gains.values())) >= 0.5, gains
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_gap_ends_with_every_clipped_measurement_at_or_above_its_level(precision: str) -> None:
+    """A clipped value is a bound that accelerated GAP keeps like its equations: its push up
+    is accumulated while the fit sits below the level (a dual that never goes negative), so the
+    denoiser's pull does not leave the fit under it. With the push not accumulated, the
+    panning photograph's fit sat at 0.88-0.99 of the level on 8 of its 35 clipped pixels."""
+    _, mask, meas = _capture(MEMBERS[0])
+    level = float(np.quantile(meas, CLIPPED_QUANTILE))
+    clipped = np.minimum(meas, level)
+    spec = parse_spec(
+        {"model": {"system": "coded_exposure"}, "recon": {"prior": "tv", "precision": precision}}
+    )
+    result = engine.reconstruct(spec, {"measurements": clipped, "mask": mask})
+    assert result.array.dtype == np.dtype(precision)
+    fitted = (np.asarray(result.array, np.float64) * mask).sum(axis=0)
+    at_level = clipped[0] >= level * (1 - 5e-3)  # what auto takes as clipped
+    assert at_level.sum() == result.report.model["saturated_pixels"]
+    assert fitted[at_level].min() >= 0.995 * level, np.sort(fitted[at_level] / level)[:8]
 
 
 def test_a_given_level_is_used_and_reported() -> None:
