@@ -129,10 +129,20 @@ class JobSpec(_Strict):
     def _check_options(self) -> JobSpec:
         if getattr(self.model, "bayer", None) is not None:
             recon = self.recon
-            if recon.prior not in ("auto", "tv") or recon.solver == "pdhg" or recon.noise_sigma:
+            if recon.prior not in ("auto", "tv") or recon.solver == "pdhg":
                 raise ValueError(
                     "a Bayer capture is reconstructed by GAP with colour-coupled TV: leave "
-                    "recon.prior at auto or tv, recon.solver at auto or gap, and noise_sigma out"
+                    "recon.prior at auto or tv and recon.solver at auto or gap"
+                )
+            if recon.noise_sigma:  # 0 says noise-free, which is what its GAP assumes
+                # measured on colour scenes seeds 0-5 at 0-5 % noise: the best TV weight did
+                # not grow with the noise, and GAP stopped where its residual meets the noise
+                # lost to its full run (README, colour)
+                raise ValueError(
+                    "recon.noise_sigma is not used with model.bayer: the colour GAP has no "
+                    "step that a noise level would change for the better (a larger weight or "
+                    "stopping at the noise level did worse on noisy colour scenes), and a still "
+                    "snapshot is denoised at its own noise estimate; leave noise_sigma out"
                 )
         if self.recon.noise_sigma == "estimate" and self.system != "coded_exposure":
             raise ValueError(

@@ -163,6 +163,14 @@ def test_colour_options_are_refused_where_not_modelled() -> None:
         )
     with pytest.raises(InputProblem, match="a Bayer capture is reconstructed by GAP"):
         parse_spec({"model": {"system": "p2c2", "bayer": "RGGB"}, "recon": {"prior": "dct_3d"}})
+    for system in ("coded_exposure", "p2c2"):
+        for sigma in (2.0, "estimate"):
+            with pytest.raises(
+                InputProblem, match=r"recon\.noise_sigma is not used with model\.bayer"
+            ):
+                parse_spec(
+                    {"model": {"system": system, "bayer": "GBRG"}, "recon": {"noise_sigma": sigma}}
+                )
     with pytest.raises(InputProblem, match="Extra inputs are not permitted"):
         parse_spec({"model": {"system": "flexible_voxels", "bayer": "RGGB"}})
     with pytest.raises(InputProblem, match=r"Bayer coded_exposure capture is 'fast'.* no 'best'"):
