@@ -343,12 +343,9 @@ def solve(
         offsets, offsets_reason = np.zeros(len(lengths)), "registered (all boxes centred)"
     elif model.frame_offsets_px == "estimate":
         t0 = time.perf_counter()
-        offsets, _ = estimate_offsets(frames, lengths, direction, dtype)
+        offsets, found = estimate_offsets(frames, lengths, direction, dtype)
         trace.solve_s += time.perf_counter() - t0
-        offsets_reason = (
-            "estimated where each pair of frames, each blurred by the other's box, agree "
-            "best (coordinate search, 0.1 px)"
-        )
+        offsets_reason = found["reason"]
     else:
         offsets = np.asarray(model.frame_offsets_px, float)
     if estimate:
@@ -373,7 +370,8 @@ def solve(
                 np.sqrt(weights), best_left_out,
             )  # fmt: skip
             if estimating_offsets:
-                offsets, _ = estimate_offsets(frames, lengths, direction, dtype, around=offsets)
+                offsets, found = estimate_offsets(frames, lengths, direction, dtype, around=offsets)
+                offsets_reason += "; " + found["reason"]
         else:
             estimate["left_out"] = {
                 "reason": "not searched: with two frames, each left out is predicted by the "
@@ -389,7 +387,8 @@ def solve(
             )
             estimate["direction_deg"] = direction
         if estimating_offsets and (estimate["cross_blur"]["used"] or model.direction_deg is None):
-            offsets, _ = estimate_offsets(frames, lengths, direction, dtype, around=offsets)
+            offsets, found = estimate_offsets(frames, lengths, direction, dtype, around=offsets)
+            offsets_reason += "; " + found["reason"]
         estimate["blur_lengths_px"] = lengths
         estimate["speed_px_per_exposure"] = lengths[0] / float(model.exposures[0])
         trace.solve_s += time.perf_counter() - t0

@@ -16,6 +16,14 @@ offsets had put 1.0 dB above its true offsets', is now at them). Every frame is 
 too: held, it was left 0.7 px off on a natural pan (0.5 dB) while the other two agreed. Zoo seed
 41 (not looked at while choosing): every moving member's offsets within 0.15 px (the residual's:
 0.33). No weight and nothing fitted: the grid is the residual's, one pass more.
+
+They stand only where the frames can place them (estimate_offsets): the search on half the
+bands along the motion must beat registered on the other half by SIGNIFICANCE_SE (2, the
+hold-out's, not tuned). Zoo seeds 100, 11, 41 and 200 (36 moving members): 34 stand at z -3.1
+to -47; the two that do not are seed 200's shapes crossing object (edges only at the border,
+found 7 px off before: -5.25 -> +4.97 dB) and seed 11's slow noisy photograph (+1.18 ->
++1.38, its true offsets +1.40). Stripes along the motion (no box changes them), 36 captures:
+z -2.3 to +2.6, four of them past -2 (-2.06 to -2.21).
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from engine import deblur
+from engine.auto.holdout import SIGNIFICANCE_SE, paired_z
 from engine.operators.multi_exposure import box_otf
 from engine.systems.multi_exposure_folds import MIN_SCORED_PX, PAD_SLACK_PX, scored_margin
 
@@ -47,11 +56,15 @@ def _scored(shape: tuple[int, int], pad: int, reach: int) -> tuple[slice, slice]
     return cut[0], cut[1]
 
 
-def cross_blur_disagreement(frames, pad: int, dtype, margin_px: int | None = None, noise=None):
+def cross_blur_disagreement(
+    frames, pad: int, dtype, margin_px: int | None = None, noise=None, per_pixel: bool = False
+):
     """A jitted (lengths, offsets, direction) -> the sum over pairs of frames of
     ||h_j * y_k - h_k * y_j||^2 inside the frames (padded by `pad`, reflected, which is not
     data): `margin_px` from their border, or (None) each candidate's own reach along the
     motion from it, as a mean per pixel, so that candidates are scored on what each can see.
+    per_pixel (with margin_px, without noise): the squared misses themselves, (pairs, rows,
+    cols), whose sum that is.
     With `noise` (each frame's sigma), each pair's is divided by its noise's expectation,
     sigma_k^2 ||h_j||^2 + sigma_j^2 ||h_k||^2: the noise then adds the same whatever the
     boxes, where unnormalised it favours long boxes (they smooth the noise away)."""
@@ -62,6 +75,8 @@ def cross_blur_disagreement(frames, pad: int, dtype, margin_px: int | None = Non
     count = len(frames)
     pairs = [(j, k) for j in range(count) for k in range(j + 1, count)]
     variance = None if noise is None else jnp.asarray(np.asarray(noise) ** 2, dtype)
+    if per_pixel and (margin_px is None or noise is not None):
+        raise ValueError("per_pixel misses are those of a fixed margin_px, without noise")
     if margin_px is not None:
         rows, cols = _scored((height, width), pad, margin_px)
     ys = jnp.arange(shape[0], dtype=dtype)[:, None]
@@ -84,8 +99,12 @@ def cross_blur_disagreement(frames, pad: int, dtype, margin_px: int | None = Non
         energy = jnp.mean(jnp.abs(otf) ** 2, axis=(1, 2))  # ||h_k||^2, by Parseval
         window = None if margin_px is not None else inside(lengths, offsets, direction)
         total = jnp.zeros((), dtype)
+        squares = []
         for j, k in pairs:
             miss = jnp.real(jnp.fft.ifft2(otf[j] * spectra[k] - otf[k] * spectra[j]))
+            if per_pixel:
+                squares.append(miss[rows, cols] ** 2)
+                continue
             if window is None:
                 pair = jnp.sum(miss[rows, cols] ** 2)
             else:
@@ -93,45 +112,112 @@ def cross_blur_disagreement(frames, pad: int, dtype, margin_px: int | None = Non
             if variance is not None:
                 pair = pair / (variance[k] * energy[j] + variance[j] * energy[k])
             total = total + pair
-        return total
+        return jnp.stack(squares) if per_pixel else total
 
     return disagreement
 
 
+def across_bands(shape, pad: int, margin_px: int, direction: float) -> np.ndarray:
+    """Of the window cross_blur_disagreement scores (per_pixel), each pixel's 1-px band
+    parallel to the motion (an index; rounded position across the motion). The cross-blur
+    filters along the motion only, so the noise of one band is (nearly) independent of the
+    others': the even bands can place the offsets and the odd ones judge them, band by band
+    (a band's pixels share the noise that the boxes blurred along it)."""
+    rows, cols = _scored(shape, pad, margin_px)
+    ys = np.arange(pad + shape[0] + pad)[rows][:, None]
+    xs = np.arange(pad + shape[1] + pad)[cols][None, :]
+    theta = np.deg2rad(direction)
+    across = xs * np.sin(theta) + ys * np.cos(theta)  # constant along the motion (box_otf's)
+    band = np.floor(across + 0.5).astype(int)
+    return band - band.min()
+
+
 def estimate_offsets(
     frames, lengths, direction: float, dtype, around=None
-) -> tuple[np.ndarray, float]:
+) -> tuple[np.ndarray, dict]:
     """Each frame's box centre along the motion (px, mean zero), by coordinate search on the
     pairs' cross-blur disagreement: a COARSE_STEP_PX grid over +-(L_max / 2 +
     OFFSET_SLACK_PX) (or, from offsets found before, `around`, over +-AGAIN_SPAN_PX of each),
-    then FINE_STEP_PX around the best, frame by frame, OFFSET_PASSES times (frame 0
-    anchors). Returns the offsets and the disagreement at them."""
+    then FINE_STEP_PX around the best, frame by frame, OFFSET_PASSES times (frame 0 anchors).
+
+    They stand only where the frames can place them: the same search on the even bands
+    parallel to the motion (across_bands) must make the frames agree better on the odd ones
+    than where the search started (registered, or `around`), by the paired z of their squared
+    misses below -SIGNIFICANCE_SE; else the start stands. Judged on the pixels it searched,
+    the least of hundreds of trials is below the start's by the noise alone (stripes along
+    the motion, which no box changes: z down to -3.7); and where the frames show nothing
+    along the motion inside the scored window it lies anywhere (an unseen zoo member whose
+    only edges touch the border: 7 px off, -5.25 dB). Returns the offsets (the search on
+    every pixel) and a report (z, whether they stand, why)."""
+    start = np.zeros(len(lengths)) if around is None else np.asarray(around, float)
+    if len(lengths) < 2:
+        reason = "one frame: no other to place its box against, centred"
+        return np.zeros(len(lengths)), {"z": 0.0, "estimated": False, "reason": reason}
     longest = float(np.max(np.asarray(lengths)))
     span = longest / 2 + OFFSET_SLACK_PX
-    start = np.zeros(len(lengths)) if around is None else np.asarray(around, float)
     reach = max(span, float(np.max(np.abs(start))) + AGAIN_SPAN_PX)
     pad = int(np.ceil(longest / 2 + reach)) + PAD_SLACK_PX
-    disagreement = cross_blur_disagreement(frames, pad, dtype, margin_px=int(np.ceil(longest)))
+    margin = int(np.ceil(longest))
+    squares = cross_blur_disagreement(frames, pad, dtype, margin_px=margin, per_pixel=True)
+    band = across_bands(frames.shape[1:], pad, margin, direction)
+    even, odd = band % 2 == 0, band % 2 == 1
     boxes = jnp.asarray(lengths, dtype)
     angle = jnp.asarray(direction, dtype)
+    summed = jax.jit(lambda offsets, where: jnp.sum(squares(boxes, offsets, angle) * where))
 
-    def score(offsets: np.ndarray) -> float:
-        return float(disagreement(boxes, jnp.asarray(offsets, dtype), angle))
+    def search(where: np.ndarray) -> np.ndarray:
+        where = jnp.asarray(where, dtype)
 
-    def coarse(centre: float) -> np.ndarray:
-        if around is None:
-            return np.arange(-span, span + 1e-9, COARSE_STEP_PX)
-        return centre + np.arange(-AGAIN_SPAN_PX, AGAIN_SPAN_PX + 1e-9, COARSE_STEP_PX)
+        def score(offsets: np.ndarray) -> float:
+            return float(summed(jnp.asarray(offsets, dtype), where))
 
-    offsets = start.copy()
-    fine = np.arange(-COARSE_STEP_PX, COARSE_STEP_PX + 1e-9, FINE_STEP_PX)
-    best = score(offsets)
-    for _ in range(OFFSET_PASSES):
-        for k in range(len(offsets)):
-            for grid in (coarse(offsets[k]), offsets[k] + fine):
-                for value in grid:
-                    trial = offsets.copy()
-                    trial[k] = value
-                    if (value_score := score(trial)) < best:
-                        best, offsets = value_score, trial
-    return offsets - offsets.mean(), best
+        def coarse(centre: float) -> np.ndarray:
+            if around is None:
+                return np.arange(-span, span + 1e-9, COARSE_STEP_PX)
+            return centre + np.arange(-AGAIN_SPAN_PX, AGAIN_SPAN_PX + 1e-9, COARSE_STEP_PX)
+
+        offsets = start.copy()
+        fine = np.arange(-COARSE_STEP_PX, COARSE_STEP_PX + 1e-9, FINE_STEP_PX)
+        best = score(offsets)
+        for _ in range(OFFSET_PASSES):
+            for k in range(len(offsets)):
+                for grid in (coarse(offsets[k]), offsets[k] + fine):
+                    for value in grid:
+                        trial = offsets.copy()
+                        trial[k] = value
+                        if (value_score := score(trial)) < best:
+                            best, offsets = value_score, trial
+        return offsets
+
+    def misses(at: np.ndarray) -> np.ndarray:
+        """The squared misses summed over each odd band (every pair: they share frames, so
+        their noises are not independent of each other): one independent sample a band."""
+        pixels = np.asarray(squares(boxes, jnp.asarray(at, dtype), angle), np.float64)
+        sums = np.bincount(band[odd], pixels.sum(axis=0)[odd], minlength=band.max() + 1)
+        return sums[1::2]
+
+    placed = search(even)
+    z = paired_z(misses(placed), misses(start)) if not np.array_equal(placed, start) else 0.0
+    stands = bool(z < -SIGNIFICANCE_SE)
+    judged = (
+        f"placed on half the bands along the motion, {z:+.2f} standard errors on the others "
+        f"(-{SIGNIFICANCE_SE:g} asked)"
+    )
+    if around is None and stands:
+        reason = (
+            "estimated where each pair of frames, each blurred by the other's box, agree best "
+            f"(coordinate search, {FINE_STEP_PX:g} px); better than registered: {judged}"
+        )
+    elif around is None:
+        reason = (
+            "registered (all boxes centred): the frames show too little along the motion to "
+            f"place their boxes, the search's best no better than registered beyond the noise: "
+            f"{judged}"
+        )
+    elif stands:
+        reason = f"found again at these lengths within {AGAIN_SPAN_PX:g} px ({judged})"
+    else:
+        reason = f"searched again at these lengths: no move beyond the noise ({judged})"
+    offsets = search(np.ones_like(even)) if stands else start
+    report = {"z": float(z), "estimated": stands, "reason": reason}
+    return offsets - offsets.mean(), report

@@ -120,9 +120,37 @@ def test_frame_offsets_are_found_on_every_moving_member_of_a_zoo_sample(precisio
         c = case("multi_exposure", member, with_baseline=False)
         true = multi_exposure_offsets(member, lengths, _rng(member, 5))
         frames = jnp.asarray(c.arrays["measurements"] / 255.0, precision)
-        found, _ = estimate_offsets(frames, lengths, member.direction_deg, jnp.dtype(precision))
+        found, report = estimate_offsets(
+            frames, lengths, member.direction_deg, jnp.dtype(precision)
+        )
+        assert report["estimated"] and report["z"] < -2, (member.label(), report)
         errors[member.label()] = float(np.max(np.abs(found - true)))
     assert len(errors) == 9 and max(errors.values()) <= 0.25, errors
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_frame_offsets_that_the_frames_cannot_place_stay_registered(seed) -> None:
+    """A scene that does not change along the motion (stripes along it) looks the same under
+    every box, so nothing in the frames places the boxes: the search's least is the noise's,
+    and the offsets stay registered, the report saying why. Stripes across the motion place
+    them (the same boxes, the same noise)."""
+    from engine.systems.multi_exposure_offsets import estimate_offsets
+    from scenes.zoo_captures import motion_blurred
+
+    rng = np.random.default_rng(seed)
+    lengths, true = (5.0, 9.0, 14.0), np.array([-2.0, 0.5, 1.5])
+    profile = np.cumsum(rng.normal(size=96))
+    for direction, placeable in ((0.0, False), (90.0, True)):
+        stripes = np.repeat(profile[:, None], 96, axis=1)  # varies down the rows only
+        frames = motion_blurred(stripes, lengths, direction, true, crop=16)
+        frames = frames + rng.normal(0.0, 0.05 * stripes.std(), frames.shape)
+        found, report = estimate_offsets(frames, lengths, direction, np.float32)
+        assert report["estimated"] is placeable, report
+        if placeable:
+            assert np.max(np.abs(found - true)) <= 0.25, found
+        else:
+            assert np.array_equal(found, np.zeros(3)), found
+            assert report["reason"].startswith("registered (all boxes centred)")
 
 
 def test_blur_lengths_are_estimated_on_frames_that_start_at_their_exposures() -> None:
@@ -170,12 +198,14 @@ def test_smooth_fields_read_their_blur_lengths() -> None:
     """blur_lengths_px 'estimate' on zoo seed 41's smooth crossing object (its boxes start at
     their exposures and move between them; float32) and its registered smooth still (2 %
     noise; float64), which barely show their blur against their noise: every length within
-    8 % of the truth and the result within 0.5 dB of the one given the true lengths. The joint
+    8 % of the truth and the result within 1 dB of the one given the true lengths. The joint
     residual with a fixed left-out refinement read them 1.35 and 0.88 px for 5 and lost 8.1
-    and 9.0 dB."""
+    and 9.0 dB. (The bound was 0.5 dB until the given-length run's offsets stayed registered
+    where the frames cannot place them: the still's given-length result rose 0.69 dB, to its
+    true offsets', and the estimated lengths' 1 % shortfall now shows as 0.80 dB.)"""
     from scenes import zoo
 
     members = zoo.sample(9, seed=41)
     misses = _estimated_lengths_misses((members[5],), "float32")
     misses |= _estimated_lengths_misses((members[8],), "float64")
-    assert all(length <= 0.08 and db <= 0.5 for length, db in misses.values()), misses
+    assert all(length <= 0.08 and db <= 1.0 for length, db in misses.values()), misses
