@@ -56,29 +56,48 @@ def _scored(shape: tuple[int, int], pad: int, reach: int) -> tuple[slice, slice]
     return cut[0], cut[1]
 
 
-def cross_blur_disagreement(
-    frames, pad: int, dtype, margin_px: int | None = None, noise=None, per_pixel: bool = False
-):
+def _pair_misses(frames, pad: int, dtype):
+    """The padded frames' shape and a function otf -> each pair's h_j * y_k - h_k * y_j over
+    the padded frames (reflected, which is not data)."""
+    padded = deblur.pad_frames(jnp.asarray(frames, dtype), pad)
+    spectra = jnp.fft.fft2(padded)
+    pairs = [(j, k) for j in range(len(frames)) for k in range(j + 1, len(frames))]
+
+    def misses(otf) -> list[tuple[int, int, jax.Array]]:
+        return [
+            (j, k, jnp.real(jnp.fft.ifft2(otf[j] * spectra[k] - otf[k] * spectra[j])))
+            for j, k in pairs
+        ]
+
+    return padded.shape[1:], misses
+
+
+def cross_blur_misses(frames, pad: int, dtype, margin_px: int):
+    """A jitted (lengths, offsets, direction) -> each pair's squared cross-blur misses
+    (h_j * y_k - h_k * y_j)^2 at each pixel of the frames (padded by `pad`) `margin_px` or
+    more from their border, (pairs, rows, cols): the same pixels for every candidate."""
+    shape, pair_misses = _pair_misses(frames, pad, dtype)
+    rows, cols = _scored(frames.shape[1:], pad, margin_px)
+
+    @jax.jit
+    def misses(lengths, offsets, direction) -> jax.Array:
+        otf = box_otf(shape, lengths, direction, dtype, offsets=offsets)
+        return jnp.stack([miss[rows, cols] ** 2 for _, _, miss in pair_misses(otf)])
+
+    return misses
+
+
+def cross_blur_disagreement(frames, pad: int, dtype, noise):
     """A jitted (lengths, offsets, direction) -> the sum over pairs of frames of
     ||h_j * y_k - h_k * y_j||^2 inside the frames (padded by `pad`, reflected, which is not
-    data): `margin_px` from their border, or (None) each candidate's own reach along the
-    motion from it, as a mean per pixel, so that candidates are scored on what each can see.
-    per_pixel (with margin_px, without noise): the squared misses themselves, (pairs, rows,
-    cols), whose sum that is.
-    With `noise` (each frame's sigma), each pair's is divided by its noise's expectation,
-    sigma_k^2 ||h_j||^2 + sigma_j^2 ||h_k||^2: the noise then adds the same whatever the
-    boxes, where unnormalised it favours long boxes (they smooth the noise away)."""
-    padded = deblur.pad_frames(jnp.asarray(frames, dtype), pad)
-    shape = padded.shape[1:]
+    data), each candidate's own reach along the motion from their border, as a mean per
+    pixel, so that candidates are scored on what each can see; each pair's divided by its
+    noise's expectation, sigma_k^2 ||h_j||^2 + sigma_j^2 ||h_k||^2 (`noise`: each frame's
+    sigma): the noise then adds the same whatever the boxes, where unnormalised it favours
+    long boxes (they smooth the noise away)."""
+    shape, pair_misses = _pair_misses(frames, pad, dtype)
     height, width = frames.shape[1:]
-    spectra = jnp.fft.fft2(padded)
-    count = len(frames)
-    pairs = [(j, k) for j in range(count) for k in range(j + 1, count)]
-    variance = None if noise is None else jnp.asarray(np.asarray(noise) ** 2, dtype)
-    if per_pixel and (margin_px is None or noise is not None):
-        raise ValueError("per_pixel misses are those of a fixed margin_px, without noise")
-    if margin_px is not None:
-        rows, cols = _scored((height, width), pad, margin_px)
+    variance = jnp.asarray(np.asarray(noise) ** 2, dtype)
     ys = jnp.arange(shape[0], dtype=dtype)[:, None]
     xs = jnp.arange(shape[1], dtype=dtype)[None, :]
 
@@ -97,28 +116,18 @@ def cross_blur_disagreement(
     def disagreement(lengths, offsets, direction) -> jax.Array:
         otf = box_otf(shape, lengths, direction, dtype, offsets=offsets)
         energy = jnp.mean(jnp.abs(otf) ** 2, axis=(1, 2))  # ||h_k||^2, by Parseval
-        window = None if margin_px is not None else inside(lengths, offsets, direction)
+        window = inside(lengths, offsets, direction)
         total = jnp.zeros((), dtype)
-        squares = []
-        for j, k in pairs:
-            miss = jnp.real(jnp.fft.ifft2(otf[j] * spectra[k] - otf[k] * spectra[j]))
-            if per_pixel:
-                squares.append(miss[rows, cols] ** 2)
-                continue
-            if window is None:
-                pair = jnp.sum(miss[rows, cols] ** 2)
-            else:
-                pair = jnp.sum(window * miss**2) / jnp.sum(window)
-            if variance is not None:
-                pair = pair / (variance[k] * energy[j] + variance[j] * energy[k])
-            total = total + pair
-        return jnp.stack(squares) if per_pixel else total
+        for j, k, miss in pair_misses(otf):
+            pair = jnp.sum(window * miss**2) / jnp.sum(window)
+            total = total + pair / (variance[k] * energy[j] + variance[j] * energy[k])
+        return total
 
     return disagreement
 
 
 def across_bands(shape, pad: int, margin_px: int, direction: float) -> np.ndarray:
-    """Of the window cross_blur_disagreement scores (per_pixel), each pixel's 1-px band
+    """Of the window cross_blur_misses scores, each pixel's 1-px band
     parallel to the motion (an index; rounded position across the motion). The cross-blur
     filters along the motion only, so the noise of one band is (nearly) independent of the
     others': the even bands can place the offsets and the odd ones judge them, band by band
@@ -158,7 +167,7 @@ def estimate_offsets(
     reach = max(span, float(np.max(np.abs(start))) + AGAIN_SPAN_PX)
     pad = int(np.ceil(longest / 2 + reach)) + PAD_SLACK_PX
     margin = int(np.ceil(longest))
-    squares = cross_blur_disagreement(frames, pad, dtype, margin_px=margin, per_pixel=True)
+    squares = cross_blur_misses(frames, pad, dtype, margin)
     band = across_bands(frames.shape[1:], pad, margin, direction)
     even, odd = band % 2 == 0, band % 2 == 1
     boxes = jnp.asarray(lengths, dtype)
