@@ -89,7 +89,9 @@ class ReconOptions(_Strict):
         "report says how). coded_exposure's quality mode then weighs the data against its "
         "denoiser's level instead of fitting the noise; PDHG picks its weight by the "
         "discrepancy principle. flexible_voxels (a number): the pixels read still at full "
-        "resolution are TV-denoised at the weight with the lowest SURE.",
+        "resolution are TV-denoised at the weight with the lowest SURE. p2c2 (a number): its GAP "
+        "runs stop where the fit misses the measurements by the noise (the discrepancy "
+        "principle) instead of fitting it; not with recon.max_iter, which fixes their length.",
     )
     saturation_level: Annotated[float, Field(gt=0)] | Literal["auto"] | None = Field(
         default="auto",
@@ -148,6 +150,11 @@ class JobSpec(_Strict):
             raise ValueError(
                 f"recon.noise_sigma 'estimate' is for coded_exposure; for {self.system!r} give "
                 "the noise level as a number (in the measurements' units) or leave it out"
+            )
+        if self.system == "p2c2" and self.recon.noise_sigma and self.recon.max_iter:
+            raise ValueError(
+                "recon.noise_sigma and recon.max_iter both set how long p2c2's GAP runs are "
+                "(the noise level stops them where the fit reaches it): give one of them"
             )
         self._check_quality()
         level = self.recon.saturation_level

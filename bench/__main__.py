@@ -23,6 +23,7 @@ BENCHMARKS = {
     "zoo": "bench.zoo",
     "real_captures": "bench.real_captures",
     "flexible_still": "bench.flexible_still",
+    "p2c2_noise": "bench.p2c2_noise",
     "coded_exposure_still": "bench.coded_exposure_still",
     "colour_still": "bench.colour_still",
     "colour_pan": "bench.colour_pan",

@@ -18,7 +18,7 @@ class P2C2Model(_Strict):
     """Programmable pixel compressive camera (Reddy et al.): the coded-exposure sum of each
     snapshot, then summed over s x s pixel blocks by a low-resolution sensor."""
 
-    model_config = honouring("max_iter", "weight", "saturation_level", "data_scale")
+    model_config = honouring("max_iter", "weight", "saturation_level", "data_scale", "noise_sigma")
 
     system: Literal["p2c2"] = "p2c2"
     spatial_factor: Annotated[int, Field(ge=1, le=16)] = 2

@@ -16,7 +16,10 @@ projection applies. Recovery:
    still scenes with noise the long runs fit the noise (a smooth still member at 2 % noise:
    +0.5 dB over upsampling at 5, -4.2 at 40); panning scenes need them (+4.9 at 40, +1.6 at 5).
    A fifth candidate: the 40-iteration pipeline followed by GAP rounds with the non-local
-   low-rank prior (NONLOCAL), kept where it predicts the held-out tenth better.
+   low-rank prior (NONLOCAL), kept where it predicts the held-out tenth better. Given
+   recon.noise_sigma, the length is instead the discrepancy principle's
+   (engine.systems.p2c2_discrepancy), the hold-out choosing only whether the non-local
+   rounds (then noise-aware) or the panning image follow.
 5. One image panning at one velocity (engine.systems.p2c2_translation), its velocity searched
    on the hold-out's kept measurements: it replaces the pipeline where it predicts the
    held-out tenth better (p2c2_translation.translation_verdict).
@@ -54,6 +57,7 @@ from engine.solvers.common import relative_misfit
 from engine.solvers.driver import ProgressCallback, Trace
 from engine.solvers.gap import gap_denoise
 from engine.solvers.gap_nonlocal import gap_nonlocal_lowrank
+from engine.systems import p2c2_discrepancy as discrepancy
 from engine.systems import p2c2_translation as translation
 from engine.systems.coded_exposure_quality import BALANCED
 from engine.systems.common import SystemOutcome, data_scale
@@ -205,9 +209,17 @@ NONLOCAL_SIGMA = (40 / 255, 1 / 255)
 
 
 def nonlocal_rounds(
-    op: P2C2, y: jax.Array, x: jax.Array, terms, total: Trace, progress=None
+    op: P2C2,
+    y: jax.Array,
+    x: jax.Array,
+    terms,
+    total: Trace,
+    progress=None,
+    noise_sigma: float | None = None,
 ) -> jax.Array:
-    """GAP with the non-local low-rank prior from x (the flow pipeline's result)."""
+    """GAP with the non-local low-rank prior from x (the flow pipeline's result); given the
+    noise (on y's scale) its projection weighs the data against the prior's level instead of
+    fitting them exactly (engine.solvers.gap_nonlocal), as coded_exposure's does."""
     plan = BALANCED
     x, trace = gap_nonlocal_lowrank(
         op,
@@ -219,6 +231,7 @@ def nonlocal_rounds(
         plan.config,
         progress=progress,
         terms=terms,
+        noise_sigma=noise_sigma,
     )
     total.absorb(trace)
     return x
@@ -274,10 +287,10 @@ def filled_level(level: np.ndarray, held: np.ndarray) -> np.ndarray:
     return np.where(held, fill, level)
 
 
-def holdout_share() -> float:
+def holdout_share(choices: tuple[int, ...] = ITERATION_CHOICES) -> float:
     """The hold-out fits' part of a p2c2 job's work, by GAP iterations (the final run has
-    GAP_ITERATIONS at most): where the progress bar stands when they end."""
-    return sum(ITERATION_CHOICES) / (sum(ITERATION_CHOICES) + GAP_ITERATIONS)
+    max(choices) at most): where the progress bar stands when they end."""
+    return sum(choices) / (sum(choices) + max(choices))
 
 
 def _share(progress: ProgressCallback | None, part: float):
@@ -302,11 +315,13 @@ def choose_iterations(
     total: Trace,
     progress: ProgressCallback | None = None,
     translation_weight: float | None = None,
+    choices: tuple[int, ...] = ITERATION_CHOICES,
+    noise_sigma: float | None = None,
 ) -> tuple[int, dict]:
-    """How long each GAP run is, by hold-out: for each of ITERATION_CHOICES the pipeline runs
+    """How long each GAP run is, by hold-out: for each of `choices` the pipeline runs
     on all but a random tenth of the linear measurements (from an upsampled level that does not
-    see them), and 40 is kept unless a shorter run predicts the held-out tenth better beyond
-    the noise of that score (engine.auto.holdout.choose_over_default). Accelerated
+    see them), and the longest is kept unless a shorter run predicts the held-out tenth better
+    beyond the noise of that score (engine.auto.holdout.choose_over_default). Accelerated
     GAP ends at an exact fit: on still and smooth scenes with noise that fit is the noise, and
     a shorter run stays nearer the upsampled start (zoo members up to 6 dB better at 5 than
     at 40), while panning scenes need the long runs."""
@@ -315,25 +330,42 @@ def choose_iterations(
     split = held_out_split(capture.y, capture.data_terms)
     level = filled_level(capture.level, split.held)
     start = jnp.asarray(upsampled_level(level, s, t) / capture.scale, capture.y.dtype)
-    predictions, done = {}, 0
-    for iterations in ITERATION_CHOICES:
+    predictions, done, longest = {}, 0, max(choices)
+    nonlocal_name = f"{longest}+nonlocal"
+    for iterations in choices:
         x, _ = run_pipeline(
             op, capture.y, start, split.fit_terms, iterations, weights, flow_iterations, total
         )
         predictions[str(iterations)] = op.forward(x)
         done += iterations
         if progress is not None:  # in GAP iterations, of the hold-out's share of the job
-            progress(holdout_share() * done / sum(ITERATION_CHOICES))
-        if iterations == GAP_ITERATIONS and nonlocal_fits(op):
-            refined = nonlocal_rounds(op, capture.y, x, split.fit_terms, Trace("holdout"))
-            predictions[NONLOCAL] = op.forward(refined)
-        if iterations == GAP_ITERATIONS and translation_weight is not None:
+            progress(holdout_share(choices) * done / sum(choices))
+        if iterations == longest and nonlocal_fits(op):
+            refined = nonlocal_rounds(
+                op, capture.y, x, split.fit_terms, Trace("holdout"), noise_sigma=noise_sigma
+            )
+            predictions[nonlocal_name] = op.forward(refined)
+        if iterations == longest and translation_weight is not None:
+            if longest < GAP_ITERATIONS:  # runs short enough to keep the coded pattern's
+                # ripples move the flow as much as the scene does (a smooth pan at 1 px a
+                # sub-frame, runs of 2: its panning image never tried, 9 dB lost): the flow is
+                # read on full runs, not a candidate themselves
+                x, _ = run_pipeline(
+                    op,
+                    capture.y,
+                    start,
+                    split.fit_terms,
+                    GAP_ITERATIONS,
+                    weights,
+                    flow_iterations,
+                    total,
+                )
             pan = translation_candidate(capture, op, split.held, translation_weight, x, total)
-    choice = choose_over_default(predictions, capture.y, split, str(GAP_ITERATIONS))
-    chosen = int(choice.chosen) if choice.chosen.isdigit() else GAP_ITERATIONS
+    choice = choose_over_default(predictions, capture.y, split, str(longest))
+    chosen = int(choice.chosen) if choice.chosen.isdigit() else longest
     report = {
         "iterations": chosen,
-        "nonlocal_rounds": choice.chosen == NONLOCAL,
+        "nonlocal_rounds": choice.chosen == nonlocal_name,
         "iterations_scores": choice.scores,
         "iterations_reason": (
             f"auto: of {', '.join(predictions)} GAP iterations a run (the last: then "
@@ -444,6 +476,39 @@ def reconstruct_translation(spec: JobSpec, capture: Capture, choice: dict) -> Sy
     )
 
 
+def discrepancy_run(
+    op: P2C2,
+    capture: Capture,
+    weights: tuple[float, float],
+    flow_iterations: int,
+    total: Trace,
+    recon,
+) -> dict:
+    """Given recon.noise_sigma, the pipeline's run length by the discrepancy principle
+    (engine.systems.p2c2_discrepancy), each length tried on every linear measurement."""
+    t = op.mask.shape[0]
+    linear = capture.terms == 1
+    start = jnp.asarray(upsampled_level(capture.level, op.factor, t) / capture.scale)
+    start = start.astype(capture.y.dtype)
+    sigma = float(recon.noise_sigma) / capture.scale
+    target = discrepancy.noise_target(capture.y, linear, sigma)
+
+    def residual_after(length: int) -> float:
+        x, _ = run_pipeline(
+            op, capture.y, start, capture.data_terms, length, weights, flow_iterations, total
+        )
+        return linear_residual(op, x, capture.y, linear)
+
+    length, measured = discrepancy.discrepancy_length(residual_after, target)
+    return {
+        "iterations": length,
+        "noise_sigma": float(recon.noise_sigma),
+        "target_relative_residual": target,
+        "relative_residuals": {str(n): r for n, r in sorted(measured.items())},
+        "reason": discrepancy.discrepancy_reason(length, target, measured),
+    }
+
+
 NO_PANNING_WITH_WEIGHT = (
     "not tried: recon.weight is the flow pipeline's GAP-TV weight, and one panning image "
     "takes a TV weight of its own"
@@ -469,6 +534,8 @@ def reconstruct_mono(
     first_weight = TV3D_WEIGHT if recon.weight is None else recon.weight
     weights = (first_weight, weight)
     flow_iterations = model_spec.flow_iterations
+    # on y's scale; 0 (inert) and None: noise-free, the runs' length by hold-out alone
+    noise_sigma = float(recon.noise_sigma) / capture.scale if recon.noise_sigma else None
 
     total = Trace(solver="p2c2_gap_tv3d_then_flow")
     if recon.max_iter is not None:
@@ -480,6 +547,10 @@ def reconstruct_mono(
         # a given weight is the pipeline's GAP-TV weight, in its units: the panning image's
         # TV weight is another, so with one given the candidate is not tried (and says so)
         panning = recon.weight is None
+        choices, discrepancy = ITERATION_CHOICES, None
+        if noise_sigma:
+            discrepancy = discrepancy_run(op, capture, weights, flow_iterations, total, recon)
+            choices = (discrepancy["iterations"],)
         iterations, choice = choose_iterations(
             op,
             capture,
@@ -488,14 +559,21 @@ def reconstruct_mono(
             total,
             progress,
             translation.TRANSLATION_WEIGHT if panning else None,
+            choices,
+            noise_sigma,
         )
+        if discrepancy is not None:
+            choice["discrepancy"] = discrepancy
+            choice["iterations_reason"] = (
+                discrepancy["reason"] + "; then " + choice["iterations_reason"]
+            )
         if not panning:
             choice["global_translation"] = {
                 "used": False,
                 "tried": False,
                 "reason": NO_PANNING_WITH_WEIGHT,
             }
-        progress = _rest_of_the_bar(progress, holdout_share())
+        progress = _rest_of_the_bar(progress, holdout_share(choices))
     if choice.get("global_translation", {}).get("used"):
         # chosen here, or on another part of the capture (a colour sensor's first plane)
         outcome = reconstruct_translation(spec, capture, choice)
@@ -523,7 +601,7 @@ def reconstruct_mono(
     )
     if with_nonlocal:
         rest = None if progress is None else (lambda f: progress(0.5 + 0.5 * f))
-        x = nonlocal_rounds(op, y, x, data_terms, total, rest)
+        x = nonlocal_rounds(op, y, x, data_terms, total, rest, noise_sigma)
         total.stop_reason += f", then {BALANCED.rounds} rounds of the non-local low-rank prior"
     if progress is not None:
         progress(1.0)
