@@ -479,34 +479,35 @@ def reconstruct_translation(spec: JobSpec, capture: Capture, choice: dict) -> Sy
 def discrepancy_run(
     op: P2C2,
     capture: Capture,
+    start: jax.Array,
     weights: tuple[float, float],
     flow_iterations: int,
     total: Trace,
-    recon,
-) -> dict:
-    """Given recon.noise_sigma, the pipeline's run length by the discrepancy principle
-    (engine.systems.p2c2_discrepancy), each length tried on every linear measurement."""
-    t = op.mask.shape[0]
+    sigma: float,
+) -> tuple[dict, tuple[jax.Array, list[dict]]]:
+    """Given the noise (sigma, on y's scale), the pipeline's run length by the discrepancy
+    principle (engine.systems.p2c2_discrepancy), each length run from `start` on every linear
+    measurement: the report, and that length's run_pipeline result (the final video where
+    neither the non-local rounds nor the panning image follow)."""
     linear = capture.terms == 1
-    start = jnp.asarray(upsampled_level(capture.level, op.factor, t) / capture.scale)
-    start = start.astype(capture.y.dtype)
-    sigma = float(recon.noise_sigma) / capture.scale
     target = discrepancy.noise_target(capture.y, linear, sigma)
+    runs: dict[int, tuple[jax.Array, list[dict]]] = {}
 
     def residual_after(length: int) -> float:
-        x, _ = run_pipeline(
+        runs[length] = run_pipeline(
             op, capture.y, start, capture.data_terms, length, weights, flow_iterations, total
         )
-        return linear_residual(op, x, capture.y, linear)
+        return linear_residual(op, runs[length][0], capture.y, linear)
 
     length, measured = discrepancy.discrepancy_length(residual_after, target)
-    return {
+    report = {
         "iterations": length,
-        "noise_sigma": float(recon.noise_sigma),
+        "noise_sigma": float(sigma * capture.scale),
         "target_relative_residual": target,
         "relative_residuals": {str(n): r for n, r in sorted(measured.items())},
         "reason": discrepancy.discrepancy_reason(length, target, measured),
     }
+    return report, runs[length]
 
 
 NO_PANNING_WITH_WEIGHT = (
@@ -537,6 +538,10 @@ def reconstruct_mono(
     # on y's scale; 0 (inert) and None: noise-free, the runs' length by hold-out alone
     noise_sigma = float(recon.noise_sigma) / capture.scale if recon.noise_sigma else None
 
+    start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
+    start = jnp.asarray(start, dtype)
+    pipeline_run = None  # (x, flow rounds) of a run already made at the chosen length
+
     total = Trace(solver="p2c2_gap_tv3d_then_flow")
     if recon.max_iter is not None:
         iterations = recon.max_iter
@@ -547,10 +552,12 @@ def reconstruct_mono(
         # a given weight is the pipeline's GAP-TV weight, in its units: the panning image's
         # TV weight is another, so with one given the candidate is not tried (and says so)
         panning = recon.weight is None
-        choices, discrepancy = ITERATION_CHOICES, None
+        choices, found = ITERATION_CHOICES, None
         if noise_sigma:
-            discrepancy = discrepancy_run(op, capture, weights, flow_iterations, total, recon)
-            choices = (discrepancy["iterations"],)
+            found, pipeline_run = discrepancy_run(
+                op, capture, start, weights, flow_iterations, total, noise_sigma
+            )
+            choices = (found["iterations"],)
         iterations, choice = choose_iterations(
             op,
             capture,
@@ -562,11 +569,9 @@ def reconstruct_mono(
             choices,
             noise_sigma,
         )
-        if discrepancy is not None:
-            choice["discrepancy"] = discrepancy
-            choice["iterations_reason"] = (
-                discrepancy["reason"] + "; then " + choice["iterations_reason"]
-            )
+        if found is not None:
+            choice["discrepancy"] = found
+            choice["iterations_reason"] = found["reason"] + "; then " + choice["iterations_reason"]
         if not panning:
             choice["global_translation"] = {
                 "used": False,
@@ -581,19 +586,21 @@ def reconstruct_mono(
         if progress is not None:
             progress(1.0)
         return outcome
-    start = upsampled_level(capture.level, s, t) / np.asarray(capture.scale, dtype)
     with_nonlocal = bool(choice.get("nonlocal_rounds")) and nonlocal_fits(op)
-    x, rounds = run_pipeline(
-        op,
-        y,
-        jnp.asarray(start, dtype),
-        data_terms,
-        iterations,
-        weights,
-        flow_iterations,
-        total,
-        _share(progress, 0.5) if with_nonlocal else progress,
-    )
+    if pipeline_run is not None:  # the discrepancy's search ran this very pipeline already
+        x, rounds = pipeline_run
+    else:
+        x, rounds = run_pipeline(
+            op,
+            y,
+            start,
+            data_terms,
+            iterations,
+            weights,
+            flow_iterations,
+            total,
+            _share(progress, 0.5) if with_nonlocal else progress,
+        )
     total.stop_reason = (
         f"GAP-TV (3-D) from the upsampled level, then {flow_iterations} "
         "brightness-constancy GAP runs "
