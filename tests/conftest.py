@@ -4,8 +4,10 @@ it never touches a Redis the machine may already run."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -21,10 +23,18 @@ from recon_cli.serve import api_command
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _jax_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
-    # One persistent compile cache for the test process and the worker it starts.
-    os.environ["RECON_JAX_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax-cache"))
+def pytest_configure(config: pytest.Config) -> None:
+    """One persistent compile cache for the whole run: both xdist workers (spawned after this
+    with this environment) and the service and CLI processes the tests start. Set here, before
+    any test module is imported: several call engine.runtime.configure() at import, which
+    once fixed the cache at ~/.cache/recon/jax before a session fixture could point it
+    elsewhere (a run wrote 7707 entries into the user's home). Shared, a kernel one worker
+    compiled is read by the other; JAX recompiles an entry it cannot read."""
+    if "PYTEST_XDIST_WORKER" in os.environ or "RECON_JAX_CACHE_DIR" in os.environ:
+        return
+    cache = tempfile.mkdtemp(prefix="recon-test-jax-cache-")
+    os.environ["RECON_JAX_CACHE_DIR"] = cache
+    config.add_cleanup(lambda: shutil.rmtree(cache, ignore_errors=True))
 
 
 @pytest.fixture(scope="session")
