@@ -27,13 +27,13 @@ def capture() -> dict[str, np.ndarray]:
     return simulate_multi_exposure(blur_lengths_px=LENGTHS, direction_deg=30.0, seed=0)
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_joint_deconvolution_beats_the_best_single_frame(capture, precision) -> None:
-    joint = engine.reconstruct(_spec(LENGTHS, precision, direction_deg=30.0), capture)
-    assert joint.array.shape == (64, 64) and joint.array.dtype == np.dtype(precision)
-    best_single = max(
+@pytest.fixture(scope="module")
+def best_single(capture) -> float:
+    """The baseline: the best PSNR of any one frame deconvolved alone at its best weight
+    (float32; a number both precisions' joint results are held to)."""
+    return max(
         engine.reconstruct(
-            _spec([length], precision, weight=weight, direction_deg=30.0),
+            _spec([length], weight=weight, direction_deg=30.0),
             {
                 "measurements": capture["measurements"][k : k + 1],
                 "ground_truth": capture["ground_truth"],
@@ -42,6 +42,12 @@ def test_joint_deconvolution_beats_the_best_single_frame(capture, precision) -> 
         for k, length in enumerate(LENGTHS)
         for weight in (5e-4, 1e-3, 2e-3)  # each single frame at its best weight
     )
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_joint_deconvolution_beats_the_best_single_frame(capture, best_single, precision) -> None:
+    joint = engine.reconstruct(_spec(LENGTHS, precision, direction_deg=30.0), capture)
+    assert joint.array.shape == (64, 64) and joint.array.dtype == np.dtype(precision)
     # measured 29.98 dB against 28.29 for the best single frame at its best weight, on frames
     # of a scene that goes on past their border, both fitting only the recorded pixels (24.06
     # against 21.51 while the padding was fitted as reflected data; on the old wrapped-around
