@@ -28,6 +28,8 @@ z -2.3 to +2.6, four of them past -2 (-2.06 to -2.21).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -56,35 +58,69 @@ def _scored(shape: tuple[int, int], pad: int, reach: int) -> tuple[slice, slice]
     return cut[0], cut[1]
 
 
-def _pair_misses(frames, pad: int, dtype):
-    """The padded frames' shape and a function otf -> each pair's h_j * y_k - h_k * y_j over
-    the padded frames (reflected, which is not data)."""
-    padded = deblur.pad_frames(jnp.asarray(frames, dtype), pad)
-    spectra = jnp.fft.fft2(padded)
-    pairs = [(j, k) for j in range(len(frames)) for k in range(j + 1, len(frames))]
-
-    def misses(otf) -> list[tuple[int, int, jax.Array]]:
-        return [
-            (j, k, jnp.real(jnp.fft.ifft2(otf[j] * spectra[k] - otf[k] * spectra[j])))
-            for j, k in pairs
-        ]
-
-    return padded.shape[1:], misses
+# The scores below are jitted once at module level, the frames' spectra an argument: built per
+# call as closures over the spectra they were compiled again for every capture, the spectra
+# baked in as constants (0.9 s of a 3.8 s multi_exposure reconstruction with its offsets
+# searched, and no persistent-cache hit across captures)
 
 
-def cross_blur_misses(frames, pad: int, dtype, margin_px: int):
-    """A jitted (lengths, offsets, direction) -> each pair's squared cross-blur misses
-    (h_j * y_k - h_k * y_j)^2 at each pixel of the frames (padded by `pad`) `margin_px` or
-    more from their border, (pairs, rows, cols): the same pixels for every candidate."""
-    shape, pair_misses = _pair_misses(frames, pad, dtype)
-    rows, cols = _scored(frames.shape[1:], pad, margin_px)
+def _spectra(frames, pad: int, dtype) -> jax.Array:
+    """The frames padded by `pad` (reflected, which is not data), Fourier transformed."""
+    return jnp.fft.fft2(deblur.pad_frames(jnp.asarray(frames, dtype), pad))
 
-    @jax.jit
-    def misses(lengths, offsets, direction) -> jax.Array:
-        otf = box_otf(shape, lengths, direction, dtype, offsets=offsets)
-        return jnp.stack([miss[rows, cols] ** 2 for _, _, miss in pair_misses(otf)])
 
-    return misses
+def _pair_misses(spectra, otf) -> list[tuple[int, int, jax.Array]]:
+    """Each pair's h_j * y_k - h_k * y_j over the padded frames."""
+    count = spectra.shape[0]
+    return [
+        (j, k, jnp.real(jnp.fft.ifft2(otf[j] * spectra[k] - otf[k] * spectra[j])))
+        for j in range(count)
+        for k in range(j + 1, count)
+    ]
+
+
+@functools.partial(jax.jit, static_argnames=("rows", "cols", "dtype"))
+def _squared_misses(spectra, lengths, offsets, direction, rows, cols, dtype) -> jax.Array:
+    otf = box_otf(spectra.shape[1:], lengths, direction, dtype, offsets=offsets)
+    window = (slice(*rows), slice(*cols))
+    return jnp.stack([miss[window] ** 2 for _, _, miss in _pair_misses(spectra, otf)])
+
+
+@functools.partial(jax.jit, static_argnames=("rows", "cols", "dtype"))
+def _summed_squared_misses(spectra, lengths, offsets, direction, where, rows, cols, dtype):
+    squares = _squared_misses(spectra, lengths, offsets, direction, rows, cols, dtype)
+    return jnp.sum(squares * where)
+
+
+def _window(shape, pad: int, margin_px: int, dtype) -> dict:
+    """_squared_misses' static arguments: the rows and columns it scores, at `margin_px` or
+    more from the border of frames of `shape` padded by `pad` (_scored), and the dtype."""
+    rows, cols = _scored(shape, pad, margin_px)
+    return {"rows": (rows.start, rows.stop), "cols": (cols.start, cols.stop), "dtype": dtype}
+
+
+@functools.partial(jax.jit, static_argnames=("frame_shape", "pad", "dtype"))
+def _disagreement(spectra, variance, lengths, offsets, direction, frame_shape, pad, dtype):
+    height, width = frame_shape
+    ys = jnp.arange(spectra.shape[1], dtype=dtype)[:, None]
+    xs = jnp.arange(spectra.shape[2], dtype=dtype)[None, :]
+    # each candidate's own reach along the motion from the border: +1 for the box's edge
+    reach = jnp.max(lengths) / 2 + jnp.max(jnp.abs(offsets)) + 1.0
+    theta = jnp.deg2rad(direction)
+    keep_y = max(height - MIN_SCORED_PX, 0) // 2
+    keep_x = max(width - MIN_SCORED_PX, 0) // 2
+    my = jnp.minimum(jnp.ceil(reach * jnp.abs(jnp.sin(theta))), keep_y)
+    mx = jnp.minimum(jnp.ceil(reach * jnp.abs(jnp.cos(theta))), keep_x)
+    rows_in = (ys >= pad + my) & (ys < pad + height - my)
+    cols_in = (xs >= pad + mx) & (xs < pad + width - mx)
+    window = (rows_in & cols_in).astype(dtype)
+    otf = box_otf(spectra.shape[1:], lengths, direction, dtype, offsets=offsets)
+    energy = jnp.mean(jnp.abs(otf) ** 2, axis=(1, 2))  # ||h_k||^2, by Parseval
+    total = jnp.zeros((), dtype)
+    for j, k, miss in _pair_misses(spectra, otf):
+        pair = jnp.sum(window * miss**2) / jnp.sum(window)
+        total = total + pair / (variance[k] * energy[j] + variance[j] * energy[k])
+    return total
 
 
 def cross_blur_disagreement(frames, pad: int, dtype, noise):
@@ -95,39 +131,19 @@ def cross_blur_disagreement(frames, pad: int, dtype, noise):
     noise's expectation, sigma_k^2 ||h_j||^2 + sigma_j^2 ||h_k||^2 (`noise`: each frame's
     sigma): the noise then adds the same whatever the boxes, where unnormalised it favours
     long boxes (they smooth the noise away)."""
-    shape, pair_misses = _pair_misses(frames, pad, dtype)
-    height, width = frames.shape[1:]
     variance = jnp.asarray(np.asarray(noise) ** 2, dtype)
-    ys = jnp.arange(shape[0], dtype=dtype)[:, None]
-    xs = jnp.arange(shape[1], dtype=dtype)[None, :]
-
-    def inside(lengths, offsets, direction) -> jax.Array:
-        reach = jnp.max(lengths) / 2 + jnp.max(jnp.abs(offsets)) + 1.0  # +1: the box's edge
-        theta = jnp.deg2rad(direction)
-        keep_y = jnp.maximum(height - MIN_SCORED_PX, 0) // 2
-        keep_x = jnp.maximum(width - MIN_SCORED_PX, 0) // 2
-        my = jnp.minimum(jnp.ceil(reach * jnp.abs(jnp.sin(theta))), keep_y)
-        mx = jnp.minimum(jnp.ceil(reach * jnp.abs(jnp.cos(theta))), keep_x)
-        rows_in = (ys >= pad + my) & (ys < pad + height - my)
-        cols_in = (xs >= pad + mx) & (xs < pad + width - mx)
-        return (rows_in & cols_in).astype(dtype)
-
-    @jax.jit
-    def disagreement(lengths, offsets, direction) -> jax.Array:
-        otf = box_otf(shape, lengths, direction, dtype, offsets=offsets)
-        energy = jnp.mean(jnp.abs(otf) ** 2, axis=(1, 2))  # ||h_k||^2, by Parseval
-        window = inside(lengths, offsets, direction)
-        total = jnp.zeros((), dtype)
-        for j, k, miss in pair_misses(otf):
-            pair = jnp.sum(window * miss**2) / jnp.sum(window)
-            total = total + pair / (variance[k] * energy[j] + variance[j] * energy[k])
-        return total
-
-    return disagreement
+    return functools.partial(
+        _disagreement,
+        _spectra(frames, pad, dtype),
+        variance,
+        frame_shape=tuple(int(n) for n in frames.shape[1:]),
+        pad=int(pad),
+        dtype=np.dtype(dtype),
+    )
 
 
 def across_bands(shape, pad: int, margin_px: int, direction: float) -> np.ndarray:
-    """Of the window cross_blur_misses scores, each pixel's 1-px band
+    """Of the window _squared_misses scores, each pixel's 1-px band
     parallel to the motion (an index; rounded position across the motion). The cross-blur
     filters along the motion only, so the noise of one band is (nearly) independent of the
     others': the even bands can place the offsets and the odd ones judge them, band by band
@@ -167,12 +183,18 @@ def estimate_offsets(
     reach = max(span, float(np.max(np.abs(start))) + AGAIN_SPAN_PX)
     pad = int(np.ceil(longest / 2 + reach)) + PAD_SLACK_PX
     margin = int(np.ceil(longest))
-    squares = cross_blur_misses(frames, pad, dtype, margin)
     band = across_bands(frames.shape[1:], pad, margin, direction)
     even, odd = band % 2 == 0, band % 2 == 1
     boxes = jnp.asarray(lengths, dtype)
     angle = jnp.asarray(direction, dtype)
-    summed = jax.jit(lambda offsets, where: jnp.sum(squares(boxes, offsets, angle) * where))
+    spectra = _spectra(frames, pad, dtype)
+    window = _window(frames.shape[1:], pad, margin, np.dtype(dtype))
+
+    def squares(lengths, offsets, direction):
+        return _squared_misses(spectra, lengths, offsets, direction, **window)
+
+    def summed(offsets, where):
+        return _summed_squared_misses(spectra, boxes, offsets, angle, where, **window)
 
     def search(where: np.ndarray) -> np.ndarray:
         where = jnp.asarray(where, dtype)
