@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 
-from engine.operators.base import Identity, LinearOperator
+from engine.operators.base import Identity, LinearOperator, array_pytree
 from engine.operators.transforms import DCT, Wavelet
 
 
@@ -34,6 +34,7 @@ def soft_threshold(v: jax.Array, threshold) -> jax.Array:
     return jnp.sign(v) * jnp.maximum(jnp.abs(v) - threshold, 0.0)
 
 
+@array_pytree("transform")  # the weight static: a solver's compiled loop is keyed on it
 class L1(Prior):
     """weight * ||W x||_1 for an orthonormal W (identity, DCT, wavelet): prox = W^T soft(W x)."""
 

@@ -61,17 +61,51 @@ def _report_penalty(trace: Trace, rho_initial: float, rho_final) -> None:
     trace.notes["rho_final"] = float(rho_final)
 
 
-def _run_kernel(name: str, kernel, state, problem, **stops) -> tuple:
+def _run_kernel(name: str, kernel, state, problem, result=x_of, **stops) -> tuple:
     """run_iterations with the problem as data and the compiled loop reused, where every part
     of the problem is an array; an operator class of a caller's own (not registered by
-    engine.operators.base.array_pytree) is closed over instead, compiled for this call."""
+    engine.operators.base.array_pytree) is closed over instead, compiled for this call.
+    `result`: the iterate of a state (a module-level function)."""
     if is_array_pytree(problem):
-        return run_iterations(name, kernel, x_of, state, problem, reuse=True, **stops)
+        return run_iterations(name, kernel, result, state, problem, reuse=True, **stops)
 
     def step(st, _):
         return kernel(st, problem)
 
-    return run_iterations(name, step, x_of, state, problem.y, **stops)
+    return run_iterations(name, step, result, state, problem.y, **stops)
+
+
+class AdmmProblem(NamedTuple):
+    op: LinearOperator
+    prior: Prior
+    y: jax.Array
+    aty: jax.Array
+
+
+@cache
+def _admm_step(cg_steps: int):
+    """One ADMM step per CG length, the operator and the prior coming as data: CS-MUVI's
+    rounds (a new flow operator each) reuse one compiled loop where each compiled afresh
+    (11-12 s of a 28 s single_pixel wavelet video, every time)."""
+
+    @stable_kernel
+    def step(state: AdmmState, problem: AdmmProblem):
+        op, rho = problem.op, state.rho
+
+        def normal(v):
+            return op.adjoint(op.forward(v)) + rho * v
+
+        x = cg_fixed(normal, problem.aty + rho * (state.z - state.u), state.x, cg_steps)
+        z = problem.prior.prox(x + state.u, 1.0 / rho)
+        u = state.u + x - z
+        primal_sq = jnp.sum((x - z) ** 2)
+        dual_sq = rho**2 * jnp.sum((z - state.z) ** 2)
+        factor = penalty_factor(primal_sq, dual_sq, rho.dtype)
+        u = u / factor  # the scaled dual variable follows rho
+        objective = data_misfit(op, z, problem.y) + problem.prior.value(z)
+        return AdmmState(x, z, u, rho * factor), relative_residual(op, z, problem.y), objective
+
+    return step
 
 
 def admm(
@@ -92,32 +126,15 @@ def admm(
     opposite case, so no penalty is hand-set."""
     y = jnp.asarray(y, op.dtype)
     rho0 = max(op.norm_squared(), float(jnp.finfo(op.dtype).tiny))
-    aty = op.adjoint(y)
-
-    def x_update(x, rhs, rho):
-        return cg_fixed(lambda v: op.adjoint(op.forward(v)) + rho * v, rhs, x, cg_steps)
-
-    def step(state: AdmmState, data):
-        rho = state.rho
-        x = x_update(state.x, aty + rho * (state.z - state.u), rho)
-        z = prior.prox(x + state.u, 1.0 / rho)
-        u = state.u + x - z
-        primal_sq = jnp.sum((x - z) ** 2)
-        dual_sq = rho**2 * jnp.sum((z - state.z) ** 2)
-        factor = penalty_factor(primal_sq, dual_sq, rho.dtype)
-        u = u / factor  # the scaled dual variable follows rho
-        objective = data_misfit(op, z, data) + prior.value(z)
-        return AdmmState(x, z, u, rho * factor), relative_residual(op, z, data), objective
-
     zero = jnp.zeros(op.in_shape, op.dtype)
     start = zero if x0 is None else jnp.asarray(x0, op.dtype)
     state = AdmmState(start, start, zero, jnp.asarray(rho0, op.dtype))
-    final, trace = run_iterations(
+    final, trace = _run_kernel(
         "admm",
-        step,
-        _z_of,
+        _admm_step(cg_steps),
         state,
-        y,
+        AdmmProblem(op, prior, y, op.adjoint(y)),
+        result=_z_of,
         max_iter=max_iter,
         tol=tol,
         time_budget_s=time_budget_s,
