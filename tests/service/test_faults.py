@@ -214,7 +214,8 @@ def test_a_full_disk_at_the_worker_ends_system_error_and_keeps_the_inputs(
         **os.environ,
         "REDIS_URL": url,
         "RECON_DATA_DIR": str(tmp_path / "store"),
-        "RECON_JAX_CACHE_DIR": "",
+        # no compile cache ("" was read as unset: this worker wrote to ~/.cache/recon/jax)
+        "RECON_JAX_CACHE_DIR": "off",
     }
     # writes past 200 kB fail in the worker (EFBIG: Python ignores SIGXFSZ), as on a full
     # disk; the 262 kB result cannot be written
