@@ -26,12 +26,13 @@ def configure() -> None:
     if cache_dir != "off":
         Path(cache_dir).mkdir(parents=True, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", cache_dir)
-        # Only kernels that took 0.1 s or more to compile are written: a capture's eager
-        # array ops each compile a tiny executable per shape (7707 entries in one test run),
-        # cheaper to compile again than to serialise and write. The multi_exposure zoo test
-        # sample, cold: 95 s writing every one (359 entries), 86 s at 0.1 (52), 82 s at 0.5
-        # (11); read back warm 47 s at 0, 51 s at 0.1
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+        # Every kernel is written, the eager ops' tiny executables too: a fresh process (each
+        # `recon run`, a restarted worker) then reads them instead of compiling them again.
+        # Writing only those that took 0.1 s or more made a cold run faster (the
+        # multi_exposure zoo sample 95 -> 86 s) but a warm one slower (47 -> 51 s), and the
+        # whole test run, whose service and CLI processes read what others wrote, no faster
+        # (21.9 -> 22.1 min cold, with two unrelated savings of about a minute in it)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     _configured = True
 
