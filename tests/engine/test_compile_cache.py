@@ -114,3 +114,61 @@ def test_a_new_single_pixel_capture_of_the_same_shape_compiles_nothing(generator
     job(2)
     assert len(driver._COMPILED) == loops
     assert _power_iteration_jit._cache_size() == norms
+
+
+def _compiles_during(call) -> int:
+    """How many XLA compilations `call()` set off (jax_log_compiles' messages)."""
+    import logging
+
+    seen = []
+
+    class Count(logging.Handler):
+        def emit(self, record) -> None:
+            if record.getMessage().startswith("Finished XLA compilation"):
+                seen.append(record)
+
+    handler = Count(logging.WARNING)
+    logger = logging.getLogger("jax")
+    logger.addHandler(handler)
+    try:
+        with jax.log_compiles(True):
+            call()
+    finally:
+        logger.removeHandler(handler)
+    return len(seen)
+
+
+def test_admm_compiles_once_for_operators_of_the_same_shapes() -> None:
+    """ADMM takes the operator and the prior as data: a second problem under another matrix
+    of the same shape compiles nothing (CS-MUVI builds a new flow operator every round)."""
+    from engine.operators import Matrix
+    from engine.priors import L1
+    from engine.solvers import admm
+
+    rng = np.random.default_rng(0)
+
+    def solve(seed: int):
+        matrix = np.random.default_rng(seed).standard_normal((24, 40)).astype(np.float32)
+        y = jnp.asarray(matrix @ rng.standard_normal(40).astype(np.float32))
+        return admm(Matrix(matrix), y, L1(0.01), max_iter=20)
+
+    solve(1)
+    assert _compiles_during(lambda: solve(2)) == 0
+
+
+def test_the_offset_search_compiles_once_for_frames_of_the_same_shapes() -> None:
+    """multi_exposure's offset search scores candidates with module-level jits that take the
+    frames' spectra as arguments: frames of a second scene of the same shapes compile
+    nothing (as closures over the spectra, every capture compiled them again)."""
+    from engine.systems.multi_exposure_offsets import estimate_offsets
+    from scenes.zoo_captures import motion_blurred
+
+    lengths, offsets = (5.0, 9.0, 14.0), np.array([-2.0, 0.5, 1.5])
+
+    def search(seed: int):
+        image = np.random.default_rng(seed).random((64, 64))
+        frames = motion_blurred(image, lengths, 30.0, offsets, crop=16).astype(np.float32)
+        return estimate_offsets(jnp.asarray(frames), lengths, 30.0, np.float32)
+
+    search(1)
+    assert _compiles_during(lambda: search(2)) == 0
