@@ -7,7 +7,7 @@ from engine.solvers.least_squares import cg_normal, debias, lsqr
 from engine.solvers.nnls import nnls
 from engine.solvers.proximal_gradient import fista
 from engine.solvers.sparse import l1_continuation
-from engine.solvers.splitting import admm, admm_tv_l1, pdhg
+from engine.solvers.splitting import admm, admm_tv_l1, pdhg, pdhg_sweep
 
 __all__ = [
     "Trace",
@@ -25,5 +25,6 @@ __all__ = [
     "nnls",
     "omp",
     "pdhg",
+    "pdhg_sweep",
     "run_iterations",
 ]

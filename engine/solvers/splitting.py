@@ -8,12 +8,14 @@
 
 from __future__ import annotations
 
-from functools import cache
+from functools import cache, partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from engine import live
 from engine.operators.base import LinearOperator, is_array_pytree, stack
 from engine.operators.differences import FiniteDifference
 from engine.priors.base import Prior, soft_threshold
@@ -210,26 +212,18 @@ def _pdhg_step(tv_ndim: int | None, tv_isotropic: bool, nonnegative: bool):
     return step
 
 
-def pdhg(
+def _pdhg_problem(
     op: LinearOperator,
     y,
-    l1_weight: float = 0.0,
-    l1_transform: LinearOperator | None = None,
-    tv_weight: float = 0.0,
-    tv_ndim: int = 2,
-    tv_isotropic: bool = True,
-    nonnegative: bool = False,
-    max_iter: int = 500,
-    tol: float | None = None,
-    time_budget_s: float | None = None,
-    progress: ProgressCallback | None = None,
-    x0=None,
-    operator_norm: float | None = None,
-) -> tuple[jax.Array, Trace]:
-    """min_x 0.5||Ax - y||^2 + l1_weight ||W x||_1 + tv_weight TV(x) [+ x >= 0].
-
-    operator_norm: the stacked K's norm as an earlier run over the same blocks measured it
-    (its trace.notes["operator_norm"]), so that fits under several weights power-iterate once."""
+    l1_weight: float,
+    l1_transform: LinearOperator | None,
+    tv_weight: float,
+    tv_ndim: int,
+    x0,
+    operator_norm: float | None,
+) -> tuple[PdhgProblem, PdhgState, int | None, float]:
+    """The problem as data, the starting state, the TV dimension (None: no TV term) and
+    ||K||, power-iterated unless given."""
     y = jnp.asarray(y, op.dtype)
     l1_op = None
     if l1_weight > 0:
@@ -253,10 +247,37 @@ def pdhg(
     )
     start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
     dual = tuple(jnp.zeros(b.out_shape, op.dtype) for b in blocks)
+    return problem, PdhgState(start, start, dual), ndim, operator_norm
+
+
+def pdhg(
+    op: LinearOperator,
+    y,
+    l1_weight: float = 0.0,
+    l1_transform: LinearOperator | None = None,
+    tv_weight: float = 0.0,
+    tv_ndim: int = 2,
+    tv_isotropic: bool = True,
+    nonnegative: bool = False,
+    max_iter: int = 500,
+    tol: float | None = None,
+    time_budget_s: float | None = None,
+    progress: ProgressCallback | None = None,
+    x0=None,
+    operator_norm: float | None = None,
+) -> tuple[jax.Array, Trace]:
+    """min_x 0.5||Ax - y||^2 + l1_weight ||W x||_1 + tv_weight TV(x) [+ x >= 0].
+
+    operator_norm: the stacked K's norm as an earlier run over the same blocks measured it
+    (its trace.notes["operator_norm"]), so that fits under several weights power-iterate once."""
+    problem, state, ndim, operator_norm = _pdhg_problem(
+        op, y, l1_weight, l1_transform, tv_weight, tv_ndim, x0, operator_norm
+    )
+    tau = float(problem.tau)
     final, trace = _run_kernel(
         "pdhg",
         _pdhg_step(ndim, tv_isotropic, nonnegative),
-        PdhgState(start, start, dual),
+        state,
         problem,
         max_iter=max_iter,
         tol=tol,
@@ -267,6 +288,72 @@ def pdhg(
     trace.step_size = tau
     trace.notes["operator_norm"] = operator_norm
     return final.x, trace
+
+
+@partial(jax.jit, static_argnames=("weighted", "tv_ndim", "tv_isotropic", "nonnegative"))
+def _pdhg_sweep_chunk(
+    states, problem, weights, iterations, weighted, tv_ndim, tv_isotropic, nonnegative
+):
+    step = _pdhg_step(tv_ndim, tv_isotropic, nonnegative)
+
+    def one(state, weight):
+        return step(state, problem._replace(**{weighted: weight}))[0]
+
+    batched = jax.vmap(one)
+    return jax.lax.fori_loop(0, iterations, lambda _, st: batched(st, weights), states)
+
+
+def pdhg_sweep(
+    op: LinearOperator,
+    y,
+    weighted: str,
+    weights: tuple[float, ...],
+    l1_weight: float = 0.0,
+    l1_transform: LinearOperator | None = None,
+    tv_weight: float = 0.0,
+    tv_ndim: int = 2,
+    tv_isotropic: bool = True,
+    nonnegative: bool = False,
+    iterations: int = 500,
+    x0=None,
+    chunk: int = 100,
+) -> tuple[jax.Array, np.ndarray, dict]:
+    """`pdhg` under each of several values of one weight (`weighted`: "l1_weight" or
+    "tv_weight"), run side by side for a fixed number of iterations: one pass over A per step
+    serves every value, where separate fits read a dense A once per value (single_pixel's
+    weight choice, 6 values, a 64x64 image at 25 % in float64: 35 -> 10 s). The other
+    weight keeps the value given; a value of 0 for the swept one is refused (it would drop
+    its term). Returns the iterates stacked on a new first axis, whether each stayed finite
+    (a value whose iterate did not is for the caller to discard), and notes (the operator
+    norm, iterations run: fewer than asked when a finish was requested between chunks)."""
+    if weighted not in ("l1_weight", "tv_weight") or min(weights) <= 0:
+        raise ValueError(
+            f"pdhg_sweep sweeps l1_weight or tv_weight over positive values, "
+            f"not {weighted} over {weights}"
+        )
+    given = {"l1_weight": l1_weight, "tv_weight": tv_weight, weighted: max(weights)}
+    problem, state, ndim, operator_norm = _pdhg_problem(
+        op, y, given["l1_weight"], l1_transform, given["tv_weight"], tv_ndim, x0, None
+    )
+    if not is_array_pytree(problem):
+        raise ValueError(f"pdhg_sweep takes operators registered by array_pytree, not {op!r}")
+    real = problem.sigma.dtype
+    values = jnp.asarray(weights, real)
+    states = jax.tree_util.tree_map(
+        lambda leaf: jnp.broadcast_to(leaf, (len(weights), *leaf.shape)), state
+    )
+    done = 0
+    while done < iterations:
+        n = min(chunk, iterations - done)
+        states = _pdhg_sweep_chunk(
+            states, problem, values, n, weighted, ndim, tv_isotropic, nonnegative
+        )
+        done += n
+        if live.finishing():
+            break
+    x = states.x
+    finite = np.asarray(jnp.all(jnp.isfinite(x.reshape(len(weights), -1)), axis=1))
+    return x, finite, {"operator_norm": operator_norm, "iterations": done}
 
 
 class TvL1Problem(NamedTuple):

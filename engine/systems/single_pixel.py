@@ -21,10 +21,11 @@ from api_schemas.systems.single_pixel import (
     low_resolution_signs,
     rademacher_patterns,
 )
+from engine.errors import SolverDiverged
 from engine.operators.single_pixel import DensePatterns, DualScalePatterns, HadamardPatterns
 from engine.operators.transforms import Wavelet
 from engine.priors.base import L1
-from engine.solvers import pdhg
+from engine.solvers import pdhg, pdhg_sweep
 from engine.solvers.common import relative_misfit, relative_residual
 from engine.solvers.driver import ProgressCallback
 from engine.systems.common import SystemOutcome, data_scale
@@ -97,20 +98,22 @@ def weight_by_hold_out(op, y, kwargs: dict, start, m: int, dtype) -> tuple[float
     keep = jnp.asarray(~held, dtype)
     fit_op = Diagonal(keep) @ op
     y_fit = y * keep
+    xs, finite, _ = pdhg_sweep(
+        fit_op,
+        y_fit,
+        weight_key(kwargs),
+        WEIGHT_CANDIDATES,
+        nonnegative=True,
+        iterations=CV_ITERATIONS,
+        x0=start,
+        **{k: v for k, v in kwargs.items() if k != weight_key(kwargs)},
+    )
     scores = {}
-    norm = None  # the same operator stack under every candidate: power-iterated once
-    for candidate in WEIGHT_CANDIDATES:
-        x, trace = pdhg(
-            fit_op,
-            y_fit,
-            nonnegative=True,
-            max_iter=CV_ITERATIONS,
-            x0=start,
-            operator_norm=norm,
-            **{**kwargs, weight_key(kwargs): candidate},
-        )
-        norm = trace.notes["operator_norm"]
-        scores[f"{candidate:g}"] = float(relative_misfit(op.forward(x), y, 1 - keep))
+    for candidate, x, ok in zip(WEIGHT_CANDIDATES, xs, finite, strict=True):
+        if ok:  # a candidate that diverged is not scored
+            scores[f"{candidate:g}"] = float(relative_misfit(op.forward(x), y, 1 - keep))
+    if not scores:
+        raise SolverDiverged("single_pixel weight choice", CV_ITERATIONS)
     best = min(scores, key=scores.get)
     return float(best), scores
 

@@ -23,6 +23,7 @@ from engine.solvers import (
     nnls,
     omp,
     pdhg,
+    pdhg_sweep,
     per_ray,
 )
 
@@ -113,6 +114,33 @@ def test_pdhg_and_admm_tv_l1_take_an_operator_that_is_not_a_pytree() -> None:
     tv_ours, _ = admm_tv_l1(own, y, coupling, 0.01, 0.01, tv_ndim=1, max_iter=20)
     tv_reference, _ = admm_tv_l1(registered, y, coupling, 0.01, 0.01, tv_ndim=1, max_iter=20)
     np.testing.assert_allclose(tv_ours, tv_reference, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("weighted", ["tv_weight", "l1_weight"])
+def test_pdhg_sweep_gives_each_weight_the_fit_pdhg_gives_it(weighted, dtype) -> None:
+    rng = np.random.default_rng(7)
+    truth = np.zeros((8, 8))
+    truth[1:5, 2:7] = 1.0
+    a = (rng.standard_normal((40, 64)) / np.sqrt(40)).astype(dtype)
+    op = Matrix(a, in_shape=(8, 8))
+    y = a @ truth.ravel().astype(dtype)
+    fixed = {"l1_weight": 0.01, "tv_weight": 0.05}
+    del fixed[weighted]
+    weights = (0.003, 0.03, 0.3)
+    x0 = np.full((8, 8), 0.5, dtype)
+    swept, finite, notes = pdhg_sweep(
+        op, y, weighted, weights, nonnegative=True, iterations=250, x0=x0, chunk=100, **fixed
+    )
+    assert swept.shape == (3, 8, 8) and swept.dtype == dtype and finite.all()
+    assert notes["iterations"] == 250
+    for value, x in zip(weights, swept, strict=True):
+        alone, _ = pdhg(op, y, nonnegative=True, max_iter=250, x0=x0, **fixed, **{weighted: value})
+        np.testing.assert_allclose(x, alone, rtol=1e-4, atol=1e-5 if dtype == np.float32 else 1e-9)
+    # the weights matter: the strongest and the weakest fits differ
+    assert rel_err(swept[0], swept[2]) > 0.05
+    with pytest.raises(ValueError, match="positive values"):
+        pdhg_sweep(op, y, weighted, (0.0, 0.1))
 
 
 def test_pdhg_l1_plus_tv_under_an_operator_nonnegative() -> None:
