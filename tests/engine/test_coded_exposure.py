@@ -19,9 +19,24 @@ def capture() -> dict[str, np.ndarray]:
     return simulate_coded_exposure(snapshots=2, frames_per_snapshot=8, height=48, width=48, seed=0)
 
 
+@pytest.fixture(scope="module")
+def reconstructed(capture):
+    """engine.reconstruct(_spec(**recon), capture), each recon once per module: several tests
+    assert different properties of the same reconstruction (quality mode: 10-20 s each)."""
+    done = {}
+
+    def get(**recon):
+        key = tuple(sorted(recon.items()))
+        if key not in done:
+            done[key] = engine.reconstruct(_spec(**recon), capture)
+        return done[key]
+
+    return get
+
+
 @pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_gap_tv_recovers_a_simulated_capture(capture, precision: str) -> None:
-    result = engine.reconstruct(_spec(precision=precision, data_scale=255.0, prior="tv"), capture)
+def test_gap_tv_recovers_a_simulated_capture(reconstructed, precision: str) -> None:
+    result = reconstructed(precision=precision, data_scale=255.0, prior="tv")
     assert result.array.shape == (16, 48, 48)
     assert result.array.dtype == np.dtype(precision)
     report = result.report
@@ -36,9 +51,9 @@ def test_gap_tv_recovers_a_simulated_capture(capture, precision: str) -> None:
 
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
-def test_quality_mode_beats_gap_tv(capture, precision: str) -> None:
-    tv = engine.reconstruct(_spec(precision=precision, data_scale=255.0, prior="tv"), capture)
-    auto = engine.reconstruct(_spec(precision=precision, data_scale=255.0), capture)
+def test_quality_mode_beats_gap_tv(reconstructed, precision: str) -> None:
+    tv = reconstructed(precision=precision, data_scale=255.0, prior="tv")
+    auto = reconstructed(precision=precision, data_scale=255.0)
     assert auto.array.dtype == np.dtype(precision)
     model = auto.report.model
     assert model["quality_mode"] is True
@@ -56,18 +71,18 @@ def test_quality_mode_beats_gap_tv(capture, precision: str) -> None:
     assert auto.report.metrics.ssim > tv.report.metrics.ssim
 
 
-def test_auto_takes_the_fast_mode_when_the_budget_is_short(capture) -> None:
-    result = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e-3), capture)
+def test_auto_takes_the_fast_mode_when_the_budget_is_short(reconstructed) -> None:
+    result = reconstructed(data_scale=255.0, time_budget_s=1e-3)
     model = result.report.model
     assert model["quality_mode"] is False and model["prior"] == "tv_per_frame_static"
     assert "fast mode" in model["prior_reason"] and "1e-03" not in model["prior_reason"]
     assert "nonlocal" not in model
 
 
-def test_a_long_budget_runs_the_whole_best_schedule(capture) -> None:
+def test_a_long_budget_runs_the_whole_best_schedule(reconstructed) -> None:
     from engine.systems.coded_exposure_quality import BEST
 
-    result = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e4), capture)
+    result = reconstructed(data_scale=255.0, time_budget_s=1e4)
     model = result.report.model
     assert model["quality_mode"] is True and model["quality"] == "best"
     assert "within the 10000 s budget" in model["prior_reason"]
@@ -75,14 +90,14 @@ def test_a_long_budget_runs_the_whole_best_schedule(capture) -> None:
     assert not model["nonlocal"]["schedule_shortened_for_budget"]
 
 
-def test_a_longer_budget_never_gives_a_worse_result(capture) -> None:
+def test_a_longer_budget_never_gives_a_worse_result(capture, reconstructed) -> None:
     """quality auto along its time curve: fast, the best schedule cut to a third of its time,
     the whole of it."""
-    full = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e4), capture).report
+    full = reconstructed(data_scale=255.0, time_budget_s=1e4).report
     third = engine.reconstruct(
         _spec(data_scale=255.0, time_budget_s=full.timings_s["solve"] / 3), capture
     ).report
-    fast = engine.reconstruct(_spec(data_scale=255.0, time_budget_s=1e-3), capture).report
+    fast = reconstructed(data_scale=255.0, time_budget_s=1e-3).report
     assert fast.model["quality"] == "fast"
     assert third.model["nonlocal"]["schedule_shortened_for_budget"]
     assert third.model["nonlocal"]["rounds"] < full.model["nonlocal"]["rounds"]
@@ -99,24 +114,24 @@ def test_each_quality_level_is_honoured(capture, quality: str) -> None:
     assert model["prior_reason"].startswith(f"recon.quality {quality}")
 
 
-def test_float32_and_float64_agree(capture) -> None:
-    a = engine.reconstruct(_spec(precision="float32", data_scale=255.0), capture).array
-    b = engine.reconstruct(_spec(precision="float64", data_scale=255.0), capture).array
+def test_float32_and_float64_agree(reconstructed) -> None:
+    a = reconstructed(precision="float32", data_scale=255.0).array
+    b = reconstructed(precision="float64", data_scale=255.0).array
     assert np.max(np.abs(a - b)) < 1e-3 * 255
 
 
-def test_baseline_is_beaten(capture) -> None:
+def test_baseline_is_beaten(capture, reconstructed) -> None:
     """The prior earns its keep: the result beats the back-projection y / sum(mask)."""
     mask, meas, truth = capture["mask"], capture["measurements"], capture["ground_truth"]
     naive = np.repeat(meas / np.maximum(mask.sum(0), 1), 8, axis=0)
     naive_psnr = 10 * np.log10(truth.max() ** 2 / np.mean((naive - truth) ** 2))
-    psnr = engine.reconstruct(_spec(data_scale=255.0), capture).report.metrics.psnr
+    psnr = reconstructed(precision="float32", data_scale=255.0).report.metrics.psnr
     assert psnr > naive_psnr + 5
 
 
 @pytest.mark.parametrize("factor", [1e-6, 1e6])
-def test_estimated_scale_makes_the_result_scale_free(capture, factor: float) -> None:
-    base = engine.reconstruct(SPEC, capture)
+def test_estimated_scale_makes_the_result_scale_free(capture, reconstructed, factor) -> None:
+    base = reconstructed()
     scaled_capture = {
         "measurements": capture["measurements"].astype(np.float64) * factor,
         "mask": capture["mask"],
