@@ -44,12 +44,21 @@ def _colour(pattern: str, quality: str = "auto"):
     )
 
 
-def test_full_resolution_colour_beats_per_plane_gap_tv_and_demosaicking() -> None:
+@pytest.fixture(scope="module")
+def fast_members() -> dict:
+    """Each member's (pattern, capture, the colour GAP alone): two tests compare against it."""
+    out = {}
+    for seed in SEEDS:
+        pattern, capture = _member(seed)
+        out[seed] = pattern, capture, engine.reconstruct(_colour(pattern, "fast"), capture)
+    return out
+
+
+def test_full_resolution_colour_beats_per_plane_gap_tv_and_demosaicking(fast_members) -> None:
     # the colour GAP alone (recon.quality fast: no panning candidate)
     gains = {}
     for seed in SEEDS:
-        pattern, capture = _member(seed)
-        result = engine.reconstruct(_colour(pattern, "fast"), capture)
+        pattern, capture, result = fast_members[seed]
         assert result.array.shape == (8, 64, 64, 3)
         truth = capture["ground_truth"]
         gains[seed] = psnr(result.array, truth) - psnr(per_plane_baseline(capture, pattern), truth)
@@ -58,16 +67,15 @@ def test_full_resolution_colour_beats_per_plane_gap_tv_and_demosaicking() -> Non
     assert min(gains.values()) >= 0.5 and np.median(list(gains.values())) >= 1.0, gains
 
 
-def test_a_panning_colour_snapshot_is_reconstructed_as_one_moving_image() -> None:
+def test_a_panning_colour_snapshot_is_reconstructed_as_one_moving_image(fast_members) -> None:
     # coded_exposure_colour_panning on the same members (its constants are p2c2_translation's
     # and coded_exposure_panning's, fitted on monochrome zoo seeds; the chroma factor the
     # colour GAP's): measured +5.0 / +10.4 / +5.5 / +7.3 dB over the colour GAP alone on
     # seeds 10, 11, 13, 14; seed 12's GAP reads a flow of 0.05 px, under the search's gate
     gains, used = {}, {}
     for seed in SEEDS:
-        pattern, capture = _member(seed)
+        pattern, capture, fast = fast_members[seed]
         truth = capture["ground_truth"]
-        fast = engine.reconstruct(_colour(pattern, "fast"), capture)
         auto = engine.reconstruct(_colour(pattern), capture)
         pan = auto.report.model["global_translation"]
         used[seed] = pan["used"]
