@@ -21,14 +21,23 @@ def box_otf(shape, lengths: jax.Array, direction_deg, dtype, offsets=None) -> ja
     """(K, H, W) transfer functions of boxes of the given lengths (px) along the direction
     (degrees counter-clockwise from +x; rows grow downwards); with `offsets` (px along the
     motion) each box's centre is moved by its offset, and the transfer function is complex."""
+    centred, along = box_parts(shape, lengths, direction_deg, dtype)
+    return centred if offsets is None else shifted_box(centred, along, offsets)
+
+
+def box_parts(shape, lengths: jax.Array, direction_deg, dtype) -> tuple[jax.Array, jax.Array]:
+    """box_otf's centred (K, H, W) transfer functions and the (H, W) frequency along the motion
+    that an offset's phase multiplies (shifted_box)."""
     fy, fx = frequencies(shape, dtype)
     theta = jnp.deg2rad(jnp.asarray(direction_deg, dtype))
     along = fx * jnp.cos(theta) - fy * jnp.sin(theta)
-    otf = jnp.sinc(jnp.asarray(lengths, dtype)[:, None, None] * along[None])
-    if offsets is None:
-        return otf
-    phase = -2 * jnp.pi * jnp.asarray(offsets, dtype)[:, None, None] * along[None]
-    return otf * jnp.exp(1j * phase)
+    return jnp.sinc(jnp.asarray(lengths, dtype)[..., None, None] * along), along
+
+
+def shifted_box(centred: jax.Array, along: jax.Array, offsets) -> jax.Array:
+    """Centred transfer functions (box_parts) moved by `offsets` px along the motion."""
+    phase = -2 * jnp.pi * jnp.asarray(offsets, along.dtype)[..., None, None] * along
+    return centred * jnp.exp(1j * phase)
 
 
 def blur(image: jax.Array, otf: jax.Array) -> jax.Array:

@@ -36,7 +36,7 @@ import numpy as np
 
 from engine import deblur
 from engine.auto.holdout import SIGNIFICANCE_SE, paired_z
-from engine.operators.multi_exposure import box_otf
+from engine.operators.multi_exposure import box_otf, box_parts, shifted_box
 from engine.systems.multi_exposure_folds import MIN_SCORED_PX, PAD_SLACK_PX, scored_margin
 
 OFFSET_SLACK_PX = 4.0  # offsets searched over +-(L_max / 2 + slack)
@@ -86,10 +86,15 @@ def _squared_misses(spectra, lengths, offsets, direction, rows, cols, dtype) -> 
     return jnp.stack([miss[window] ** 2 for _, _, miss in _pair_misses(spectra, otf)])
 
 
-@functools.partial(jax.jit, static_argnames=("rows", "cols", "dtype"))
-def _summed_squared_misses(spectra, lengths, offsets, direction, where, rows, cols, dtype):
-    squares = _squared_misses(spectra, lengths, offsets, direction, rows, cols, dtype)
-    return jnp.sum(squares * where)
+@functools.partial(jax.jit, static_argnames=("rows", "cols"))
+def _moved_score(spectra, centred, along, otf, moving, value, where, rows, cols):
+    """The squared misses of every pair summed where `where` is 1, frame `moving`'s box at
+    `value` and every other frame's transfer function as in `otf` (shifted_box at the offsets
+    held): a coordinate search's trial computes one frame's phase, not every frame's sinc and
+    phase (which were two thirds of a trial's time)."""
+    otf = otf.at[moving].set(shifted_box(centred[moving], along, value))
+    window = (slice(*rows), slice(*cols))
+    return sum(jnp.sum(miss[window] ** 2 * where) for _, _, miss in _pair_misses(spectra, otf))
 
 
 def _window(shape, pad: int, margin_px: int, dtype) -> dict:
@@ -193,14 +198,16 @@ def estimate_offsets(
     def squares(lengths, offsets, direction):
         return _squared_misses(spectra, lengths, offsets, direction, **window)
 
-    def summed(offsets, where):
-        return _summed_squared_misses(spectra, boxes, offsets, angle, where, **window)
+    centred, along = box_parts(spectra.shape[1:], boxes, angle, dtype)
+    held_otf = jax.jit(shifted_box)
+    scored = {"rows": window["rows"], "cols": window["cols"]}
 
     def search(where: np.ndarray) -> np.ndarray:
         where = jnp.asarray(where, dtype)
 
-        def score(offsets: np.ndarray) -> float:
-            return float(summed(jnp.asarray(offsets, dtype), where))
+        def moved(otf, k: int, value: float) -> float:
+            k, value = jnp.asarray(k, jnp.int32), jnp.asarray(value, dtype)
+            return float(_moved_score(spectra, centred, along, otf, k, value, where, **scored))
 
         def coarse(centre: float) -> np.ndarray:
             if around is None:
@@ -209,15 +216,16 @@ def estimate_offsets(
 
         offsets = start.copy()
         fine = np.arange(-COARSE_STEP_PX, COARSE_STEP_PX + 1e-9, FINE_STEP_PX)
-        best = score(offsets)
+        otf = held_otf(centred, along, jnp.asarray(offsets, dtype))
+        best = moved(otf, 0, offsets[0])
         for _ in range(OFFSET_PASSES):
             for k in range(len(offsets)):
                 for grid in (coarse(offsets[k]), offsets[k] + fine):
                     for value in grid:
-                        trial = offsets.copy()
-                        trial[k] = value
-                        if (value_score := score(trial)) < best:
-                            best, offsets = value_score, trial
+                        if (value_score := moved(otf, k, value)) < best:
+                            best, offsets = value_score, offsets.copy()
+                            offsets[k] = value
+                    otf = held_otf(centred, along, jnp.asarray(offsets, dtype))
         return offsets
 
     def misses(at: np.ndarray) -> np.ndarray:
