@@ -97,6 +97,9 @@ def _moved_score(spectra, centred, along, otf, moving, value, where, rows, cols)
     return sum(jnp.sum(miss[window] ** 2 * where) for _, _, miss in _pair_misses(spectra, otf))
 
 
+_held_otf = jax.jit(shifted_box)  # the frames' transfer functions at the offsets held
+
+
 def _window(shape, pad: int, margin_px: int, dtype) -> dict:
     """_squared_misses' static arguments: the rows and columns it scores, at `margin_px` or
     more from the border of frames of `shape` padded by `pad` (_scored), and the dtype."""
@@ -199,7 +202,6 @@ def estimate_offsets(
         return _squared_misses(spectra, lengths, offsets, direction, **window)
 
     centred, along = box_parts(spectra.shape[1:], boxes, angle, dtype)
-    held_otf = jax.jit(shifted_box)
     scored = {"rows": window["rows"], "cols": window["cols"]}
 
     def search(where: np.ndarray) -> np.ndarray:
@@ -216,7 +218,7 @@ def estimate_offsets(
 
         offsets = start.copy()
         fine = np.arange(-COARSE_STEP_PX, COARSE_STEP_PX + 1e-9, FINE_STEP_PX)
-        otf = held_otf(centred, along, jnp.asarray(offsets, dtype))
+        otf = _held_otf(centred, along, jnp.asarray(offsets, dtype))
         best = moved(otf, 0, offsets[0])
         for _ in range(OFFSET_PASSES):
             for k in range(len(offsets)):
@@ -225,7 +227,7 @@ def estimate_offsets(
                         if (value_score := moved(otf, k, value)) < best:
                             best, offsets = value_score, offsets.copy()
                             offsets[k] = value
-                    otf = held_otf(centred, along, jnp.asarray(offsets, dtype))
+                    otf = _held_otf(centred, along, jnp.asarray(offsets, dtype))
         return offsets
 
     def misses(at: np.ndarray) -> np.ndarray:
