@@ -17,7 +17,7 @@ demo: $(STAMP)
 # pytest starts its own redis-server on a free port (tests/conftest.py) and stops it after.
 # Two pytest workers (one per core; each its own redis and service, one JAX compile cache for
 # the run: tests/conftest.py), a test file kept on one worker so its module fixtures are built
-# once. From a fresh machine's cold cache the run took 21.5 min on this 2-core machine
+# once. From a fresh machine's cold cache the run took 20.6 min on this 2-core machine
 # (828 tests, 2026-12-25), over the 15 the guide asks; the 9.5-16.5 min measured before had
 # read a cache that earlier runs left in ~/.cache/recon/jax.
 # NPROC=1 gives each worker's XLA one intra-op thread (XLA reads NPROC for its pool's size), so
