@@ -24,6 +24,7 @@ from engine.solvers.common import (
     cg_fixed,
     data_misfit,
     penalty_factor,
+    relative_misfit,
     relative_residual,
     x_of,
 )
@@ -45,6 +46,8 @@ class PdhgState(NamedTuple):
     x: jax.Array
     x_bar: jax.Array  # the over-relaxed primal point
     v: tuple  # the dual, one part per block of K
+    ax: jax.Array  # A x, kept so that A x_bar = 2 A x_new - A x costs no pass over A
+    ax_bar: jax.Array  # A x_bar
 
 
 class TvL1State(NamedTuple):
@@ -165,8 +168,9 @@ def _pdhg_diff(problem: PdhgProblem, tv_ndim: int | None) -> FiniteDifference | 
     return None if tv_ndim is None else FiniteDifference(op.in_shape, tv_ndim, op.dtype)
 
 
-def _pdhg_objective(problem: PdhgProblem, x, diff, tv_isotropic) -> jax.Array:
-    value = data_misfit(problem.op, x, problem.y)
+def _pdhg_objective(problem: PdhgProblem, x, ax, diff, tv_isotropic) -> jax.Array:
+    r = ax - problem.y
+    value = 0.5 * jnp.vdot(r, r).real
     if problem.l1_op is not None:
         value = value + problem.l1_weight * jnp.sum(jnp.abs(problem.l1_op.forward(x)))
     if diff is not None:
@@ -188,8 +192,10 @@ def _pdhg_step(tv_ndim: int | None, tv_isotropic: bool, nonnegative: bool):
         diff = _pdhg_diff(problem, tv_ndim)
         if diff is not None:
             blocks.append(diff)
-        # the dual, one part per block of K = [A; W; D]
-        parts = [v + sigma * b.forward(state.x_bar) for v, b in zip(state.v, blocks, strict=True)]
+        # the dual, one part per block of K = [A; W; D]; A x_bar from the state: one forward
+        # and one adjoint pass over A a step, where a dense A's passes are the step's cost
+        forwards = [state.ax_bar] + [b.forward(state.x_bar) for b in blocks[1:]]
+        parts = [v + sigma * f for v, f in zip(state.v, forwards, strict=True)]
         v = [(parts[0] - sigma * problem.y) / (1.0 + sigma)]  # conjugate of 0.5||. - y||^2
         if problem.l1_op is not None:
             v.append(jnp.clip(parts[1], -problem.l1_weight, problem.l1_weight))
@@ -205,9 +211,11 @@ def _pdhg_step(tv_ndim: int | None, tv_isotropic: bool, nonnegative: bool):
         if nonnegative:
             x_new = jnp.maximum(x_new, 0.0)
         x_bar = 2.0 * x_new - state.x
-        residual = relative_residual(op, x_new, problem.y)
-        objective = _pdhg_objective(problem, x_new, diff, tv_isotropic)
-        return PdhgState(x_new, x_bar, tuple(v)), residual, objective
+        ax_new = op.forward(x_new)
+        residual = relative_misfit(ax_new, problem.y)
+        objective = _pdhg_objective(problem, x_new, ax_new, diff, tv_isotropic)
+        state = PdhgState(x_new, x_bar, tuple(v), ax_new, 2.0 * ax_new - state.ax)
+        return state, residual, objective
 
     return step
 
@@ -247,7 +255,8 @@ def _pdhg_problem(
     )
     start = jnp.zeros(op.in_shape, op.dtype) if x0 is None else jnp.asarray(x0, op.dtype)
     dual = tuple(jnp.zeros(b.out_shape, op.dtype) for b in blocks)
-    return problem, PdhgState(start, start, dual), ndim, operator_norm
+    ax = op.forward(start)
+    return problem, PdhgState(start, start, dual, ax, ax), ndim, operator_norm
 
 
 def pdhg(
