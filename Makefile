@@ -23,9 +23,16 @@ demo: $(STAMP)
 # NPROC=1 gives each worker's XLA one intra-op thread (XLA reads NPROC for its pool's size), so
 # the two workers do not split every mid-sized loop across both cores against each other:
 # four of the heaviest test files 320 -> 245 s on this 2-core machine.
+# Compiling is about half of the engine tests' time (most of it thousands of small eager ops,
+# ~40 ms each on this machine), so the tests compile with XLA's older CPU fusion code generator:
+# a small op's compile 40 -> 27 ms, three compile-heavy test files 104 -> 78 s; results
+# identical (runner40 GAP-TV and non-local PSNR to 4 decimals). Only the tests: it makes
+# compiled code slower (runner40 GAP-TV solve 0.22 -> 0.41 s), so the service and CLI keep
+# XLA's default.
+TEST_XLA_FLAGS := --xla_cpu_use_fusion_emitters=false
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	NPROC=1 $(VENV)/bin/python -m pytest -n 2 --dist loadfile
+	NPROC=1 XLA_FLAGS="$(TEST_XLA_FLAGS) $(XLA_FLAGS)" $(VENV)/bin/python -m pytest -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
