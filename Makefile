@@ -17,22 +17,19 @@ demo: $(STAMP)
 # pytest starts its own redis-server on a free port (tests/conftest.py) and stops it after.
 # Two pytest workers (one per core; each its own redis and service, one JAX compile cache for
 # the run: tests/conftest.py), a test file kept on one worker so its module fixtures are built
-# once. From a fresh machine's cold cache the run took 20.6 min on this 2-core machine
-# (828 tests, 2026-12-25), over the 15 the guide asks; the 9.5-16.5 min measured before had
-# read a cache that earlier runs left in ~/.cache/recon/jax.
+# once. From a fresh machine's cold cache the run took 21.4 min on this 2-core machine (828
+# tests, 2026-12-25; .ci/run 22.9 min in all), over the 15 the guide asks; the 9.5-16.5 min
+# measured before had read a cache that earlier runs left in ~/.cache/recon/jax.
 # NPROC=1 gives each worker's XLA one intra-op thread (XLA reads NPROC for its pool's size), so
 # the two workers do not split every mid-sized loop across both cores against each other:
 # four of the heaviest test files 320 -> 245 s on this 2-core machine.
-# Compiling is about half of the engine tests' time (most of it thousands of small eager ops,
-# ~40 ms each on this machine), so the tests compile with XLA's older CPU fusion code generator:
-# a small op's compile 40 -> 27 ms, three compile-heavy test files 104 -> 78 s; results
-# identical (runner40 GAP-TV and non-local PSNR to 4 decimals). Only the tests: it makes
-# compiled code slower (runner40 GAP-TV solve 0.22 -> 0.41 s), so the service and CLI keep
-# XLA's default.
-TEST_XLA_FLAGS := --xla_cpu_use_fusion_emitters=false
+# Compiling is about 40 % of the tests' time (the compiled solver loops, ~0.9 s each, and some
+# 8000 eager small-op compiles, ~40 ms each). XLA's older CPU fusion emitter
+# (--xla_cpu_use_fusion_emitters=false) compiles a small op in 27 ms instead of 40 but runs the
+# compiled loops slower: the whole run took 21.5 min with it and 21.4 without, so it is not used.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	NPROC=1 XLA_FLAGS="$(TEST_XLA_FLAGS) $(XLA_FLAGS)" $(VENV)/bin/python -m pytest -n 2 --dist loadfile
+	NPROC=1 $(VENV)/bin/python -m pytest -n 2 --dist loadfile
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
