@@ -171,10 +171,11 @@ def run_iterations(
         n = min(chunk, max_iter - trace.iterations)
         state, done, rh, oh, ch, finite = compiled(state, data, n, tol_value)
         done = int(done)
-        trace.residual_history += _floats(np.asarray(rh[:done]))
-        trace.change_history += _floats(np.asarray(ch[:done]))
+        # sliced on the host: a device slice per distinct `done` is an eager compile of its own
+        trace.residual_history += _floats(np.asarray(rh)[:done])
+        trace.change_history += _floats(np.asarray(ch)[:done])
         if has_objective:
-            trace.objective_history += _floats(np.asarray(oh[:done]))
+            trace.objective_history += _floats(np.asarray(oh)[:done])
         trace.iterations += done
         if not bool(finite):
             raise SolverDiverged(name, trace.iterations)
