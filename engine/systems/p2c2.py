@@ -360,7 +360,7 @@ def choose_iterations(
                     flow_iterations,
                     total,
                 )
-            pan = translation_candidate(capture, op, split.held, translation_weight, x, total)
+            pan = translation_candidate(capture, op, split.held, x, total)
     choice = choose_over_default(predictions, capture.y, split, str(longest))
     chosen = int(choice.chosen) if choice.chosen.isdigit() else longest
     report = {
@@ -376,11 +376,20 @@ def choose_iterations(
     }
     if translation_weight is not None:
         report["global_translation"] = translation.translation_verdict(
-            pan, predictions[choice.chosen], choice.chosen, capture.y, split
-        )
+            pan, predictions[choice.chosen], choice.chosen, capture.y, split,
+            within_deg=FLOW_AGREE_DEG,
+        )  # fmt: skip
         if report["global_translation"]["used"]:
             report["iterations_reason"] += "; then " + report["global_translation"]["reason"]
     return chosen, report
+
+
+# The velocity found must point within this of the first pass's flow, which reads the
+# direction to within ~16 degrees (p2c2_translation.compass_search) but the speed at a third
+# or less: the pans the verdict kept on zoo seeds 11 and 100 were 0-10 degrees off, a still
+# smooth noisy scene's wrong pan (seed 4: found (-0.19, -0.83), -11 dB) 47; checked on seed
+# 400 (its seven pans 0.3-5.4 degrees)
+FLOW_AGREE_DEG = 30.0
 
 
 def translation_operator(capture: Capture, op: P2C2, velocity, keep=None) -> GlobalTranslation:
@@ -399,11 +408,11 @@ def translation_operator(capture: Capture, op: P2C2, velocity, keep=None) -> Glo
 
 
 def translation_candidate(
-    capture: Capture, op: P2C2, held: np.ndarray, weight: float, first: jax.Array, total: Trace
+    capture: Capture, op: P2C2, held: np.ndarray, first: jax.Array, total: Trace
 ) -> dict:
     """engine.systems.p2c2_translation's candidate on this hold-out split: the velocity
-    searched from the flow of `first` (the flow pipeline's hold-out fit), its prediction, and
-    what the report says of it."""
+    searched from the flow of `first` (the flow pipeline's hold-out fit) on a tenth of its own
+    (searched_candidate), its prediction, and what the report says of it."""
     _, h, w = op.mask.shape
     guess = translation.flow_velocity(first.reshape(-1, h, w), FLOW_ALPHA)
     read = float(np.hypot(*guess))
@@ -415,19 +424,19 @@ def translation_candidate(
             f"below {translation.MIN_FLOW_PX:g} (no panning to read)",
         }
     start = float(np.mean(capture.level)) / capture.scale
-    velocity, chosen_weight, prediction, curve, (final_weight, penalty) = (
-        translation.search_velocity(
-            lambda v, keep: translation_operator(capture, op, v, keep),
-            capture.y,
-            held,
-            weight,
-            start,
-            guess,
-            total,
-        )
+    # searched on a tenth of its own, so the verdict's tenth judges a velocity not picked on
+    # it (zoo seed 400's slow noisy pan: (-0.14, 0.74) found for (-0.2, 0.35) px, picked and
+    # judged on one tenth, won its verdict and lost 4.0 dB to upsampling)
+    return translation.searched_candidate(
+        lambda v, keep: translation_operator(capture, op, v, keep),
+        capture.y,
+        held,
+        np.asarray(capture.terms == 1),
+        start,
+        guess,
+        total,
+        translation.SEARCH_ITERATIONS,
     )
-    final = (final_weight, penalty)
-    return translation.candidate_report(velocity, guess, curve, chosen_weight, final, prediction)
 
 
 def reconstruct_translation(spec: JobSpec, capture: Capture, choice: dict) -> SystemOutcome:

@@ -351,8 +351,22 @@ def searched_candidate(
     return candidate_report(velocity, guess, curve, weight, final, prediction)
 
 
+def angle_deg(a, b) -> float:
+    """The angle between two velocities in degrees; 180 where either is zero."""
+    norms = float(np.linalg.norm(a) * np.linalg.norm(b))
+    if norms == 0:
+        return 180.0
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b) / norms, -1.0, 1.0))))
+
+
 def translation_verdict(
-    pan: dict, pipeline, pipeline_name: str, y, split, margin_se: float = 0.0
+    pan: dict,
+    pipeline,
+    pipeline_name: str,
+    y,
+    split,
+    margin_se: float = 0.0,
+    within_deg: float = 90.0,
 ) -> dict:
     """Whether one panning image replaces the pipeline's result (p2c2's flow pipeline,
     flexible_voxels' refined merge), each fitted without the held-out measurements: where it
@@ -360,7 +374,8 @@ def translation_verdict(
     sub-frames, so where both predict alike it is the one to keep; p2c2 on zoo seed 100: on
     its three members where it scored lower it gained 5.8-7.2 dB over the pipeline, on the
     still members it scored higher by 1.8-5.1 standard errors and would have lost up to
-    4.7 dB); margin_se asks it to predict them better by that many standard errors."""
+    4.7 dB); margin_se asks it to predict them better by that many standard errors, and
+    within_deg a velocity within that many degrees of the first pass's flow."""
     if not pan["tried"]:
         return {"used": False, **pan}
     prediction = pan.pop("prediction")
@@ -375,7 +390,11 @@ def translation_verdict(
     # The search picks the best of its fits on the same held-out tenth, so a noisy capture
     # can lead it anywhere and still score well: a velocity against the first pass's flow
     # is that (zoo seed 11's slow noisy pan: found (-0.15, -0.27) for (0, 0.4), -2.3 dB)
-    against = float(np.dot(pan["velocity_px"], pan["flow_guess_px"])) <= 0
+    angle = angle_deg(pan["velocity_px"], pan["flow_guess_px"])
+    against = angle >= within_deg
     if against and better:
-        reason += ", but it points against the first pass's flow, so the pipeline is kept"
+        reason += (
+            f", but it points {angle:.0f} degrees off the first pass's flow (under "
+            f"{within_deg:g} asked), so the pipeline is kept"
+        )
     return {"used": bool(better and not against), "z": float(z), "reason": reason, **pan}

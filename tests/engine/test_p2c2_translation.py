@@ -102,9 +102,9 @@ def test_the_search_finds_a_pan_from_a_first_pass_that_misreads_it(member) -> No
 
 
 def test_a_velocity_against_the_first_pass_flow_is_refused_even_where_it_predicts_better() -> None:
-    """The search picks the best of its fits on the held-out tenth the verdict scores, so on a
-    noisy capture it can follow the noise: one that points against the first pass's flow is
-    refused (zoo seed 11's slow noisy pan, searched at a lower gate: -2.3 dB)."""
+    """On a noisy capture the search can follow the noise: a velocity that points against the
+    first pass's flow is refused (zoo seed 11's slow noisy pan, searched at a lower gate:
+    -2.3 dB), and with within_deg (p2c2's FLOW_AGREE_DEG) one that points that far off it."""
     from engine.auto.holdout import held_out_split
     from engine.systems.p2c2_translation import translation_verdict
 
@@ -112,7 +112,9 @@ def test_a_velocity_against_the_first_pass_flow_is_refused_even_where_it_predict
     y = jnp.asarray(rng.random((1, 16, 16)), jnp.float32)
     split = held_out_split(y)
     nearer = y + 0.01  # predicts the held-out measurements better than the pipeline's 0.1 off
-    for velocity, used in (([-0.15, -0.27], False), ([0.1, 0.4], True)):
+    # [0.1, 0.4] is 32 degrees off the flow, [0.05, 0.4] 25
+    cases = [([-0.15, -0.27], 90, False), ([0.1, 0.4], 90, True), ([0.1, 0.4], 30, False)]
+    for velocity, within, used in [*cases, ([0.05, 0.4], 30, True)]:
         pan = {
             "tried": True,
             "prediction": nearer,
@@ -120,9 +122,9 @@ def test_a_velocity_against_the_first_pass_flow_is_refused_even_where_it_predict
             "flow_guess_px": [-0.017, 0.052],
             "weight": 0.01,
         }
-        verdict = translation_verdict(pan, y + 0.1, "40", y, split)
+        verdict = translation_verdict(pan, y + 0.1, "40", y, split, within_deg=within)
         assert verdict["z"] < 0 and verdict["used"] is used, verdict["reason"]
-        assert ("points against the first pass's flow" in verdict["reason"]) is not used
+        assert ("degrees off the first pass's flow" in verdict["reason"]) is not used
 
 
 def test_a_smooth_pan_is_fitted_with_the_smooth_penalty_where_it_predicts_better() -> None:
@@ -164,3 +166,13 @@ def test_the_smooth_penalty_is_the_gradient_energy_and_an_unknown_one_is_refused
     )
     with pytest.raises(ValueError, match="unknown penalty 'l1'"):
         translation.fit(None, x, 0.1, 0.0, 5, "l1")
+
+
+def test_a_slow_noisy_pan_is_not_judged_on_the_tenth_its_velocity_was_picked_on() -> None:
+    """The velocity is searched on a held-out tenth of its own, so the verdict's tenth judges a
+    velocity not picked on it: zoo seed 400's slow noisy pan, searched and judged on one tenth,
+    won its verdict at a wrong velocity and lost 4.0 dB to upsampling; measured +2.22 dB."""
+    member = zoo.Member("shapes", "translate", 0.4, 30.0, 0.02, seed=590202438)
+    c, result = _run(member)
+    assert np.all(np.isfinite(result.array))
+    assert psnr(result.array, c.truth) - psnr(c.baseline, c.truth) >= 1.0
