@@ -387,9 +387,10 @@ def translation_verdict(
         f"one image panning at {pan['velocity_px']} px a sub-frame {verdict} the held-out "
         f"measurements better than {pipeline_name} ({z:+.2f} standard errors{asked})"
     )
-    # The search picks the best of its fits on the same held-out tenth, so a noisy capture
-    # can lead it anywhere and still score well: a velocity against the first pass's flow
-    # is that (zoo seed 11's slow noisy pan: found (-0.15, -0.27) for (0, 0.4), -2.3 dB)
+    # A noisy capture can lead the search anywhere and still score well (more so where it
+    # picked its velocity on the tenth the verdict scores, as p2c2 once did): a velocity
+    # against the first pass's flow is that (zoo seed 11's slow noisy pan: found
+    # (-0.15, -0.27) for (0, 0.4), -2.3 dB); within_deg asks a closer agreement
     angle = angle_deg(pan["velocity_px"], pan["flow_guess_px"])
     against = angle >= within_deg
     if against and better:
