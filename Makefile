@@ -17,9 +17,10 @@ demo: $(STAMP)
 # pytest starts its own redis-server on a free port (tests/conftest.py) and stops it after.
 # Two pytest workers (one per core; each its own redis and service, one JAX compile cache for
 # the run: tests/conftest.py), a test file kept on one worker so its module fixtures are built
-# once. From a fresh machine's cold cache the run took 21.4 min on this 2-core machine (828
-# tests, 2026-12-25; .ci/run 22.9 min in all), over the 15 the guide asks; the 9.5-16.5 min
-# measured before had read a cache that earlier runs left in ~/.cache/recon/jax.
+# once. From a fresh machine's cold cache the run took 21.4 to 23.8 min on this 2-core machine
+# (828-829 tests, 2026-12-25; .ci/run on a fresh clone of e6e9403 25.0 min in all), over the
+# 15 the guide asks; the 9.5-16.5 min measured before had read a cache that earlier runs left
+# in ~/.cache/recon/jax.
 # NPROC=1 gives each worker's XLA one intra-op thread (XLA reads NPROC for its pool's size), so
 # the two workers do not split every mid-sized loop across both cores against each other:
 # four of the heaviest test files 320 -> 245 s on this 2-core machine.
