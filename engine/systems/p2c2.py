@@ -314,7 +314,7 @@ def choose_iterations(
     flow_iterations: int,
     total: Trace,
     progress: ProgressCallback | None = None,
-    translation_weight: float | None = None,
+    try_panning: bool = False,
     choices: tuple[int, ...] = ITERATION_CHOICES,
     noise_sigma: float | None = None,
 ) -> tuple[int, dict]:
@@ -324,7 +324,8 @@ def choose_iterations(
     beyond the noise of that score (engine.auto.holdout.choose_over_default). Accelerated
     GAP ends at an exact fit: on still and smooth scenes with noise that fit is the noise, and
     a shorter run stays nearer the upsampled start (zoo members up to 6 dB better at 5 than
-    at 40), while panning scenes need the long runs."""
+    at 40), while panning scenes need the long runs. try_panning also tries one image panning
+    at a searched velocity (translation_candidate) against the chosen run."""
     s = op.factor
     t = op.mask.shape[0]
     split = held_out_split(capture.y, capture.data_terms)
@@ -345,7 +346,7 @@ def choose_iterations(
                 op, capture.y, x, split.fit_terms, Trace("holdout"), noise_sigma=noise_sigma
             )
             predictions[nonlocal_name] = op.forward(refined)
-        if iterations == longest and translation_weight is not None:
+        if iterations == longest and try_panning:
             if longest < GAP_ITERATIONS:  # runs short enough to keep the coded pattern's
                 # ripples move the flow as much as the scene does (a smooth pan at 1 px a
                 # sub-frame, runs of 2: its panning image never tried, 9 dB lost): the flow is
@@ -374,7 +375,7 @@ def choose_iterations(
             f"({HELD_OUT_FRACTION:.0%}) and scored by how well it predicts them; " + choice.reason
         ),
     }
-    if translation_weight is not None:
+    if try_panning:
         report["global_translation"] = translation.translation_verdict(
             pan, predictions[choice.chosen], choice.chosen, capture.y, split,
             within_deg=FLOW_AGREE_DEG,
@@ -574,7 +575,7 @@ def reconstruct_mono(
             flow_iterations,
             total,
             progress,
-            translation.TRANSLATION_WEIGHT if panning else None,
+            panning,
             choices,
             noise_sigma,
         )
