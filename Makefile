@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test test-slow lint bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -17,20 +17,27 @@ demo: $(STAMP)
 # pytest starts its own redis-server on a free port (tests/conftest.py) and stops it after.
 # Two pytest workers (one per core; each its own redis and service, one JAX compile cache for
 # the run: tests/conftest.py), a test file kept on one worker so its module fixtures are built
-# once. From a fresh machine's cold cache the run took 21.4 to 23.8 min on this 2-core machine
-# (828-829 tests, 2026-12-25; .ci/run on a fresh clone of e6e9403 25.0 min in all), over the
-# 15 the guide asks; the 9.5-16.5 min measured before had read a cache that earlier runs left
-# in ~/.cache/recon/jax.
+# once. `make test` leaves out the tests marked slow (tests/marks.py: the larger zoo samples
+# and the float64 twins of the heaviest checks, whose smaller sample and float32 twin it runs):
+# the whole suite took 21.3 min from a cold cache on this 2-core machine (829 tests,
+# 2026-12-25), over the 15 the guide asks. `make test-slow` runs the rest; .ci/run runs both.
 # NPROC=1 gives each worker's XLA one intra-op thread (XLA reads NPROC for its pool's size), so
 # the two workers do not split every mid-sized loop across both cores against each other:
 # four of the heaviest test files 320 -> 245 s on this 2-core machine.
 # Compiling is about 40 % of the tests' time (the compiled solver loops, ~0.9 s each, and some
 # 8000 eager small-op compiles, ~40 ms each). XLA's older CPU fusion emitter
 # (--xla_cpu_use_fusion_emitters=false) compiles a small op in 27 ms instead of 40 but runs the
-# compiled loops slower: the whole run took 21.5 min with it and 21.4 without, so it is not used.
+# compiled loops slower: the whole run took 21.5 min with it and 21.4 without; LLVM at -O0
+# (--xla_backend_optimization_level=0) ran two heavy files slower, and
+# --xla_llvm_disable_expensive_passes=true no faster (239 s against 238), so none is used.
+PYTEST := NPROC=1 $(VENV)/bin/python -m pytest -n 2 --dist loadfile
+
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	NPROC=1 $(VENV)/bin/python -m pytest -n 2 --dist loadfile
+	$(PYTEST) -m "not slow"
+
+test-slow: $(STAMP)
+	$(PYTEST) -m slow
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -6,6 +6,7 @@ import pytest
 import engine
 from api_schemas import InputProblem
 from scenes import simulate_coded_exposure
+from tests.marks import PRECISIONS_FLOAT64_SLOW
 
 SPEC = {"model": {"system": "coded_exposure"}}
 
@@ -50,7 +51,7 @@ def test_gap_tv_recovers_a_simulated_capture(reconstructed, precision: str) -> N
     assert report.model["data_scale"] == 255.0
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 def test_quality_mode_beats_gap_tv(reconstructed, precision: str) -> None:
     tv = reconstructed(precision=precision, data_scale=255.0, prior="tv")
     auto = reconstructed(precision=precision, data_scale=255.0)

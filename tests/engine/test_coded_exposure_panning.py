@@ -15,6 +15,7 @@ import engine.systems.coded_exposure as coded_exposure
 from api_schemas import parse_spec
 from scenes import zoo
 from scenes.zoo_captures import case, psnr
+from tests.marks import PRECISIONS_FLOAT64_SLOW
 
 
 def _run(member: zoo.Member, monkeypatch=None, **recon):
@@ -27,7 +28,7 @@ def _run(member: zoo.Member, monkeypatch=None, **recon):
         return c, engine.reconstruct(spec, c.arrays)
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 def test_a_panning_snapshot_is_read_as_one_moving_image(monkeypatch, precision: str) -> None:
     member = zoo.Member("natural", "translate", 1.5, 60.0, 0.01, seed=44)
     c, result = _run(member, precision=precision)

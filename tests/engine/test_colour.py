@@ -27,6 +27,7 @@ from scenes.colour import (
     per_plane_p2c2_baseline,
 )
 from scenes.zoo_captures import psnr
+from tests.marks import slow
 
 SEEDS = range(10, 15)
 ORDER = ["RGGB", "GRBG", "GBRG", "BGGR"]
@@ -89,6 +90,7 @@ def test_a_panning_colour_snapshot_is_reconstructed_as_one_moving_image(fast_mem
     assert all(gains[s] >= -0.01 for s in SEEDS), gains
 
 
+@slow
 def test_the_colour_pan_is_found_in_float64_too() -> None:
     # seed 11 (2 px a sub-frame at 80 degrees, 1 % noise); measured (1.98, 0.28) against
     # (1.97, 0.35) in float32
@@ -103,6 +105,7 @@ def test_the_colour_pan_is_found_in_float64_too() -> None:
     assert result.report.model["prior"].startswith("global_translation_colour")
 
 
+@slow
 def test_each_of_several_colour_snapshots_is_tried_as_its_own_pan() -> None:
     # snapshot 0 colour seed 13's pan (1 px a sub-frame), snapshot 1 colour_object_video 14,
     # under one code, 1 % noise: measured 26.96 -> 32.32 dB on the pan, the object's the same
@@ -136,6 +139,7 @@ def test_the_panning_search_window_starts_on_a_whole_bayer_cell(side: int) -> No
         assert abs((window.start + window.stop) / 2 - n / 2) <= 1
 
 
+@slow
 def test_an_object_crossing_a_still_colour_scene_keeps_the_colour_gap() -> None:
     # colour_object_video seeds 1 and 6: searched (their GAP's flow reads 0.7 and 0.2 px) and
     # refused at z -1.82 and -1.34; the result is the colour GAP's
@@ -210,21 +214,30 @@ def test_a_coarse_sensor_pixel_colours_its_whole_block(pattern: str) -> None:
     )
 
 
+def _colour_p2c2_gain(seed: int) -> float:
+    """Colour p2c2 on a coarse Bayer sensor (s = 2), 48 x 48: dB over per-plane p2c2 + block
+    demosaicking."""
+    pattern = ORDER[seed % 4]
+    video = colour_video(seed, 8, 48, speed=[0.5, 1, 2][seed % 3], direction_deg=40 * seed)
+    capture = mosaic_capture(video * 255, pattern, seed, [0.0, 0.01][seed % 2], factor=2)
+    spec = parse_spec({"model": {"system": "p2c2", "bayer": pattern, "spatial_factor": 2}})
+    result = engine.reconstruct(spec, capture)
+    assert result.array.shape == (8, 48, 48, 3)
+    assert result.report.model["bayer"] == pattern and len(result.report.model["planes"]) == 4
+    truth = capture["ground_truth"]
+    return psnr(result.array, truth) - psnr(per_plane_p2c2_baseline(capture, pattern, 2), truth)
+
+
+def test_colour_p2c2_loses_nothing_to_the_per_plane_pipeline() -> None:
+    # the first of the slow test's seeds below: measured +0.33 dB
+    assert _colour_p2c2_gain(12) >= 0.0
+
+
+@slow
 def test_colour_p2c2_at_least_matches_the_per_plane_pipeline_and_adds_where_colours_agree() -> None:
-    # issue 16 item 6 for p2c2: a coarse Bayer sensor (s = 2), colour seeds 12-15, 48 x 48;
+    # issue 16 item 6 for p2c2: colour seeds 12-15;
     # measured +0.33, +0.05, +0.03, +1.29 dB over per-plane p2c2 + block demosaicking
-    gains = {}
-    for seed in range(12, 16):
-        pattern = ORDER[seed % 4]
-        video = colour_video(seed, 8, 48, speed=[0.5, 1, 2][seed % 3], direction_deg=40 * seed)
-        capture = mosaic_capture(video * 255, pattern, seed, [0.0, 0.01][seed % 2], factor=2)
-        spec = parse_spec({"model": {"system": "p2c2", "bayer": pattern, "spatial_factor": 2}})
-        result = engine.reconstruct(spec, capture)
-        assert result.array.shape == (8, 48, 48, 3)
-        assert result.report.model["bayer"] == pattern and len(result.report.model["planes"]) == 4
-        truth = capture["ground_truth"]
-        baseline = per_plane_p2c2_baseline(capture, pattern, 2)
-        gains[seed] = psnr(result.array, truth) - psnr(baseline, truth)
+    gains = {seed: _colour_p2c2_gain(seed) for seed in range(12, 16)}
     assert min(gains.values()) >= 0.0 and np.mean(list(gains.values())) >= 0.3, gains
 
 

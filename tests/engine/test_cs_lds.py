@@ -9,6 +9,7 @@ import engine
 from api_schemas import InputProblem
 from api_schemas.systems.cs_lds import generate_matrices
 from scenes import simulate_cs_lds
+from tests.marks import PRECISIONS_FLOAT64_SLOW, slow
 
 
 def _snr(x: np.ndarray, truth: np.ndarray) -> float:
@@ -38,7 +39,11 @@ def test_fifty_times_compression_on_64x64_frames() -> None:
 
 @pytest.mark.parametrize(
     ("kind", "basis"),
-    [("wavelet", "db2 wavelet, 6 levels"), ("dct", "dct"), ("blocks", "haar wavelet, 6 levels")],
+    [
+        pytest.param("wavelet", "db2 wavelet, 6 levels", marks=slow),
+        ("dct", "dct"),
+        pytest.param("blocks", "haar wavelet, 6 levels", marks=slow),
+    ],
 )
 def test_auto_basis_at_twenty_times_for_three_kinds_of_texture(kind: str, basis: str) -> None:
     """C sparse in wavelets, in the DCT, or piecewise-constant blocks: auto picks the basis
@@ -54,7 +59,7 @@ def test_auto_basis_at_twenty_times_for_three_kinds_of_texture(kind: str, basis:
     assert _snr(result.array, capture["ground_truth"]) > 24.0
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 def test_uploaded_matrices_give_the_generated_result(precision: str) -> None:
     capture = simulate_cs_lds(frames=40, height=32, width=32, compression=10.0, support=60)
     gen = capture.pop("generator")

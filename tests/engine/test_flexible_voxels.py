@@ -12,6 +12,7 @@ from engine.metrics import psnr_per_frame
 from engine.operators.flexible_voxels import multiresolution_order
 from engine.systems.flexible_voxels_refine import pinned_pixels
 from scenes import simulate_flexible_voxels
+from tests.marks import slow
 
 SPEC = {"model": {"system": "flexible_voxels", "block": 4}}
 
@@ -196,6 +197,7 @@ def test_a_region_read_faster_smaller_than_a_block_is_read_at_full_resolution() 
     np.testing.assert_array_equal(out[1], choice[1])
 
 
+@slow
 def test_still_photographs_at_noise_lose_nothing_to_the_full_resolution_reading() -> None:
     """A still scene's left-out scores pick r > 1 on a few scattered pixels of texture, and
     the refinement around them lost up to 1.5 dB to the capture read at r = 1 (zoo seeds 100

@@ -12,6 +12,7 @@ from engine.operators import Matrix
 from engine.priors import L1
 from engine.solvers import cg_normal, fista, lsqr, run_iterations
 from scenes import simulate_coded_exposure
+from tests.marks import slow
 
 runtime.configure()
 SPEC = {"model": {"system": "coded_exposure"}}
@@ -39,6 +40,7 @@ def test_duplicated_mask_frames_are_rank_deficient_but_finite() -> None:
     assert result.report.metrics.psnr > 18.7  # measured 19.7 dB; full-rank masks give 23.6
 
 
+@slow
 def test_compression_one_in_sixteen() -> None:
     _, result = _coded(frames_per_snapshot=16, snapshots=1)
     assert result.array.shape == (16, 32, 32)

@@ -15,6 +15,7 @@ from engine.mask_drift import shifted_mask
 from engine.operators.p2c2 import P2C2
 from scenes import zoo
 from scenes.zoo_captures import case, psnr
+from tests.marks import slow
 
 # whole, half and quarter pixels; one member of each family, panning and crossing objects
 DRIFTS = [(1.0, 0.0), (0.0, -2.0), (1.5, -0.5), (-1.0, 2.0), (0.25, 1.0)]
@@ -39,7 +40,14 @@ def test_shifted_mask_is_numpy_roll_for_whole_pixels_and_a_blend_between() -> No
     np.testing.assert_array_equal(shifted_mask(mask, 0, 0), mask)
 
 
-@pytest.mark.parametrize(("member", "drift"), list(zip(MEMBERS, DRIFTS, strict=True)), ids=str)
+# the default run: the whole and the quarter pixel; the others are slow
+CASES = [
+    pytest.param(member, drift, marks=[] if i in (0, 4) else slow, id=f"{member}-{drift}")
+    for i, (member, drift) in enumerate(zip(MEMBERS, DRIFTS, strict=True))
+]
+
+
+@pytest.mark.parametrize(("member", "drift"), CASES)
 def test_estimate_comes_within_half_a_db_of_the_true_mask(member, drift) -> None:
     rng = np.random.default_rng(member.seed)
     truth = zoo.video(member, 8, 64, 64) * 255

@@ -8,6 +8,7 @@ import pytest
 import engine
 from api_schemas import InputProblem
 from scenes import simulate_multi_exposure
+from tests.marks import PRECISIONS_FLOAT64_SLOW, slow
 
 LENGTHS = [9.0, 11.0, 14.0, 17.0]
 
@@ -44,7 +45,7 @@ def best_single(capture) -> float:
     )
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 def test_joint_deconvolution_beats_the_best_single_frame(capture, best_single, precision) -> None:
     joint = engine.reconstruct(_spec(LENGTHS, precision, direction_deg=30.0), capture)
     assert joint.array.shape == (64, 64) and joint.array.dtype == np.dtype(precision)
@@ -106,7 +107,7 @@ def test_bad_input_is_refused_with_a_sentence(model, frames, phrase) -> None:
         engine.reconstruct(spec, {"measurements": np.ones((frames, 8, 8))})
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 def test_frame_offsets_are_found_on_every_moving_member_of_a_zoo_sample(precision) -> None:
     """Frames whose boxes start at their own exposures (and are moved between them): the
     offsets found from the frames alone within 0.25 px of the truth on every moving member
@@ -159,6 +160,7 @@ def test_frame_offsets_that_the_frames_cannot_place_stay_registered(seed) -> Non
             assert report["reason"].startswith("registered (all boxes centred)")
 
 
+@slow
 def test_blur_lengths_are_estimated_on_frames_that_start_at_their_exposures() -> None:
     """blur_lengths_px 'estimate' from the exposures alone, on zoo seed 41's photograph and
     smooth pans and its crossing photograph, whose boxes start where each frame's exposure
@@ -200,6 +202,7 @@ def _estimated_lengths_misses(members, precision: str) -> dict[str, tuple[float,
     return misses
 
 
+@slow
 def test_smooth_fields_read_their_blur_lengths() -> None:
     """blur_lengths_px 'estimate' on zoo seed 41's smooth crossing object (its boxes start at
     their exposures and move between them; float32) and its registered smooth still (2 %

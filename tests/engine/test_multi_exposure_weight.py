@@ -19,6 +19,7 @@ from engine.systems.multi_exposure import (
 )
 from scenes import zoo
 from scenes.zoo_captures import case, psnr
+from tests.marks import slow
 
 SAMPLE = zoo.sample(6, seed=53)  # natural, shapes, smooth; panning and a crossing object
 
@@ -27,6 +28,7 @@ def _run(c, **recon):
     return engine.reconstruct(parse_spec({"model": c.model, "recon": recon}), c.arrays)
 
 
+@slow
 def test_the_left_out_choice_beats_tv_at_the_noise_rule_on_every_member() -> None:
     over_rule, over_single, picks = [], [], set()
     for member in SAMPLE:

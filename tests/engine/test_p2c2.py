@@ -9,6 +9,7 @@ import engine
 from api_schemas import InputProblem
 from engine.systems.p2c2 import upsampled_level
 from scenes import simulate_p2c2
+from tests.marks import PRECISIONS_FLOAT64_SLOW
 
 
 def _spec(flow_iterations: int) -> dict:
@@ -54,7 +55,7 @@ def test_the_flow_round_does_not_lose_to_the_first_pass(run, capture) -> None:
     assert with_flow.report.metrics.psnr > first_pass.report.metrics.psnr - 0.05
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 def test_beats_upsampling_on_a_textured_scene(precision) -> None:
     """T = 8, s = 2, a textured disc over a textured background, two flow rounds."""
     capture = simulate_p2c2(height=64, width=64, factor=2, seed=0, textured=True)

@@ -15,6 +15,7 @@ from api_schemas.errors import InputProblem
 from engine.systems.p2c2_discrepancy import RUN_LENGTHS, discrepancy_length, noise_target
 from scenes.zoo import Member
 from scenes.zoo_captures import added_noise_sigma, case, psnr
+from tests.marks import slow
 
 # smooth still fields with noise, other seeds than the zoo samples the lengths were looked at
 # on (11, 100, 300); measured: over the hold-out's run alone +2.59, -0.24, +2.88 dB, over the
@@ -30,23 +31,33 @@ def _run(c, **recon):
     return engine.reconstruct(parse_spec(spec), c.arrays)
 
 
+def _given_over_alone(member: Member) -> float:
+    """p2c2 given the added noise's level against p2c2 left to its hold-out, on one member:
+    the given run stops no later, at the discrepancy principle's length, gains 0.5 dB over
+    upsampling and loses at most 0.5 dB to the hold-out's run; returns its dB over that run."""
+    c = case("p2c2", member)
+    given, alone = _run(c, noise_sigma=added_noise_sigma(c)), _run(c)
+    model = given.report.model
+    assert model["iterations"] <= alone.report.model["iterations"], member
+    assert "discrepancy principle" in model["iterations_reason"]
+    found = model["discrepancy"]
+    assert (
+        found["relative_residuals"][str(model["iterations"])] <= (found["target_relative_residual"])
+    )
+    ours = psnr(given.array, c.truth)
+    assert ours >= psnr(c.baseline, c.truth) + 0.5, member
+    over_alone = ours - psnr(alone.array, c.truth)
+    assert over_alone >= -0.5, member
+    return over_alone
+
+
+def test_a_given_noise_level_stops_the_run_before_it_fits_the_noise() -> None:
+    _given_over_alone(SMOOTH_STILLS[0])
+
+
+@slow
 def test_a_given_noise_level_stops_the_runs_before_they_fit_the_noise() -> None:
-    over_alone = []
-    for member in SMOOTH_STILLS:
-        c = case("p2c2", member)
-        given, alone = _run(c, noise_sigma=added_noise_sigma(c)), _run(c)
-        model = given.report.model
-        assert model["iterations"] <= alone.report.model["iterations"], member
-        assert "discrepancy principle" in model["iterations_reason"]
-        found = model["discrepancy"]
-        assert (
-            found["relative_residuals"][str(model["iterations"])]
-            <= (found["target_relative_residual"])
-        )
-        ours = psnr(given.array, c.truth)
-        assert ours >= psnr(c.baseline, c.truth) + 0.5, member
-        over_alone.append(ours - psnr(alone.array, c.truth))
-        assert over_alone[-1] >= -0.5, member
+    over_alone = [_given_over_alone(member) for member in SMOOTH_STILLS]
     assert np.mean(over_alone) >= 1.5, over_alone
 
 

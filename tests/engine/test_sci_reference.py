@@ -4,6 +4,7 @@ skeleton issue: the same PSNR within 0.1 dB with the same recipe), and the quali
 import pytest
 
 from bench.sci_data import PUBLISHED_GAPTV, load_scene, protocol_metrics, sci_data_dir
+from tests.marks import slow
 
 pytestmark = pytest.mark.skipif(
     not (sci_data_dir() / "drop40_cacti.mat").is_file(),
@@ -27,6 +28,7 @@ def test_drop_first_snapshot_matches_published_gaptv(precision: str) -> None:
     assert abs(ssim - published_ssim) < 0.002
 
 
+@slow
 def test_drop_first_snapshot_quality_mode() -> None:
     import engine
 
@@ -56,6 +58,7 @@ def _crop_capture(name: str, top: int, left: int, size: int = 64) -> tuple[dict,
 CROPS = [("traffic48", 96, 96), ("runner40", 96, 128), ("runner40", 160, 32), ("drop40", 96, 96)]
 
 
+@slow
 def test_best_beats_balanced_on_crops() -> None:
     import engine
 

@@ -20,6 +20,7 @@ from engine import runtime
 from engine.operators.single_pixel import DualScalePatterns, HadamardPatterns, fwht
 from engine.systems.single_pixel_video import preview_windows, previews
 from scenes import simulate_single_pixel, simulate_single_pixel_video
+from tests.marks import PRECISIONS_FLOAT64_SLOW
 
 runtime.configure()
 
@@ -50,7 +51,7 @@ def test_hadamard_patterns_are_the_documented_ones() -> None:
     assert np.all(expected[0] == 1)  # row 0, all ones, carries the mean
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 @pytest.mark.parametrize(
     ("generator", "ratio", "bound"),
     [("hadamard_scrambled", 0.1, 23.0), ("rademacher", 0.25, 24.0)],  # measured 24.1, 26.2
@@ -226,7 +227,7 @@ def test_cs_muvi_video_beats_frame_by_frame() -> None:
     assert flow.metrics.psnr > alone.metrics.psnr + 3.0  # measured 28.80 against 25.22
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("precision", PRECISIONS_FLOAT64_SLOW)
 def test_cs_muvi_with_the_wavelet_prior_couples_the_flow_quadratically(precision: str) -> None:
     capture = simulate_single_pixel_video(32, 32, frames=6, per_frame=128, block=4)
     gen = capture.pop("patterns_generator")

@@ -16,6 +16,7 @@ from engine import runtime
 from engine.solvers import per_ray
 from scenes import simulate_smoke_rays, simulate_structured_light
 from scenes.structured_light import smoke_ray, stripe_patterns
+from tests.marks import slow
 
 PRECISIONS = ["float32", "float64"]
 
@@ -143,7 +144,8 @@ def test_attenuation_correction_lowers_the_error_every_iteration(precision: str)
 
 
 @pytest.mark.parametrize(
-    ("optical_depth", "seed", "noise"), [(0.5, 0, 0.0), (2.0, 0, 0.0), (0.1, 2, 0.01)]
+    ("optical_depth", "seed", "noise"),
+    [(0.5, 0, 0.0), pytest.param(2.0, 0, 0.0, marks=slow), (0.1, 2, 0.01)],
 )
 def test_sigma_is_estimated_from_patterns_projected_from_two_sides(
     optical_depth: float, seed: int, noise: float

@@ -17,6 +17,7 @@ import engine
 from api_schemas import parse_spec
 from scenes import zoo
 from scenes.zoo_captures import case, psnr
+from tests.marks import slow
 
 SAMPLE = zoo.sample(9, seed=11)  # every family panning, with a crossing object, and still
 # system: (floor on every member, floor on the median), dB over the naive baseline;
@@ -57,14 +58,34 @@ FLOORS = {
 SIZES = {"cs_lds": {"frames": 40, "size": 32}}  # 2-7 s a capture
 
 
-@pytest.mark.parametrize("system", sorted(FLOORS))
-def test_every_member_gains_over_the_naive_baseline(system: str) -> None:
+# the default run's share of SAMPLE: each family, each motion and each noise level once
+# (shapes/translate n0.02, smooth/object n0, natural/static n0.01); the whole of it is slow
+LATIN = [SAMPLE[1], SAMPLE[5], SAMPLE[6]]
+
+
+def _gains(system: str, members: list[zoo.Member]) -> dict[str, float]:
     gains = {}
-    for member in SAMPLE:
+    for member in members:
         c = case(system, member, **SIZES.get(system, {}))
         result = engine.reconstruct(parse_spec({"model": c.model, "recon": c.recon}), c.arrays)
         assert np.all(np.isfinite(result.array))
         gains[member.label()] = psnr(result.array, c.truth) - psnr(c.baseline, c.truth)
+    return gains
+
+
+@pytest.mark.parametrize("system", sorted(FLOORS))
+def test_every_member_of_a_latin_square_of_the_sample_gains_over_the_naive_baseline(
+    system: str,
+) -> None:
+    gains = _gains(system, LATIN)
+    worst = min(gains, key=gains.get)
+    assert gains[worst] >= FLOORS[system][0], (worst, gains)
+
+
+@slow
+@pytest.mark.parametrize("system", sorted(FLOORS))
+def test_every_member_gains_over_the_naive_baseline(system: str) -> None:
+    gains = _gains(system, SAMPLE)
     every, median = FLOORS[system]
     worst = min(gains, key=gains.get)
     assert gains[worst] >= every, (worst, gains)
