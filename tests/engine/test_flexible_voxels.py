@@ -75,8 +75,9 @@ def test_motion_aware_video_beats_every_single_interpretation(fast_object) -> No
     assert result.report.residual < 1e-6  # every measured pixel is kept exactly
 
 
-# seed 2 (+1.52 dB measured) left out to keep the suite short (each capture 10-20 s)
-@pytest.mark.parametrize("seed", [0, 1])
+# seed 2 (+1.52 dB measured) left out to keep the suite short (each capture 10-20 s); seed 1
+# only in the slow run (seed 0's capture is the one the tests above share)
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=slow)])
 def test_the_non_local_refinement_beats_the_merge_it_starts_from(seed: int) -> None:
     capture, result = _disc(seed)
     truth = capture["ground_truth"]

@@ -5,7 +5,9 @@ gain in PSNR over its naive baseline (scenes.zoo_captures) on EVERY member, not 
 The sample (seed 11) is not the one any constant was fitted on (seeds 0, 1, 100). The floors
 are the measured minimum less 0.5 dB; where a floor is negative the system still loses to its
 naive reading on some member, which the bench (python -m bench zoo) shows in full and the
-closing note of issue 15 states. The larger sample lives in the bench.
+closing note of issue 15 states. The default run takes three of its nine members, one of each
+family, motion and noise level, against the floor on every member; the whole sample with the
+median floors is marked slow (make test-slow). The larger sample lives in the bench.
 """
 
 from __future__ import annotations
