@@ -20,9 +20,10 @@ demo: $(STAMP)
 # once. `make test` leaves out the tests marked slow (tests/marks.py: the larger zoo samples
 # and the float64 twins of the heaviest checks, whose smaller sample and float32 twin it runs):
 # the whole suite took 21.3 min from a cold cache on this 2-core machine (829 tests,
-# 2026-12-25), over the 15 the guide asks; .ci/run on a fresh clone of bb41294: `make test`
-# 803 passed in 14.2 min (15.9 a commit earlier, with one 16 s test more, the files falling
-# differently on the two workers), `make test-slow` 36 in 8.1, 23.3 min in all. `make test-slow` runs the rest;
+# 2026-12-25), over the 15 the guide asks; on a fresh clone of bb41294 `make test` passed its
+# 803 in 14.2 min in .ci/run and in 15.7 alone a little later (the machine's pace varies; both
+# workers were busy throughout, 1.8-1.9 cores), `make test-slow` its 36 in 8.1, .ci/run
+# 23.3 min in all. `make test-slow` runs the rest;
 # .ci/run runs both. Most of a test's time is compiling its kernels (the first zoo member of a
 # system, p2c2: 28 s, 20 of them compiling; the next 4.5 s), so a smaller sample saves less
 # than its share.
