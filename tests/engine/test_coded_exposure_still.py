@@ -19,6 +19,7 @@ from engine.harmonic_fill import harmonic_fill
 from engine.systems import coded_exposure_still as still
 from scenes import zoo
 from scenes.zoo_captures import added_noise_sigma, case, psnr
+from tests.marks import slow
 
 SAMPLE = zoo.sample(9, seed=11)
 STILL = [m for m in SAMPLE if m.motion == "static"]
@@ -230,6 +231,7 @@ def test_a_noise_free_texture_reads_no_noise() -> None:
     assert max(np.abs(scores)) < 3.0, scores
 
 
+@slow
 @pytest.mark.parametrize("seed", [13])
 def test_a_still_colour_snapshot_is_one_colour_image(seed: int) -> None:
     """model.bayer: the same test on each phase of the mosaic, pooled; a still scene becomes

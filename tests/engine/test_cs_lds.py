@@ -37,13 +37,10 @@ def test_fifty_times_compression_on_64x64_frames() -> None:
     assert model["compression"] == pytest.approx(4096 / 82)
 
 
+@slow  # the default run's auto basis: the zoo's cs_lds members (tests/engine/test_zoo.py)
 @pytest.mark.parametrize(
     ("kind", "basis"),
-    [
-        pytest.param("wavelet", "db2 wavelet, 6 levels", marks=slow),
-        ("dct", "dct"),
-        pytest.param("blocks", "haar wavelet, 6 levels", marks=slow),
-    ],
+    [("wavelet", "db2 wavelet, 6 levels"), ("dct", "dct"), ("blocks", "haar wavelet, 6 levels")],
 )
 def test_auto_basis_at_twenty_times_for_three_kinds_of_texture(kind: str, basis: str) -> None:
     """C sparse in wavelets, in the DCT, or piecewise-constant blocks: auto picks the basis

@@ -25,6 +25,7 @@ def _coded(recon=None, **capture_args):
     )
 
 
+@slow
 def test_duplicated_mask_frames_are_rank_deficient_but_finite() -> None:
     capture = simulate_coded_exposure(height=32, width=32, seed=5)
     mask = capture["mask"].copy()

@@ -81,6 +81,7 @@ def test_motion_is_estimated_from_the_frames(capture) -> None:
     assert result.report.metrics.psnr > 29.5
 
 
+@slow
 def test_a_shared_spectral_null_is_warned_about() -> None:
     lengths = [8.0, 12.0, 16.0]  # every one has a null at f = 1/4 cycles/px
     capture = simulate_multi_exposure(blur_lengths_px=lengths, direction_deg=0.0, seed=1)
