@@ -20,10 +20,10 @@ demo: $(STAMP)
 # once. `make test` leaves out the tests marked slow (tests/marks.py: the larger zoo samples
 # and the float64 twins of the heaviest checks, whose smaller sample and float32 twin it runs):
 # the whole suite took 21.3 min from a cold cache on this 2-core machine (829 tests,
-# 2026-12-25), over the 15 the guide asks; on a fresh clone of bb41294 `make test` passed its
-# 803 in 14.2 min in .ci/run and in 15.7 alone a little later (the machine's pace varies; both
-# workers were busy throughout, 1.8-1.9 cores), `make test-slow` its 36 in 8.1, .ci/run
-# 23.3 min in all. `make test-slow` runs the rest;
+# 2026-12-25), over the 15 the guide asks. On fresh clones: bb41294's 803 in 14.2 min (.ci/run)
+# and 15.7 (alone, a little later: the machine's pace varies, both workers busy throughout,
+# 1.8-1.9 cores); 4d92bf6's 799 in 14.8 min, its `make test-slow` 40 in 9.5, .ci/run 25.4 in
+# all. At the limit still: the next test that compiles a new system's kernels belongs in slow. `make test-slow` runs the rest;
 # .ci/run runs both. Most of a test's time is compiling its kernels (the first zoo member of a
 # system, p2c2: 28 s, 20 of them compiling; the next 4.5 s), so a smaller sample saves less
 # than its share.
