@@ -15,7 +15,9 @@ fitted without the start choice's held-out tenth (coded_exposure_start) and judg
    kept measurements), by SIGNIFICANCE_SE too. Without it a noise-free smooth pan of zoo seed
    11 lost 9.8 dB (+34.41 -> +24.61 over the held reading; the quality mode predicted better
    by 5.4 standard errors); with no margin there, SCI Traffic's last two snapshots (cars
-   crossing a still road, read as a pan at z -1.04 and -0.46) lost 5.2 and 5.3 dB.
+   crossing a still road, read as a pan at z -1.04 and -0.46) lost 5.2 and 5.3 dB. Where z
+   leans to the pan by less than that, the pan is still taken if it explains the measurements
+   it was fitted to within EXPLAINS_MISFIT of their norm, which Traffic's cars do not.
 On zoo seeds 100, 11, 23, 77 and 31 (18 members each, 48 x 48) it replaced the quality mode on
 14 of the 30 pans, +1.3 to +14.1 dB each (+5.20 -> +19.28, +1.98 -> +9.83, +0.37 -> +4.65,
 ...; with no margin on the second verdict, 20, and the six more gained +1.9 to +5.2), no
@@ -47,6 +49,20 @@ FIT_ITERATIONS = translation.SEARCH_ITERATIONS
 # +7.6; the 22 pans of zoo seeds 100, 11, 23, 77 and 31 that the candidate wins -6.8 to +2.5
 # (at 0, six of them lost their gain of +1.3 to +14)
 GATE_Z = 3.0
+# The second verdict's other way in. The held-out tenth barely separates a true pan from the
+# quality mode, which predicts a held-out measurement from its neighbours well even where its
+# video is wrong: on zoo seeds 31, 100 and 11 (48 x 48, T = 8) seven pans that the panning
+# image reconstructs 0.8 to 6.7 dB better than the quality mode scored z -0.25 to -1.96
+# against it, and SCI Traffic's cars crossing a still road (the first mask's last two
+# snapshots, the second mask's last), read as pans that lose 2-5 dB, z -0.46 to -1.10; nor
+# does the ratio of their held-out errors separate them (0.55-0.96 against 0.91-0.96). How
+# well the one panning image explains the measurements it was fitted to does: ||A x - y|| /
+# ||y|| 0.007 to 0.016 on those seven, 0.034 to 0.048 on Traffic's (on the verdict's window).
+# Where z leans to the pan (below 0) and that misfit is at most this, the pan is used. It
+# leaves a 1.7x margin below Traffic's; a crossing object that the pan explains at 0.025 and
+# reconstructs +0.85 dB better (seed 11) stays with the quality mode, and so does a noisier
+# capture, whose misfit holds its noise (up to 0.025 at 2 %): for them the held-out rule alone
+EXPLAINS_MISFIT = 0.02
 
 
 def panning_operator(mask, keep, velocity) -> GlobalTranslation:
@@ -147,7 +163,9 @@ def verdict(
             f"({pan['gate_z']:+.2f} standard errors)"
         )
         return {**pan, "used": False, "reason": reason}
-    squared = held_out_squared(pan.pop("prediction"), y, split)
+    prediction = pan.pop("prediction")
+    squared = held_out_squared(prediction, y, split)
+    pan["fitted_misfit"] = fitted_misfit(prediction, y, split)
     z = paired_z(squared, reference_squared)
     better = z < -SIGNIFICANCE_SE
     said = "predicts" if better else "does not predict"
@@ -172,18 +190,36 @@ def against_start(pan: dict, start_squared: np.ndarray, y, split: HeldOut, start
     )  # fmt: skip
 
 
+def fitted_misfit(prediction, y, split: HeldOut) -> float:
+    """||A x - y|| / ||y|| over the measurements the candidate was fitted to (the linear ones
+    that the hold-out keeps)."""
+    fitted = np.asarray(split.fit_terms) == 1
+    miss = np.asarray(prediction, np.float64)[fitted] - np.asarray(y, np.float64)[fitted]
+    norm = float(np.linalg.norm(np.asarray(y, np.float64)[fitted]))
+    return float(np.linalg.norm(miss) / norm) if norm > 0 else float("inf")
+
+
 def against_quality(pan: dict, quality_prediction, y, split: HeldOut) -> dict:
     """The second verdict: against the quality mode's own hold-out fit, by SIGNIFICANCE_SE
-    standard errors too."""
+    standard errors too; or, where the held-out tenth cannot tell them apart but leans to the
+    pan, the pan explaining the measurements it was fitted to within EXPLAINS_MISFIT."""
     squared = held_out_squared(quality_prediction, y, split)
     z = paired_z(pan.pop("squared"), squared)
     better = z < -SIGNIFICANCE_SE
+    explains = bool(z < 0 and pan["fitted_misfit"] <= EXPLAINS_MISFIT)
     said = "and" if better else "but not"
     reason = (
         f"{pan['reason']}, {said} than the quality mode itself by as many (its non-local "
         f"rounds on the same measurements: {z:+.2f})"
     )
-    return {**pan, "used": bool(better), "z_against_quality": float(z), "reason": reason}
+    if explains and not better:
+        reason += (
+            f"; it leans to the pan, and the pan explains the measurements it was fitted to "
+            f"within {pan['fitted_misfit']:.4f} of their norm (at most {EXPLAINS_MISFIT:g}: a "
+            f"scene that only partly pans is explained worse), so the pan is used"
+        )
+    used = bool(better or explains)
+    return {**pan, "used": used, "z_against_quality": float(z), "reason": reason}
 
 
 def reconstruct(mask, y, pan: dict, data_terms=None) -> tuple[jnp.ndarray, Trace]:
