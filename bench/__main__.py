@@ -29,6 +29,7 @@ BENCHMARKS = {
     "colour_pan": "bench.colour_pan",
     "multi_exposure_headroom": "bench.multi_exposure_headroom",
     "multi_exposure_estimate": "bench.multi_exposure_estimate",
+    "pan_verdict": "bench.pan_verdict",
 }
 
 
