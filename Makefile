@@ -23,7 +23,9 @@ demo: $(STAMP)
 # 2026-12-25), over the 15 the guide asks. On fresh clones: bb41294's 803 in 14.2 min (.ci/run)
 # and 15.7 (alone, a little later: the machine's pace varies, both workers busy throughout,
 # 1.8-1.9 cores); 4d92bf6's 799 in 14.8 min, its `make test-slow` 40 in 9.5, .ci/run 25.4 in
-# all. At the limit still: the next test that compiles a new system's kernels belongs in slow.
+# all. b1af337's and 6efc60a's 803 (the same tests) in 13.5 and 18.0 min, two fresh-clone
+# .ci/run an hour apart on an otherwise idle machine: over the limit on a slow hour. The
+# next test that compiles a new system's kernels belongs in slow.
 # `make test-slow` runs the rest; .ci/run runs both. Most of a test's time is compiling its
 # kernels (the first zoo member of a system, p2c2: 28 s, 20 of them compiling; the next
 # 4.5 s), so a smaller sample saves less than its share.
